@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Creates or reuses .venv, installs uuv_drake (editable, with the test extra)
+# and the one Debian library Open3D needs. Sourced by run.sh and test.sh.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$ROOT/.venv"
+PY="${PYTHON:-python3}"
+
+if [ ! -x "$VENV/bin/python" ]; then
+  "$PY" -m venv "$VENV"
+fi
+STAMP="$VENV/.uuv_drake_installed"
+if [ ! -f "$STAMP" ] || [ "$ROOT/pyproject.toml" -nt "$STAMP" ]; then
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e "$ROOT[test]"
+  touch "$STAMP"
+fi
+
+# Open3D's wheel links libusb-1.0 (and Drake's VTK renderer needs EGL);
+# both come from Debian, not PyPI.
+need=()
+"$VENV/bin/python" -c "import open3d" >/dev/null 2>&1 || need+=(libusb-1.0-0)
+ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1' || need+=(libegl1)
+command -v dot >/dev/null 2>&1 || need+=(graphviz)
+if [ ${#need[@]} -gt 0 ]; then
+  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
+    echo "bootstrap: installing Debian packages: ${need[*]}" >&2
+    apt-get update -qq >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
+  else
+    echo "bootstrap: missing system packages; run: sudo apt-get install -y ${need[*]}" >&2
+    exit 2
+  fi
+  "$VENV/bin/python" -c "import open3d" >/dev/null 2>&1 || {
+    echo "bootstrap: open3d still fails to import; run: $VENV/bin/python -c 'import open3d'" >&2; exit 2; }
+fi
+export PATH="$VENV/bin:$PATH"

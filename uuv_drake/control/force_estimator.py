@@ -1,0 +1,10 @@
+"""control/force_estimator.py — placeholder: only its config schema exists so far."""
+
+import dataclasses
+
+
+@dataclasses.dataclass
+class ForceEstimatorConfig:
+    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+
+    enabled: bool = True

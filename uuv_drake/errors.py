@@ -1,0 +1,25 @@
+"""Typed exceptions of uuv_drake.
+
+Every error a user can cause by bad input is one of these; the CLI turns any
+of them into a one-line message and exit code 2.
+"""
+
+
+class UuvDrakeError(Exception):
+    """Base of all user-facing errors; str(e) is a one-line message."""
+
+
+class ScenarioError(UuvDrakeError):
+    """A scenario file or override is missing, malformed, or names an unknown key."""
+
+
+class InputDataError(UuvDrakeError):
+    """A point cloud or mesh file is missing, empty, all-NaN, in the wrong units, or has no faces."""
+
+
+class IdentificationError(UuvDrakeError):
+    """The object was not found or its pose could not be verified."""
+
+
+class UnreachablePathError(UuvDrakeError):
+    """A tool path point lies outside the arm's workspace from the current vehicle pose."""

@@ -1,0 +1,65 @@
+"""Small geometric types shared by perception and planning."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TriangleSurface:
+    """A triangulated surface: the scanned object (from the organised cloud) or a model.
+
+    vertices (N, 3) float64 [m], triangles (M, 3) int32 indices into vertices,
+    expressed in the frame named by ``frame`` (e.g. "W" or "C").
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    frame: str = "W"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vertices", np.ascontiguousarray(self.vertices, dtype=np.float64))
+        object.__setattr__(self, "triangles", np.ascontiguousarray(self.triangles, dtype=np.int32))
+
+    @functools.cached_property
+    def raycasting_scene(self):
+        """Open3D ``RaycastingScene`` holding this surface (built once, lazily)."""
+        import open3d as o3d
+
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(
+            o3d.core.Tensor(self.vertices.astype(np.float32)),
+            o3d.core.Tensor(self.triangles.astype(np.uint32)),
+        )
+        return scene
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cast rays; returns (t_hit (K,) [m along unit direction, inf on miss], normals (K, 3))."""
+        import open3d as o3d
+
+        directions = np.asarray(directions, dtype=np.float64)
+        directions = directions / np.linalg.norm(directions, axis=-1, keepdims=True)
+        rays = np.hstack([np.asarray(origins, dtype=np.float64), directions]).astype(np.float32)
+        hits = self.raycasting_scene.cast_rays(o3d.core.Tensor(rays))
+        return hits["t_hit"].numpy().astype(np.float64), hits["primitive_normals"].numpy().astype(
+            np.float64
+        )
+
+    def transformed(self, X, frame: str) -> "TriangleSurface":
+        """This surface under the rigid transform X (a Drake RigidTransform or 4×4)."""
+        T = X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X)
+        v = self.vertices @ T[:3, :3].T + T[:3, 3]
+        return TriangleSurface(v, self.triangles, frame)
+
+    def to_open3d(self):
+        """Legacy ``open3d.geometry.TriangleMesh`` copy of this surface."""
+        import open3d as o3d
+
+        mesh = o3d.geometry.TriangleMesh(
+            o3d.utility.Vector3dVector(self.vertices), o3d.utility.Vector3iVector(self.triangles)
+        )
+        mesh.compute_vertex_normals()
+        return mesh

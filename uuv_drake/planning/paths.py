@@ -1,0 +1,10 @@
+"""planning/paths.py — placeholder: only its config schema exists so far."""
+
+import dataclasses
+
+
+@dataclasses.dataclass
+class PathConfig:
+    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+
+    enabled: bool = True

@@ -9,7 +9,7 @@ before the typed load, so they are checked exactly like the file: an unknown
 key is an error naming the key (as a dotted path) and the file.
 """
 
-from __future__ import annotations
+
 
 import dataclasses
 import typing
@@ -49,6 +49,8 @@ class OutputConfig:
     """Meshcat recording frame period [s]."""
     log_period_s: float = 0.01
     """Period of the signal logs used for plots and metrics [s]."""
+    transient_s: float = 0.0
+    """Vehicle metrics are taken over t >= transient_s (after start-up transients) [s]."""
 
 
 @dataclasses.dataclass

@@ -1,10 +1,552 @@
-"""control/arm_controller.py — placeholder: only its config schema exists so far."""
+"""Arm controller: double correction, differential IK in the vehicle frame, joint servo.
+
+The seed's position loop of the arm (Konoplin et al.), at 1 kHz:
+
+1. **Target.** The path's tool pose X*_WG plus the force loop's extra
+   displacement k along the approach direction a (= +z of G*),
+   P* = p*_WG + k a.
+2. **Double correction.** The world target is expressed in the vehicle frame V
+   with the vehicle pose the navigation reports (delay included):
+   P*_C = Rᵀ (P* − r), X*_C = Rᵀ X*_O. With ``double_correction: false`` the
+   station pose is used instead of the measured one, so the tool is held fixed
+   *relative to the vehicle* and follows every drift of the hull.
+3. **Inverse kinematics** in V (= the arm-base frame up to the fixed mount
+   pose): damped least squares on the 6×6 tool Jacobian J_VG at the *commanded*
+   configuration q_d, with a task-space P gain on the pose error so the
+   integrated q_d does not drift, joint position limits (joints that would
+   cross a limit are locked at it and the rest re-solved) and joint speed
+   limits (uniform scaling, which keeps the direction of the tool motion).
+4. **Joint servo** (computed torque): v̇_cmd = v̇_d + Kp (q_d − q) + Kd (v_d − v)
+   + Ki ∫(q_d − q), τ = M(q) v̇_cmd + C(q, v) v + I_r v̇_cmd − τ_g(q) + τ_f,
+   with τ_g the generalised weight (minus buoyancy, through an injected
+   callable) and τ_f the compensation of the drives' viscous + Coulomb
+   friction (the seed's "adaptive correcting devices": nominal values from the
+   drive configuration, smoothed near zero speed, optionally adapted on line),
+   then clipped to the torque limits (with integrator anti-windup).
+
+Pure numerical pieces (:func:`rotation_error`, :func:`damped_least_squares_with_limits`,
+:func:`friction_compensation`) live apart from the LeafSystem and are tested
+on their own.
+"""
+
+from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, UniformGravityFieldElement
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from scipy.linalg.lapack import dposv
+
+__all__ = [
+    "ArmController",
+    "ArmControllerConfig",
+    "ArmModel",
+    "damped_least_squares_with_limits",
+    "friction_compensation",
+    "make_arm_model",
+    "rotation_error",
+]
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+# Kept here rather than imported from plant/scene.py so that the scenario schema
+# (which imports this module's config) does not pull in the whole scene.
+ARM_JOINTS = tuple(f"puma_joint_{i}" for i in range(1, 7))
+"""The arm's joints, in the order of q, v and the ports."""
+NUM_ARM_JOINTS = len(ARM_JOINTS)
+
+
+def _make_parser(plant: MultibodyPlant) -> Parser:
+    """A Parser that resolves ``package://uuv_drake/...`` (as ``plant.scene.make_parser``)."""
+    parser = Parser(plant)
+    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
+    return parser
 
 
 @dataclasses.dataclass
 class ArmControllerConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """Parameters of the arm controller (double correction, IK, joint servo)."""
 
     enabled: bool = True
+    period_s: float = 1e-3
+    """Update period of the controller [s] (1 kHz)."""
+    double_correction: bool = True
+    """Express the world target in V with the *measured* vehicle pose (the seed's
+    double correction); false: with the station pose (tool fixed relative to V)."""
+
+    # Inverse kinematics.
+    task_position_gain_per_s: float = 200.0
+    """P gain on the tool position error inside the differential IK [1/s]."""
+    task_orientation_gain_per_s: float = 200.0
+    """P gain on the tool orientation error inside the differential IK [1/s]."""
+    ik_damping: float = 1e-3
+    """Damping λ of the damped least squares, in the Jacobian's units (m, rad)."""
+    joint_limit_margin_rad: float = 0.02
+    """Commanded joint positions stay this far inside the model's joint limits [rad]."""
+    joint_speed_limit_rad_per_s: list[float] = dataclasses.field(default_factory=list)
+    """Commanded joint speed limits (6,) [rad/s]; empty = the model's velocity limits."""
+    ik_max_locking_passes: int = NUM_ARM_JOINTS
+    """How many times the IK may lock joints at a position limit and re-solve."""
+
+    # Joint servo (computed torque; gains in acceleration units, independent of inertia).
+    servo_natural_frequency_rad_per_s: list[float] = dataclasses.field(
+        default_factory=lambda: [60.0] * NUM_ARM_JOINTS
+    )
+    """Closed-loop natural frequency ω of each joint's servo, Kp = ω² [rad/s]."""
+    servo_damping_ratio: float = 1.0
+    """Damping ratio ζ of each joint's servo, Kd = 2 ζ ω [-]."""
+    servo_integral_rate_per_s: float = 5.0
+    """Integral action Ki = rate · Kp [1/s]; 0 disables it."""
+    servo_integral_limit_rad: float = 0.01
+    """Anti-windup bound on each joint's integrated position error [rad·s]."""
+    acceleration_feedforward: bool = True
+    """Feed forward v̇_d, the filtered rate of change of the IK's v_d."""
+    acceleration_filter_time_constant_s: float = 0.01
+    """Time constant of the first-order filter on the v̇_d feed-forward [s]."""
+    torque_limit_Nm: list[float] = dataclasses.field(default_factory=list)
+    """Output-shaft torque limits (6,) [N·m]; empty = the model's effort limits."""
+
+    # Friction compensation (the seed's "adaptive correcting devices").
+    friction_compensation_fraction: float = 1.0
+    """Fraction of the drives' nominal friction that is compensated [-]."""
+    friction_smoothing_speed_rad_per_s: float = 0.02
+    """Coulomb term uses tanh(v / this): smooth through zero speed [rad/s]."""
+    friction_adaptation_gain: float = 0.0
+    """Adaptation rate of the friction estimates [N·m/(rad·s) per (rad/s)]; 0 = fixed."""
+    friction_adaptation_error_weight_per_s: float = 20.0
+    """λ of the adaptation's sliding variable s = (v_d − v) + λ (q_d − q) [1/s]."""
+    friction_adaptation_max_factor: float = 2.0
+    """Adapted friction stays within [0, factor × nominal] (or factor × 1 N·m if nominal is 0)."""
+
+
+# ----------------------------------------------------------------------------
+# Pure numerical functions.
+# ----------------------------------------------------------------------------
+
+
+def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
+    """Rotation vector θ·u of R_target R_currentᵀ (the rotation still to go), (3,) [rad].
+
+    Both matrices are expressed in the same frame; so is the result. Exact for
+    angles below π (the log map), no trigonometric branch for small angles.
+    """
+    R = R_target @ R_current.T
+    s = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sin_theta = np.sqrt(s @ s)
+    cos_theta = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    theta = np.arctan2(sin_theta, cos_theta)
+    if sin_theta < 1e-12:
+        return s
+    return s * (theta / sin_theta)
+
+
+def damped_least_squares_with_limits(
+    J: np.ndarray,
+    V: np.ndarray,
+    damping: float,
+    v_lower: np.ndarray,
+    v_upper: np.ndarray,
+    speed_limit: np.ndarray,
+    max_locking_passes: int,
+) -> np.ndarray:
+    """Joint velocities v with J v ≈ V, damped least squares, within the given bounds.
+
+    Args:
+      J: (6, n) task Jacobian.
+      V: (6,) desired task velocity.
+      damping: λ of v = Jᵀ (J Jᵀ + λ² I)⁻¹ V.
+      v_lower, v_upper: (n,) bounds from the joint position limits (the speed
+        that reaches a limit in one step); a joint whose solution leaves them is
+        locked at the bound and the others are re-solved for the remaining
+        task velocity (up to ``max_locking_passes`` times).
+      speed_limit: (n,) |v| limits; the whole vector is scaled down uniformly
+        if one is exceeded, so the tool keeps its direction of motion.
+    """
+    damping_sq = damping * damping
+    lower = np.maximum(v_lower, -speed_limit)
+    upper = np.minimum(v_upper, speed_limit)
+
+    def solve(J_free: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        A = J_free @ J_free.T
+        A.flat[:: A.shape[0] + 1] += damping_sq
+        # J Jᵀ + λ² I is symmetric positive definite: Cholesky (LAPACK posv).
+        _, x, info = dposv(A, rhs)
+        if info != 0:
+            x = np.linalg.lstsq(A, rhs, rcond=None)[0]
+        return J_free.T @ x
+
+    v = solve(J, V)
+    below, above = v < v_lower, v > v_upper
+    if below.any() or above.any():
+        # Lock the joints that would cross a position limit at it; re-solve the rest.
+        free = np.ones(J.shape[1], dtype=bool)
+        v_locked = np.zeros(J.shape[1])
+        for _ in range(max_locking_passes):
+            v_locked = np.where(below, v_lower, np.where(above, v_upper, v_locked))
+            free &= ~(below | above)
+            v = solve(J * free, V - J @ v_locked) + v_locked
+            below, above = free & (v < v_lower), free & (v > v_upper)
+            if not (below.any() or above.any()):
+                break
+    ratio = np.max(np.abs(v) / speed_limit)
+    if ratio > 1.0:
+        v = v / ratio
+    return np.minimum(np.maximum(v, lower), upper)
+
+
+def friction_compensation(
+    v_reference: np.ndarray,
+    viscous_Nms_per_rad: np.ndarray,
+    coulomb_Nm: np.ndarray,
+    smoothing_speed_rad_per_s: float,
+) -> np.ndarray:
+    """Torque that cancels viscous + Coulomb friction at speed v_reference [N·m].
+
+    τ_f = b v + F_c tanh(v / v_s): the Coulomb step is smoothed over ±v_s so the
+    compensation does not chatter about zero speed.
+    """
+    return viscous_Nms_per_rad * v_reference + coulomb_Nm * np.tanh(
+        v_reference / smoothing_speed_rad_per_s
+    )
+
+
+# ----------------------------------------------------------------------------
+# The private arm model (arm + tool on a plant whose world frame is V).
+# ----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class ArmModel:
+    """A private, arm-only MultibodyPlant whose world frame is the vehicle frame V.
+
+    Gravity is off in this plant: the weight enters the controller through
+    :meth:`gravity_generalized_forces`, with the direction of gravity in V
+    taken from the measured vehicle attitude.
+    """
+
+    plant: MultibodyPlant
+    tool_frame: object
+    """Frame G (``tool::tool_tip``) of the private plant."""
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_limit: np.ndarray
+    effort_limit: np.ndarray
+    moving_mass_kg: float
+    """Mass of the arm's and tool's bodies (the fixed base included: its Jacobian is 0)."""
+    model_instances: list
+
+    def gravity_generalized_forces(
+        self, context: Context, g_V: np.ndarray
+    ) -> np.ndarray:
+        """Generalised forces that gravity g_V (expressed in V) exerts on the joints [N·m].
+
+        Drake's sign (as ``CalcGravityGeneralizedForces``): a drive needs −τ_g to
+        hold still. Uses τ_g = m J_Vcmᵀ g_V (one centre-of-mass Jacobian call).
+        """
+        world = self.plant.world_frame()
+        J_cm = self.plant.CalcJacobianCenterOfMassTranslationalVelocity(
+            context, self.model_instances, JacobianWrtVariable.kV, world, world
+        )
+        return self.moving_mass_kg * (J_cm.T @ g_V)
+
+
+def make_arm_model(tool: bool = True) -> ArmModel:
+    """Build the private plant: puma560 (+ tool) welded to its world at X_V,arm_mount."""
+    mount_plant = MultibodyPlant(0.0)
+    (vehicle,) = _make_parser(mount_plant).AddModels(str(MODELS_DIR / "uuv.sdf"))
+    mount_plant.Finalize()
+    X_V_mount = mount_plant.GetFrameByName("arm_mount", vehicle).GetFixedPoseInBodyFrame()
+
+    plant = MultibodyPlant(0.0)
+    parser = _make_parser(plant)
+    (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("puma_base", arm), X_V_mount)
+    instances = [arm]
+    if tool:
+        (tool_instance,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
+        plant.WeldFrames(
+            plant.GetFrameByName("puma_flange", arm),
+            plant.GetFrameByName("tool_body", tool_instance),
+        )
+        tool_frame = plant.GetFrameByName("tool_tip", tool_instance)
+        instances.append(tool_instance)
+    else:
+        tool_frame = plant.GetFrameByName("puma_flange", arm)
+    plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
+    plant.Finalize()
+    for i, name in enumerate(ARM_JOINTS):
+        joint = plant.GetJointByName(name, arm)
+        if joint.position_start() != i or joint.velocity_start() != i:
+            raise RuntimeError(f"{name} is not at index {i} of the private arm plant")
+    effort = np.zeros(NUM_ARM_JOINTS)
+    for index in plant.GetJointActuatorIndices(arm):
+        actuator = plant.get_joint_actuator(index)
+        effort[actuator.joint().velocity_start()] = actuator.effort_limit()
+    context = plant.CreateDefaultContext()
+    mass = plant.CalcTotalMass(context, instances)
+    return ArmModel(
+        plant=plant,
+        tool_frame=tool_frame,
+        q_lower=plant.GetPositionLowerLimits(),
+        q_upper=plant.GetPositionUpperLimits(),
+        v_limit=plant.GetVelocityUpperLimits(),
+        effort_limit=effort,
+        moving_mass_kg=mass,
+        model_instances=instances,
+    )
+
+
+GravityFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""(q (6,), R_WV (3, 3)) → generalised forces of weight minus buoyancy on the joints [N·m]."""
+
+
+class ArmController(LeafSystem):
+    """Double correction + differential IK in the vehicle frame + computed-torque joint servo.
+
+    Discrete, period ``config.period_s``; outputs are discrete state (a one-period
+    zero-order hold, like a real digital servo), so none of them feeds through.
+
+    Input ports:
+      X_WG_desired (abstract RigidTransform)  desired tool pose G in W, from the path
+      V_WG_desired (6,)     feed-forward tool spatial velocity in W, [ω; v] [rad/s, m/s]
+      k_displacement_m (1,) extra displacement along a = +z of G_desired, positive
+                            = further into the surface [m]
+      p_WV_measured (3,)    vehicle position in W as navigation reports it [m]
+      R_WV_measured (9,)    vehicle attitude, rotation matrix row-major [-]
+      arm_state (12,)       measured [q; v] of puma_joint_1 … 6 [rad, rad/s]
+    Output ports:
+      motor_torque_command (6,) output-shaft torque command [N·m]
+      vdot_commanded (6,)   commanded joint acceleration v̇_cmd [rad/s²]
+      q_desired (6,)        the IK's commanded joint positions [rad]
+      v_desired (6,)        the IK's commanded joint velocities [rad/s]
+
+    Args:
+      config: the stage's parameters.
+      X_WV_station: the vehicle's station pose (used when double correction is off).
+      viscous_friction_Nms_per_rad, coulomb_friction_Nm: (6,) the drives' friction
+        at the output shafts (nominal values to compensate); zeros if None.
+      reflected_inertia_kgm2: (6,) rotor inertia reflected to the output shafts
+        (G² J_m), added to the private plant's mass-matrix diagonal; zeros if None.
+      generalized_gravity: τ_g(q, R_WV), weight minus buoyancy on the joints (Drake's
+        sign: what gravity exerts); None = the in-air weight of the private plant in
+        ``gravity_W_mps2``.
+      gravity_W_mps2: (3,) gravity in W for the default τ_g [m/s²].
+      arm_model: the private plant (built from the model files if None).
+    """
+
+    def __init__(
+        self,
+        config: ArmControllerConfig,
+        X_WV_station: RigidTransform | None = None,
+        viscous_friction_Nms_per_rad: np.ndarray | None = None,
+        coulomb_friction_Nm: np.ndarray | None = None,
+        reflected_inertia_kgm2: np.ndarray | None = None,
+        generalized_gravity: GravityFunction | None = None,
+        gravity_W_mps2: np.ndarray | None = None,
+        arm_model: ArmModel | None = None,
+    ):
+        super().__init__()
+        n = NUM_ARM_JOINTS
+        self._config = config
+        self._dt = config.period_s
+        self._model = arm_model if arm_model is not None else make_arm_model()
+        model = self._model
+        self._plant = model.plant
+        self._ik_context = self._plant.CreateDefaultContext()
+        self._dynamics_context = self._plant.CreateDefaultContext()
+        self._no_forces = MultibodyForces(self._plant)
+        self._zeros3 = np.zeros(3)
+        self._V_buffer = np.zeros(6)
+        self._tool_frame = model.tool_frame
+        world = self._plant.world_frame()
+        self._world = world
+
+        station = X_WV_station if X_WV_station is not None else RigidTransform()
+        self._p_WV_station = station.translation().copy()
+        self._R_WV_station = station.rotation().matrix().copy()
+        self._double_correction = config.double_correction
+
+        def as_vector(value, default):
+            return np.asarray(value if value is not None else default, dtype=float).reshape(n)
+
+        self._b_nominal = as_vector(viscous_friction_Nms_per_rad, np.zeros(n))
+        self._fc_nominal = as_vector(coulomb_friction_Nm, np.zeros(n))
+        self._reflected_inertia = as_vector(reflected_inertia_kgm2, np.zeros(n))
+        g_W = (
+            np.asarray(gravity_W_mps2, dtype=float)
+            if gravity_W_mps2 is not None
+            else np.array([0.0, 0.0, -UniformGravityFieldElement.kDefaultStrength])
+        )
+        self._g_W = g_W
+        self._gravity_fn = generalized_gravity
+
+        margin = config.joint_limit_margin_rad
+        self._q_lower = model.q_lower + margin
+        self._q_upper = model.q_upper - margin
+        self._speed_limit = as_vector(config.joint_speed_limit_rad_per_s or None, model.v_limit)
+        self._torque_limit = as_vector(config.torque_limit_Nm or None, model.effort_limit)
+        omega = as_vector(config.servo_natural_frequency_rad_per_s, None)
+        self._kp = omega**2
+        self._kd = 2.0 * config.servo_damping_ratio * omega
+        self._ki = config.servo_integral_rate_per_s * self._kp
+        self._task_gain = np.concatenate(
+            [
+                np.full(3, config.task_orientation_gain_per_s),
+                np.full(3, config.task_position_gain_per_s),
+            ]
+        )
+        tau_filter = config.acceleration_filter_time_constant_s
+        self._vdot_filter_alpha = self._dt / (tau_filter + self._dt)
+        fc_cap = config.friction_adaptation_max_factor * np.where(
+            self._fc_nominal > 0.0, self._fc_nominal, 1.0
+        )
+        b_cap = config.friction_adaptation_max_factor * np.where(
+            self._b_nominal > 0.0, self._b_nominal, 1.0
+        )
+        self._friction_cap = np.concatenate([fc_cap, b_cap])
+
+        # Inputs.
+        self._X_WG_desired = self.DeclareAbstractInputPort(
+            "X_WG_desired", Value(RigidTransform())
+        )
+        self._V_WG_desired = self.DeclareVectorInputPort("V_WG_desired", 6)
+        self._k_displacement = self.DeclareVectorInputPort("k_displacement_m", 1)
+        self._p_WV_measured = self.DeclareVectorInputPort("p_WV_measured", 3)
+        self._R_WV_measured = self.DeclareVectorInputPort("R_WV_measured", 9)
+        self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * n)
+
+        # Discrete state: four output groups and the controller's memory.
+        self._tau_index = self.DeclareDiscreteState(n)
+        self._vdot_index = self.DeclareDiscreteState(n)
+        self._q_d_index = self.DeclareDiscreteState(n)
+        self._v_d_index = self.DeclareDiscreteState(n)
+        # memory = [filtered v̇_d (6), ∫(q_d − q) (6), F_c estimate (6), b estimate (6)]
+        self._memory_index = self.DeclareDiscreteState(
+            BasicVector(np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal]))
+        )
+        self._n = n
+
+        self.DeclareStateOutputPort("motor_torque_command", self._tau_index)
+        self.DeclareStateOutputPort("vdot_commanded", self._vdot_index)
+        self.DeclareStateOutputPort("q_desired", self._q_d_index)
+        self.DeclareStateOutputPort("v_desired", self._v_d_index)
+
+        self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._dt, offset_sec=0.0, update=self._update
+        )
+
+    @property
+    def arm_model(self) -> ArmModel:
+        """The private arm plant (world = V)."""
+        return self._model
+
+    def target_in_vehicle_frame(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """(p*_VG (3,), R*_VG (3, 3)): the path's pose + k·a, double-corrected (see module)."""
+        p_VG_star, R_VG_star, _ = self._target(context)
+        return p_VG_star, R_VG_star
+
+    def _target(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """P*_C = Rᵀ(P* − r), X*_C = Rᵀ X*_O with P* = p*_WG + k a; also returns R_VW."""
+        X_WG = self._X_WG_desired.Eval(context)
+        R_WG = X_WG.rotation().matrix()
+        p_WG = X_WG.translation() + self._k_displacement.Eval(context)[0] * R_WG[:, 2]
+        if self._double_correction:
+            p_WV = self._p_WV_measured.Eval(context)
+            R_VW = self._R_WV_measured.Eval(context).reshape(3, 3).T
+        else:
+            p_WV, R_VW = self._p_WV_station, self._R_WV_station.T
+        return R_VW @ (p_WG - p_WV), R_VW @ R_WG, R_VW
+
+    def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
+        """Start the IK from the measured configuration, at rest, then run one update."""
+        n = self._n
+        q = self._arm_state.Eval(context)[:n]
+        q_d = np.minimum(np.maximum(q, self._q_lower), self._q_upper)
+        discrete_state.set_value(self._q_d_index, q_d)
+        discrete_state.set_value(self._v_d_index, np.zeros(n))
+        memory = np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal])
+        discrete_state.set_value(self._memory_index, memory)
+        self._compute(context, discrete_state, discrete_state)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        self._compute(context, context.get_discrete_state(), discrete_state)
+
+    def _compute(self, context: Context, previous, discrete_state: DiscreteValues) -> None:
+        """One controller period: target, IK step, servo; writes every state group."""
+        n, dt, config, plant = self._n, self._dt, self._config, self._plant
+
+        # Target in V (double correction) and the measured state.
+        p_VG_star, R_VG_star, R_VW = self._target(context)
+        V_WG = self._V_WG_desired.Eval(context)
+        x = self._arm_state.Eval(context)
+        q, v = x[:n], x[n:]
+        q_d = previous.get_vector(self._q_d_index).get_value().copy()
+        v_d_previous = previous.get_vector(self._v_d_index).get_value()
+        # memory = [filtered v̇_d, ∫(q_d − q), F_c estimate, b estimate]; views, updated in place.
+        memory = previous.get_vector(self._memory_index).get_value().copy()
+        vdot_ff, integral = memory[:n], memory[n:2 * n]
+        fc_hat, b_hat = memory[2 * n:3 * n], memory[3 * n:]
+
+        # Differential IK at the commanded configuration, task P gain on the pose error.
+        plant.SetPositions(self._ik_context, q_d)
+        X_VG = self._tool_frame.CalcPoseInWorld(self._ik_context)
+        J = plant.CalcJacobianSpatialVelocity(
+            self._ik_context, JacobianWrtVariable.kV, self._tool_frame, self._zeros3,
+            self._world, self._world,
+        )
+        V_VG = self._V_buffer
+        V_VG[:3] = rotation_error(R_VG_star, X_VG.rotation().matrix())
+        V_VG[3:] = p_VG_star - X_VG.translation()
+        V_VG *= self._task_gain
+        V_VG += (R_VW @ V_WG.reshape(2, 3).T).T.reshape(6)
+        v_d = damped_least_squares_with_limits(
+            J, V_VG, config.ik_damping,
+            (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,
+            self._speed_limit, config.ik_max_locking_passes,
+        )
+        q_d += dt * v_d
+
+        # Joint servo: commanded acceleration, then computed torque.
+        if config.acceleration_feedforward:
+            vdot_ff += self._vdot_filter_alpha * ((v_d - v_d_previous) / dt - vdot_ff)
+        e = q_d - q
+        edot = v_d - v
+        vdot_cmd = vdot_ff + self._kp * e + self._kd * edot + self._ki * integral
+
+        plant.SetPositionsAndVelocities(self._dynamics_context, x)
+        tau = plant.CalcInverseDynamics(self._dynamics_context, vdot_cmd, self._no_forces)
+        tau += self._reflected_inertia * vdot_cmd
+        if self._gravity_fn is not None:
+            tau -= self._gravity_fn(q, R_VW.T)
+        else:
+            tau -= self._model.gravity_generalized_forces(self._dynamics_context, R_VW @ self._g_W)
+        tau += config.friction_compensation_fraction * friction_compensation(
+            v_d, b_hat, fc_hat, config.friction_smoothing_speed_rad_per_s
+        )
+        tau_clipped = np.minimum(np.maximum(tau, -self._torque_limit), self._torque_limit)
+
+        # Integrate the position error only where the torque is not saturated (anti-windup).
+        limit = config.servo_integral_limit_rad
+        integral[:] = np.where(
+            tau_clipped == tau, np.minimum(np.maximum(integral + dt * e, -limit), limit), integral
+        )
+        if config.friction_adaptation_gain > 0.0:
+            # Gradient adaptation on the sliding variable s (Slotine–Li), kept in [0, cap].
+            s = edot + config.friction_adaptation_error_weight_per_s * e
+            gain = config.friction_adaptation_gain * dt
+            fc_hat += gain * np.tanh(v_d / config.friction_smoothing_speed_rad_per_s) * s
+            b_hat += gain * v_d * s
+            memory[2 * n:] = np.minimum(np.maximum(memory[2 * n:], 0.0), self._friction_cap)
+
+        discrete_state.set_value(self._tau_index, tau_clipped)
+        discrete_state.set_value(self._vdot_index, vdot_cmd)
+        discrete_state.set_value(self._q_d_index, q_d)
+        discrete_state.set_value(self._v_d_index, v_d)
+        discrete_state.set_value(self._memory_index, memory)

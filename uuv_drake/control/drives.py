@@ -1,10 +1,199 @@
-"""control/drives.py — placeholder: only its config schema exists so far."""
+"""Joint drives of the arm: motor + gearbox, friction, torque limit.
+
+Each Puma joint is a DC motor behind a gearbox of ratio N. Three things of the
+drive enter the simulation:
+
+* the rotor's inertia, reflected through the gearbox as N² I_rotor on the
+  joint. It is Drake's reflected inertia on the ``JointActuator``
+  (:func:`configure_joint_actuators`, called before ``Finalize``), so it sits
+  in the plant's mass matrix and the plant's actuation input is the torque at
+  the output shaft *before* the rotor is accelerated;
+* the torque limit (peak motor torque x N), a saturation of the command;
+* friction in motor and gearbox, viscous plus Coulomb, referred to the output
+  shaft: tau_f = b v + tau_c tanh(v / v_s). The Coulomb term is smoothed
+  with the velocity scale v_s; in a discrete plant of step h it is explicit
+  (evaluated at the step's start), stable while h tau_c / (v_s (N² I_rotor + M_ii)) < 2,
+  which the defaults meet by an order of magnitude.
+
+What the drive knows is the commanded torque; what it does not know is the
+load (link dynamics, water, contact). The load torque on the output shaft,
+M_dz in the seed, is what a one-axis shaft torque sensor would read:
+
+    M_dz = u - N² I_rotor v̇            (u = joint_actuation)
+
+i.e. the torque the shaft passes on to the link after the rotor has taken its
+share. ``shaft_torque`` gives it (from the plant's arm accelerations) for the
+sensor variant of :mod:`uuv_drake.control.torque_observer`.
+
+Defaults: Corke & Armstrong-Helouvry's Puma 560 (gear ratios, rotor inertias
+200e-6 / 33e-6 kg m², motor viscous B and Coulomb Tc referred to the output
+shaft by N² and N; torque limits as in ``models/puma560.sdf``).
+"""
+
+from __future__ import annotations
 
 import dataclasses
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JointActuator, JointActuatorIndex, ModelInstanceIndex
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+ARM_JOINT_NAMES = tuple(f"puma_joint_{i}" for i in range(1, 7))
+"""The arm's joints in the order of every 6-vector of this package."""
 
 
 @dataclasses.dataclass
 class JointDrivesConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """Motor + gearbox parameters of each arm joint (order puma_joint_1 ... 6)."""
 
     enabled: bool = True
+    """Model the drives; False: command passes straight to the plant (no friction, no limit)."""
+    model_instance: str = "puma560"
+    """Model instance whose actuators are driven."""
+    gear_ratio: list[float] = dataclasses.field(
+        default_factory=lambda: [62.61, 107.82, 53.71, 76.04, 71.92, 76.69]
+    )
+    """Gearbox ratio N (motor turns per joint turn) [-]."""
+    rotor_inertia_kgm2: list[float] = dataclasses.field(
+        default_factory=lambda: [200e-6, 200e-6, 200e-6, 33e-6, 33e-6, 33e-6]
+    )
+    """Motor rotor (+ first gear stage) inertia on the motor side [kg m²]; reflected N² I."""
+    viscous_friction_Nms: list[float] = dataclasses.field(
+        default_factory=lambda: [5.80, 9.50, 3.98, 0.412, 0.427, 0.216]
+    )
+    """Viscous friction referred to the output shaft, b [N m s/rad]."""
+    coulomb_friction_Nm: list[float] = dataclasses.field(
+        default_factory=lambda: [24.7, 13.6, 7.09, 0.852, 0.666, 0.304]
+    )
+    """Coulomb friction referred to the output shaft, tau_c [N m]."""
+    coulomb_velocity_scale_radps: float = 0.05
+    """Velocity scale v_s of the tanh-smoothed Coulomb friction [rad/s]."""
+    torque_limit_Nm: list[float] = dataclasses.field(
+        default_factory=lambda: [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
+    )
+    """Peak output-shaft torque; the command is clipped to +-this [N m]."""
+
+    def reflected_inertia_kgm2(self) -> np.ndarray:
+        """N² I_rotor per joint [kg m²]."""
+        return np.square(self.gear_ratio) * np.asarray(self.rotor_inertia_kgm2)
+
+
+def drive_friction_torque(v: np.ndarray, config: JointDrivesConfig) -> np.ndarray:
+    """Friction torque opposing the motion, referred to the output shaft [N m].
+
+    tau_f = b v + tau_c tanh(v / v_s); positive for positive joint velocity v [rad/s].
+    """
+    v = np.asarray(v, dtype=float)
+    return np.asarray(config.viscous_friction_Nms) * v + np.asarray(
+        config.coulomb_friction_Nm
+    ) * np.tanh(v / config.coulomb_velocity_scale_radps)
+
+
+def drive_output_torque(
+    motor_torque_command: np.ndarray, v: np.ndarray, config: JointDrivesConfig
+) -> np.ndarray:
+    """Torque the drive applies to the joint: clip(command, +-limit) - friction(v) [N m]."""
+    limit = np.asarray(config.torque_limit_Nm)
+    return np.clip(motor_torque_command, -limit, limit) - drive_friction_torque(v, config)
+
+
+def arm_actuators(
+    plant: MultibodyPlant, model_instance: ModelInstanceIndex
+) -> list[JointActuator]:
+    """The arm's actuators in the order of ``ARM_JOINT_NAMES``.
+
+    Raises ValueError if the model's actuators are not exactly those joints in
+    that order (the plant's per-instance actuation port would then disagree with
+    the 6-vectors of this package).
+    """
+    # (GetJointActuatorIndices is empty before Finalize; scan them all.)
+    actuators = [
+        plant.get_joint_actuator(JointActuatorIndex(i))
+        for i in range(plant.num_actuators())
+        if plant.get_joint_actuator(JointActuatorIndex(i)).model_instance() == model_instance
+    ]
+    names = tuple(a.joint().name() for a in actuators)
+    if names != ARM_JOINT_NAMES:
+        raise ValueError(
+            f"arm actuators are {names}; expected {ARM_JOINT_NAMES} in that order "
+            "(declare one actuator per joint in models/puma560.sdf)"
+        )
+    return actuators
+
+
+def configure_joint_actuators(plant: MultibodyPlant, config: JointDrivesConfig) -> None:
+    """Set gear ratio and rotor inertia (Drake's reflected inertia) on the arm's actuators.
+
+    Call before ``plant.Finalize()``; the plant then carries N² I_rotor on each
+    joint's diagonal of the mass matrix. Does nothing if ``config.enabled`` is False.
+    """
+    if not config.enabled:
+        return
+    instance = plant.GetModelInstanceByName(config.model_instance)
+    for actuator, ratio, inertia in zip(
+        arm_actuators(plant, instance), config.gear_ratio, config.rotor_inertia_kgm2, strict=True
+    ):
+        actuator.set_default_gear_ratio(ratio)
+        actuator.set_default_rotor_inertia(inertia)
+
+
+class JointDrives(LeafSystem):
+    """Motor + gearbox of the six arm joints: torque limit and friction (stateless).
+
+    Input ports:
+      motor_torque_command (6,)  commanded torque at the output shaft [N m]
+      arm_state (12,)            arm [q; v] (plant.get_state_output_port(arm)) [rad, rad/s]
+      arm_acceleration (6,)      arm v̇ (plant.get_generalized_acceleration_output_port(arm))
+                                 [rad/s²]; only ``shaft_torque`` uses it, zero if unconnected
+    Output ports:
+      joint_actuation (6,)  torque into the plant's arm actuation input,
+                            clip(command) - friction(v) [N m]
+      shaft_torque (6,)     load torque on the output shaft, joint_actuation - N² I_rotor v̇
+                            (what a one-axis shaft torque sensor reads) [N m]
+
+    With ``config.enabled`` False the command passes through unchanged.
+    """
+
+    def __init__(self, config: JointDrivesConfig):
+        super().__init__()
+        self._config = config
+        n = len(ARM_JOINT_NAMES)
+        self._limit = np.asarray(config.torque_limit_Nm, dtype=float)
+        self._viscous = np.asarray(config.viscous_friction_Nms, dtype=float)
+        self._coulomb = np.asarray(config.coulomb_friction_Nm, dtype=float)
+        self._inv_vs = 1.0 / config.coulomb_velocity_scale_radps
+        self._reflected = config.reflected_inertia_kgm2()
+        self._command = self.DeclareVectorInputPort(name="motor_torque_command", size=n)
+        self._arm_state = self.DeclareVectorInputPort(name="arm_state", size=2 * n)
+        self._arm_acceleration = self.DeclareVectorInputPort(name="arm_acceleration", size=n)
+        self._n = n
+        # joint_actuation does not depend on the acceleration: no algebraic loop
+        # through the plant's acceleration output.
+        self.DeclareVectorOutputPort(
+            name="joint_actuation",
+            size=n,
+            calc=self._calc_actuation,
+            prerequisites_of_calc={
+                self.input_port_ticket(self._command.get_index()),
+                self.input_port_ticket(self._arm_state.get_index()),
+            },
+        )
+        self.DeclareVectorOutputPort(name="shaft_torque", size=n, calc=self._calc_shaft_torque)
+
+    def _actuation(self, context: Context) -> np.ndarray:
+        command = self._command.Eval(context)
+        if not self._config.enabled:
+            return np.asarray(command, dtype=float)
+        v = self._arm_state.Eval(context)[self._n :]
+        friction = self._viscous * v + self._coulomb * np.tanh(v * self._inv_vs)
+        return np.clip(command, -self._limit, self._limit) - friction
+
+    def _calc_actuation(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._actuation(context))
+
+    def _calc_shaft_torque(self, context: Context, output: BasicVector) -> None:
+        tau = self._actuation(context)
+        if self._config.enabled and self._arm_acceleration.HasValue(context):
+            tau = tau - self._reflected * self._arm_acceleration.Eval(context)
+        output.SetFromVector(tau)

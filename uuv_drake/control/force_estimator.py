@@ -1,10 +1,269 @@
-"""control/force_estimator.py — placeholder: only its config schema exists so far."""
+"""Contact force at the tool from the shaft load torques, and the arm's wrench on the vehicle.
+
+The seed's stage two (eq. 4-5 and the F_M, M_M expression). On each output
+shaft the load torque splits as M_dz = M_wz + M_ez:
+
+* M_wz, the torque the links' own motion and the water ask of the drive, comes
+  from the **underwater** inverse dynamics: Drake's ``CalcInverseDynamics`` on
+  a context of its own holding the measured q, v and the commanded
+  acceleration, with gravity (``CalcForceElementsContribution``) and the
+  links' buoyancy, drag and added mass (an injected callable, normally the
+  hydrodynamics module's) as applied forces. The context's rotor inertias are
+  zero: the rotor's share of the drive torque is already outside M_dz
+  (see :mod:`uuv_drake.control.drives`);
+* M_ez = M_dz - M_wz is then due to the contact alone: M_ez = J_Pᵀ F_imp, J_P the
+  Jacobian of the tool point P (default the tip sphere's contact point on the
+  tool axis) with respect to the arm's joint velocities, F_imp the force of the
+  tool ON THE OBJECT (= -F_e, the surface's reaction in the seed).
+
+F_imp is recovered through the damped pseudo-inverse of J_Pᵀ (``model``
+'force': 6 equations, 3 unknowns; 'wrench': the 6x6 spatial Jacobian, force
+and moment at P, for contacts with friction moments), with damping that fades
+in only where the smallest singular value of J_Pᵀ drops below a threshold.
+:mod:`uuv_drake.control.puma_force` gives the seed's closed form from joints 1-4.
+
+The arm's wrench on the vehicle, F_M and M_M at the centre of buoyancy C, is
+the reaction at the arm base: the same inverse dynamics, run with the
+vehicle's bodies made massless in the estimator's context, has as its floating
+joint's generalized force exactly the wrench the vehicle must apply to the
+arm to move it so (arm dynamics, gravity, buoyancy, drag, added mass); minus
+that, plus the contact force transported through the vehicle's columns of
+J_P, is what the arm does to the vehicle. The vehicle's acceleration is taken
+from ``vehicle_acceleration`` (zero, i.e. hover, when unconnected). With the
+arm's base welded to the world (test rigs) that output is zero.
+
+Per step: one ``SetPositionsAndVelocities``, one force-element pass, the
+hydrodynamic callable, one inverse dynamics, one Jacobian, a 3x3 or 6x6 solve.
+"""
+
+from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, MultibodyForces, SpatialInertia
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from uuv_drake.control.drives import ARM_JOINT_NAMES, arm_actuators
+
+LinkHydrodynamics = Callable[[Context, np.ndarray, MultibodyForces], None]
+"""``f(plant_context, vdot, forces)``: add the arm links' hydrodynamic forces
+(buoyancy, drag, added mass) at the context's state and the accelerations
+``vdot`` (nv,) into ``forces`` (MultibodyForces of the plant)."""
 
 
 @dataclasses.dataclass
 class ForceEstimatorConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """Force estimation from the arm's load torques (seed eq. 4-5 and F_M, M_M)."""
 
     enabled: bool = True
+    """False: the outputs stay zero."""
+    arm_model_instance: str = "puma560"
+    tool_model_instance: str = "tool"
+    tool_frame: str = "tool_tip"
+    """The tool frame G (centre of the tip sphere, +z = approach direction)."""
+    p_GP_contact_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.025])
+    """Point P of the tool where the contact force is taken to act, in G [m]; default: the
+    tip sphere's surface on its axis (tip radius of models/tool.sdf), where a tool held
+    normal to the surface touches it."""
+    model: str = "force"
+    """'force' (pure force at P, least squares over the 6 joints) or 'wrench' (force +
+    moment at P, square 6x6)."""
+    singular_value_threshold: float = 0.05
+    """Damping fades in when the smallest singular value of J_Pᵀ falls below this
+    [m for 'force'; mixed m, - for 'wrench']."""
+    max_damping: float = 0.02
+    """Damping factor lambda at a singular value of zero (same units)."""
+    period_s: float = 1e-3
+    """Update period [s]."""
+    p_VC_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Centre of buoyancy C in the vehicle body frame V [m] (V's origin is at C by
+    the conventions; nonzero only for a hull whose frame is elsewhere)."""
+
+
+def damped_pseudo_inverse_solve(
+    A: np.ndarray, b: np.ndarray, singular_value_threshold: float, max_damping: float
+) -> np.ndarray:
+    """x minimising |A x - b|² + lambda² |x|², lambda zero unless A is nearly singular.
+
+    lambda² = (1 - (sigma_min / eps)²) lambda_max² for sigma_min < eps, else 0
+    (Nakamura & Hanafusa's singularity-robust inverse with Maciejewski's fade-in),
+    sigma_min the smallest singular value of A (m x n, m >= n).
+    """
+    AtA = A.T @ A
+    sigma_min_sq = max(np.linalg.eigvalsh(AtA)[0], 0.0)
+    eps_sq = singular_value_threshold**2
+    if sigma_min_sq < eps_sq:
+        AtA = AtA + (1.0 - sigma_min_sq / eps_sq) * max_damping**2 * np.eye(AtA.shape[0])
+    return np.linalg.solve(AtA, A.T @ b)
+
+
+class ForceEstimator(LeafSystem):
+    """F at the tool from the load torques by underwater inverse dynamics; arm wrench on V.
+
+    Input ports:
+      tau_load_observed (6,)    M_dz, load torque on the arm's output shafts [N m]
+      state (nx,)               the plant's (measured) state [q; v]
+      vdot_commanded (6,)       commanded arm joint accelerations [rad/s²] (zero if unconnected)
+      vehicle_acceleration (6,) vehicle's spatial acceleration [alpha_WV_W; a_WV_W]
+                                [rad/s², m/s²] (zero, hover, if unconnected)
+    Output ports (discrete, updated every ``period_s``):
+      F_G_estimated (3,)            force of the tool ON THE OBJECT, tool frame G [N]
+                                    (a tool pressing along its +z gives F_z > 0)
+      F_W_estimated (3,)            the same force in world W [N]
+      wrench_arm_on_vehicle_C (6,)  wrench the arm (contact included) exerts on the
+                                    vehicle, [M_M; F_M] about C, in V [N m, N]
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        config: ForceEstimatorConfig,
+        link_hydrodynamics: LinkHydrodynamics | None = None,
+    ):
+        """``plant`` is only read (a context of its own is made); ``link_hydrodynamics``
+        adds the arm links' water forces (None: the estimator works in air)."""
+        super().__init__()
+        if config.model not in ("force", "wrench"):
+            raise ValueError(f"ForceEstimatorConfig.model '{config.model}': use 'force' or 'wrench'")
+        self._plant = plant
+        self._config = config
+        self._hydro = link_hydrodynamics
+        self._context = plant.CreateDefaultContext()
+        self._forces = MultibodyForces(plant)
+        nv = plant.num_velocities()
+        self._vdot = np.zeros(nv)
+        arm = plant.GetModelInstanceByName(config.arm_model_instance)
+        tool = plant.GetModelInstanceByName(config.tool_model_instance)
+        self._arm_v = np.array(
+            [plant.GetJointByName(name, arm).velocity_start() for name in ARM_JOINT_NAMES]
+        )
+        for actuator in arm_actuators(plant, arm):
+            actuator.SetRotorInertia(self._context, 0.0)
+        self._frame_G = plant.GetFrameByName(config.tool_frame, tool)
+        self._p_GP = np.asarray(config.p_GP_contact_m, dtype=float).reshape(3, 1)
+        self._world = plant.world_frame()
+        self._wrt = JacobianWrtVariable.kV
+        self._vehicle = self._find_vehicle_body(plant, arm, tool)
+        if self._vehicle is not None:
+            start = self._vehicle.floating_velocities_start_in_v()
+            self._vehicle_v = np.arange(start, start + 6)
+        self._p_VC = np.asarray(config.p_VC_m, dtype=float)
+
+        self._tau_load = self.DeclareVectorInputPort(name="tau_load_observed", size=6)
+        self._state = self.DeclareVectorInputPort(
+            name="state", size=plant.num_positions() + plant.num_velocities()
+        )
+        self._vdot_commanded = self.DeclareVectorInputPort(name="vdot_commanded", size=6)
+        self._vehicle_acceleration = self.DeclareVectorInputPort(
+            name="vehicle_acceleration", size=6
+        )
+        self._F_G = self.DeclareDiscreteState(3)
+        self._F_W = self.DeclareDiscreteState(3)
+        self._wrench = self.DeclareDiscreteState(6)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=config.period_s, offset_sec=0.0, update=self._update
+        )
+        self.DeclareStateOutputPort("F_G_estimated", self._F_G)
+        self.DeclareStateOutputPort("F_W_estimated", self._F_W)
+        self.DeclareStateOutputPort("wrench_arm_on_vehicle_C", self._wrench)
+
+    def _find_vehicle_body(self, plant, arm, tool):
+        """The floating body the arm base is welded to, with the vehicle made massless.
+
+        Every body rigidly attached to it, or in its model instance, that is not
+        part of the arm or tool gets zero spatial inertia in this context, so the
+        floating joint's inverse-dynamics force is the reaction at the arm base.
+        Returns None when the base is welded to the world.
+        """
+        base_body = plant.GetFrameByName("puma_base", arm).body()
+        group = plant.GetBodiesWeldedTo(base_body)
+        floating = [b for b in group if b.is_floating_base_body()]
+        if not floating:
+            return None
+        vehicle = floating[0]
+        zero = SpatialInertia.Zero()
+        vehicle_instance = vehicle.model_instance()
+        for index in range(plant.num_bodies()):
+            body = plant.get_body(BodyIndex(index))
+            instance = body.model_instance()
+            if instance in (arm, tool):
+                continue
+            if instance == vehicle_instance or body in group:
+                body.SetSpatialInertiaInBodyFrame(self._context, zero)
+        return vehicle
+
+    def estimate(
+        self,
+        state: np.ndarray,
+        tau_load: np.ndarray,
+        vdot_arm: np.ndarray,
+        vehicle_acceleration: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One estimate: (F_G, F_W, wrench_arm_on_vehicle_C, M_ez); see the class docstring."""
+        plant, context, forces = self._plant, self._context, self._forces
+        plant.SetPositionsAndVelocities(context, state)
+        vdot = self._vdot
+        vdot[self._arm_v] = vdot_arm
+        if self._vehicle is not None:
+            vdot[self._vehicle_v] = 0.0 if vehicle_acceleration is None else vehicle_acceleration
+        plant.CalcForceElementsContribution(context, forces)
+        if self._hydro is not None:
+            self._hydro(context, vdot, forces)
+        tau_id = plant.CalcInverseDynamics(context, vdot, forces)
+        M_ez = np.asarray(tau_load) - tau_id[self._arm_v]
+
+        cfg = self._config
+        if cfg.model == "force":
+            J = plant.CalcJacobianTranslationalVelocity(
+                context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
+            )
+            F_W = damped_pseudo_inverse_solve(
+                J[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
+            )
+            w_imp = F_W
+        else:
+            J = plant.CalcJacobianSpatialVelocity(
+                context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
+            )
+            w_imp = damped_pseudo_inverse_solve(
+                J[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
+            )
+            F_W = w_imp[3:]
+        R_WG = self._frame_G.CalcPoseInWorld(context).rotation().matrix()
+        F_G = R_WG.T @ F_W
+
+        wrench_C = np.zeros(6)
+        if self._vehicle is not None:
+            # Vehicle on arm = tau_id's floating-joint rows (massless vehicle, contact
+            # not applied); arm on vehicle is minus that, plus the tool's push on the
+            # object carried back to the vehicle (minus J_Vᵀ F_imp). [m; f] about Vo, in W.
+            w_W = -tau_id[self._vehicle_v] - J[:, self._vehicle_v].T @ w_imp
+            R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
+            m_V = R_WV.T @ w_W[:3]
+            f_V = R_WV.T @ w_W[3:]
+            wrench_C[:3] = m_V - np.cross(self._p_VC, f_V)
+            wrench_C[3:] = f_V
+        return F_G, F_W, wrench_C, M_ez
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        if not self._config.enabled:
+            return
+        vdot_arm = (
+            self._vdot_commanded.Eval(context)
+            if self._vdot_commanded.HasValue(context)
+            else np.zeros(6)
+        )
+        vehicle_acc = (
+            self._vehicle_acceleration.Eval(context)
+            if self._vehicle_acceleration.HasValue(context)
+            else None
+        )
+        F_G, F_W, wrench_C, _ = self.estimate(
+            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc
+        )
+        state.set_value(self._F_G, F_G)
+        state.set_value(self._F_W, F_W)
+        state.set_value(self._wrench, wrench_C)

@@ -1,10 +1,195 @@
-"""control/force_pid.py — placeholder: only its config schema exists so far."""
+"""PID force loop: the extra tool displacement k along the approach direction a_j.
+
+The seed's stage three: the difference F*_imp - F_imp between the set and the
+estimated force of the tool on the object, taken along the approach direction
+a_j (the direction the tool presses into the surface), drives a PID whose
+output is the extra displacement k of the tool along a_j, toward the surface
+when pushing too lightly (k grows), away when too hard. The arm controller
+adds k a_j to the tool's path point.
+
+Details a real loop needs:
+
+* derivative on the measurement (no kick at setpoint steps), first-order filtered;
+* anti-windup by clamping: the integrator holds whenever k is at its range
+  limit or at the rate limit and the error would push it further;
+* a rate limit on k (the arm is asked for no faster correction than this);
+* below ``min_active_setpoint_N`` (approach, retract) the loop is idle: the
+  integrator resets and k returns to zero at the rate limit;
+* ``force_reached`` is 1 once |error| < ``reached_band_fraction`` x setpoint has
+  held for ``reached_hold_s``, and stays latched until the setpoint changes
+  (a new segment: 60 -> 90 N re-qualifies) or the loop goes idle. Latching keeps
+  a transient dip during motion from stopping the trajectory that waits on it.
+
+The step is the pure function :func:`force_pid_step` on a (7,) state vector
+(:data:`ForcePidState` names its elements); :class:`ForcePid` is the 1 kHz
+discrete LeafSystem around it.
+"""
+
+from __future__ import annotations
 
 import dataclasses
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 
 @dataclasses.dataclass
 class ForcePidConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """Gains and limits of the force loop (force error [N] -> displacement k [m])."""
 
     enabled: bool = True
+    """False: k stays zero and force_reached is 1 (position control only)."""
+    kp_m_per_N: float = 2e-5
+    """Proportional gain [m/N]."""
+    ki_m_per_Ns: float = 2e-4
+    """Integral gain [m/(N s)]; with an environment of stiffness k_env the loop's time
+    constant is about 1 / (k_env ki)."""
+    kd_m_s_per_N: float = 0.0
+    """Derivative gain, on the measured force [m s/N]."""
+    derivative_filter_s: float = 0.01
+    """Time constant of the first-order filter on the force's derivative [s]."""
+    k_min_m: float = -0.05
+    """Lower limit of k (away from the surface) [m]."""
+    k_max_m: float = 0.05
+    """Upper limit of k (into the surface) [m]."""
+    k_rate_limit_mps: float = 0.05
+    """Largest |dk/dt| [m/s]."""
+    min_active_setpoint_N: float = 1.0
+    """Setpoints below this mean 'no contact wanted': the loop idles [N]."""
+    reached_band_fraction: float = 0.05
+    """force_reached band: |error| < this x setpoint [-]."""
+    reached_hold_s: float = 0.5
+    """force_reached needs the error in band this long [s]."""
+    period_s: float = 1e-3
+    """Update period [s]."""
+
+
+ForcePidState = namedview(
+    "ForcePidState",
+    ["k", "integral", "force_previous", "derivative", "time_in_band", "reached", "setpoint"],
+)
+"""Names of the (7,) state vector of :func:`force_pid_step`: k [m], integral part of k
+[m], last force [N], filtered dF/dt [N/s], time in band [s], reached latch (0/1),
+setpoint of the current segment [N]."""
+
+
+def force_pid_initial_state() -> np.ndarray:
+    """The idle state: k = 0, nothing integrated, not reached."""
+    return np.zeros(len(ForcePidState.get_fields()))
+
+
+def force_pid_step(
+    x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig
+) -> np.ndarray:
+    """One step of ``config.period_s``: state x -> next state (see :data:`ForcePidState`).
+
+    Args:
+      x: (7,) current state.
+      setpoint_N: F*_imp along a_j [N] (>= 0: pressing).
+      force_N: estimated F_imp along a_j [N] (force of the tool on the object).
+      config: gains and limits.
+    """
+    h = config.period_s
+    s = ForcePidState(np.array(x, dtype=float))
+    k_previous = s.k
+    max_step = config.k_rate_limit_mps * h
+    if setpoint_N < config.min_active_setpoint_N:
+        s.k = k_previous - np.clip(k_previous, -max_step, max_step)
+        s.integral = s.k
+        s.derivative = 0.0
+        s.time_in_band = 0.0
+        s.reached = 0.0
+        s.setpoint = setpoint_N
+        s.force_previous = force_N
+        return s[:]
+    if setpoint_N != s.setpoint:
+        s.time_in_band = 0.0
+        s.reached = 0.0
+        s.setpoint = setpoint_N
+
+    error = setpoint_N - force_N
+    # Filtered derivative of the measured force (no derivative kick on setpoint steps).
+    a = h / (config.derivative_filter_s + h)
+    s.derivative = s.derivative + a * ((force_N - s.force_previous) / h - s.derivative)
+    s.force_previous = force_N
+
+    integral = s.integral + config.ki_m_per_Ns * error * h
+    k_wanted = config.kp_m_per_N * error + integral - config.kd_m_s_per_N * s.derivative
+    k_new = np.clip(k_wanted, k_previous - max_step, k_previous + max_step)
+    k_new = np.clip(k_new, config.k_min_m, config.k_max_m)
+    # Clamping anti-windup: don't integrate while the limit holds k back in the
+    # direction the error pushes.
+    if k_new != k_wanted and (k_wanted - k_new) * error > 0.0:
+        integral = s.integral
+    s.integral = integral
+    s.k = k_new
+
+    if abs(error) < config.reached_band_fraction * setpoint_N:
+        s.time_in_band = s.time_in_band + h
+    else:
+        s.time_in_band = 0.0
+    if s.time_in_band >= config.reached_hold_s - 0.5 * h:
+        s.reached = 1.0
+    return s[:]
+
+
+class ForcePid(LeafSystem):
+    """PID on the contact-force error along a_j; outputs the extra tool displacement k.
+
+    Input ports:
+      force_setpoint_N (1,)  F*_imp, set force of the tool on the object along a_j [N]
+      F_W_estimated (3,)     estimated force of the tool on the object, world W [N]
+      approach_W (3,)        unit approach direction a_j (into the surface), world W [-]
+    Output ports:
+      k_displacement_m (1,)  extra tool displacement along a_j (+: toward the surface) [m]
+      force_reached (1,)     1 once |error| < band x setpoint for the hold time, latched
+                             per setpoint (segment); 0 otherwise [-]
+    """
+
+    def __init__(self, config: ForcePidConfig):
+        super().__init__()
+        self._config = config
+        self._setpoint = self.DeclareVectorInputPort(name="force_setpoint_N", size=1)
+        self._F_W = self.DeclareVectorInputPort(name="F_W_estimated", size=3)
+        self._approach = self.DeclareVectorInputPort(name="approach_W", size=3)
+        self._state = self.DeclareDiscreteState(force_pid_initial_state())
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=config.period_s, offset_sec=0.0, update=self._update
+        )
+        self._k_index = ForcePidState.get_fields().index("k")
+        self._reached_index = ForcePidState.get_fields().index("reached")
+        self.DeclareVectorOutputPort(
+            name="k_displacement_m",
+            size=1,
+            calc=self._calc_k,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            name="force_reached",
+            size=1,
+            calc=self._calc_reached,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        if not self._config.enabled:
+            return
+        a = self._approach.Eval(context)
+        force = float(self._F_W.Eval(context) @ a) / max(float(np.linalg.norm(a)), 1e-12)
+        x = context.get_discrete_state(self._state).get_value()
+        state.set_value(
+            self._state,
+            force_pid_step(x, float(self._setpoint.Eval(context)[0]), force, self._config),
+        )
+
+    def _calc_k(self, context: Context, output: BasicVector) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        output.SetAtIndex(0, x[self._k_index])
+
+    def _calc_reached(self, context: Context, output: BasicVector) -> None:
+        if not self._config.enabled:
+            output.SetAtIndex(0, 1.0)
+            return
+        x = context.get_discrete_state(self._state).get_value()
+        output.SetAtIndex(0, x[self._reached_index])

@@ -1,10 +1,189 @@
-"""control/stabiliser.py — placeholder: only its config schema exists so far."""
+"""Vehicle stabiliser: 6-DOF station keeping on delayed navigation + arm-reaction feedforward.
+
+Per DOF i of the vehicle frame V (Drake order: roll, pitch, yaw, x, y, z), on the
+navigation's pose error e = [θ; p] and velocity ν = [ω; v] (both in V):
+
+    w_i = −(kp_i e_i + ki_i ∫e_i dt + kd_i ν_i) + w_trim,i − [feedforward] w_arm,i
+
+The derivative acts on the measured velocity, not on the differentiated error
+(no derivative kick, no extra filter). ``w_trim`` cancels the known net
+weight/buoyancy wrench of vehicle + arm at the station attitude; ``w_arm`` is
+the wrench the arm exerts on the vehicle about the CB in V (stage 3 of the
+seed's position–force method, compensated open-loop through the thrusters).
+The wrench goes through :class:`~uuv_drake.control.allocation.ThrustAllocator`
+(saturation-aware) and the inverse thrust curve to rotor-speed commands.
+
+Gains come from a per-DOF natural frequency ωn and damping ratio ζ on the
+effective inertia J (rigid body + added mass, a constructor argument):
+kp = J ωn², kd = 2 ζ J ωn, ki = kp ωn · integral_ratio. The defaults
+(ωn = 0.8 rad/s, ζ = 1, integral_ratio = 0.15) keep ≥ 45° phase margin with
+the 100 ms, 10 Hz navigation (an effective lag of ≈ 150 ms) and the thruster
+lag; ``uuv-drake analyze hover`` reports the margins.
+
+Why not Drake's ``PidController``: it is a continuous-time system (its integral
+is continuous state), so it would add continuous state to an otherwise
+discrete diagram (the integrator then steps the whole simulation, and
+``Linearize`` refuses mixed continuous/discrete systems), and it has no hook
+for anti-windup. This LeafSystem is the same PID arithmetic, discrete at
+``update_rate_hz``, with anti-windup: the integral of a DOF is clamped to
+``integral_limit`` (in wrench units) and frozen while the allocation saturates.
+"""
+
+from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from uuv_drake.control.allocation import (
+    WRENCH_SIZE,
+    AllocationConfig,
+    ThrustAllocator,
+    ThrusterGeometryConfig,
+)
+
+__all__ = ["StabiliserConfig", "VehicleStabiliser", "pid_gains"]
 
 
 @dataclasses.dataclass
 class StabiliserConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """Station-keeping controller, thrust allocation and feedforward."""
 
     enabled: bool = True
+    update_rate_hz: float = 100.0
+    """Rate of the control update [Hz]."""
+    natural_frequency_radps: list[float] = dataclasses.field(
+        default_factory=lambda: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
+    )
+    """Closed-loop natural frequency per DOF, Drake order [roll pitch yaw x y z] [rad/s]."""
+    damping_ratio: list[float] = dataclasses.field(
+        default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    )
+    """Closed-loop damping ratio per DOF (of the PD part)."""
+    integral_ratio: float = 0.15
+    """ki = kp · ωn · integral_ratio (integral zero at integral_ratio · ωn)."""
+    kp: list[float] = dataclasses.field(default_factory=list)
+    """Explicit proportional gains [N m/rad ×3, N/m ×3]; empty = from ωn, ζ."""
+    ki: list[float] = dataclasses.field(default_factory=list)
+    """Explicit integral gains [N m/(rad s) ×3, N/(m s) ×3]; empty = from ωn, ζ."""
+    kd: list[float] = dataclasses.field(default_factory=list)
+    """Explicit derivative gains [N m s/rad ×3, N s/m ×3]; empty = from ωn, ζ."""
+    integral_limit: list[float] = dataclasses.field(
+        default_factory=lambda: [60.0, 60.0, 60.0, 150.0, 150.0, 150.0]
+    )
+    """Anti-windup: |ki ∫e| per DOF at most this [N m ×3, N ×3]."""
+    feedforward: bool = True
+    """Cancel the input ``wrench_arm_on_vehicle_C`` open-loop."""
+    geometry: ThrusterGeometryConfig = dataclasses.field(default_factory=ThrusterGeometryConfig)
+    allocation: AllocationConfig = dataclasses.field(default_factory=AllocationConfig)
+
+
+def pid_gains(
+    config: StabiliserConfig, inertia_V: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(kp, ki, kd), each (6,), Drake order; explicit config gains win over ωn, ζ.
+
+    Args:
+      inertia_V: effective inertia per DOF, [Ixx Iyy Izz [kg m²], mx my mz [kg]],
+        rigid body plus added mass, about the CB in V.
+    """
+    J = np.asarray(inertia_V, dtype=float).reshape(WRENCH_SIZE)
+    wn = np.asarray(config.natural_frequency_radps, dtype=float)
+    zeta = np.asarray(config.damping_ratio, dtype=float)
+    kp = np.asarray(config.kp, dtype=float) if config.kp else J * wn**2
+    kd = np.asarray(config.kd, dtype=float) if config.kd else 2.0 * zeta * J * wn
+    ki = np.asarray(config.ki, dtype=float) if config.ki else kp * wn * config.integral_ratio
+    return kp, ki, kd
+
+
+class VehicleStabiliser(LeafSystem):
+    """Discrete 6-DOF pose hold + arm-reaction feedforward + thrust allocation.
+
+    Constructor:
+      config: StabiliserConfig.
+      allocator: ThrustAllocator (B, thrust limits).
+      inertia_V: (6,) effective inertia per DOF (rigid + added mass) [kg m², kg].
+      trim_wrench_V: (6,) constant thrust wrench that cancels the net weight/buoyancy
+        wrench of vehicle + arm at the station attitude [N m, N], about the CB in V.
+      rotor_speed_for_thrust: T [N] (n,) -> rotor speed [rev/s] (n,); None outputs
+        the thrusts themselves (for plants without a thruster model).
+
+    Input ports:
+      pose_error_V (6,)             [θ [rad]; p [m]] of V relative to the station, in V
+      V_V_measured (6,)             [ω [rad/s]; v [m/s]] of V, in V
+      wrench_arm_on_vehicle_C (6,)  [m [N m]; f [N]] the arm exerts on the vehicle,
+                                    about the CB in V (used only with feedforward;
+                                    unconnected = zero)
+    Output ports (held between updates, so the command is one period late):
+      thrust_commands (n,)   rotor speeds for the Thrusters input [rev/s]
+                             (thrusts [N] when rotor_speed_for_thrust is None)
+      wrench_command_V (6,)  wrench asked of the thrusters [N m, N], about the CB in V
+      thrust_N (n,)          allocated thrusts [N]
+    """
+
+    def __init__(
+        self,
+        config: StabiliserConfig,
+        allocator: ThrustAllocator,
+        inertia_V: np.ndarray,
+        trim_wrench_V: np.ndarray | None = None,
+        rotor_speed_for_thrust: Callable[[np.ndarray], np.ndarray] | None = None,
+    ):
+        super().__init__()
+        self._config = config
+        self._allocator = allocator
+        self._kp, self._ki, self._kd = pid_gains(config, inertia_V)
+        self._integral_limit = np.asarray(config.integral_limit, dtype=float)
+        self._trim = (np.zeros(WRENCH_SIZE) if trim_wrench_V is None
+                      else np.asarray(trim_wrench_V, dtype=float).reshape(WRENCH_SIZE))
+        self._to_rotor = rotor_speed_for_thrust or (lambda T: T)
+        self._period_s = 1.0 / config.update_rate_hz
+
+        self._pose_error = self.DeclareVectorInputPort("pose_error_V", WRENCH_SIZE)
+        self._velocity = self.DeclareVectorInputPort("V_V_measured", WRENCH_SIZE)
+        self._arm_wrench = self.DeclareVectorInputPort("wrench_arm_on_vehicle_C", WRENCH_SIZE)
+
+        self._integral = self.DeclareDiscreteState(WRENCH_SIZE)
+        self._wrench = self.DeclareDiscreteState(self._trim)
+        T0 = allocator.thrusts(self._trim)
+        self._thrust = self.DeclareDiscreteState(T0)
+        self._rotor = self.DeclareDiscreteState(np.asarray(self._to_rotor(T0), dtype=float))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period_s, offset_sec=0.0, update=self._update)
+        self.DeclareStateOutputPort("thrust_commands", self._rotor)
+        self.DeclareStateOutputPort("wrench_command_V", self._wrench)
+        self.DeclareStateOutputPort("thrust_N", self._thrust)
+
+    @property
+    def gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(kp, ki, kd) in use, Drake order."""
+        return self._kp, self._ki, self._kd
+
+    @property
+    def period_s(self) -> float:
+        return self._period_s
+
+    def _update(self, context, discrete_state):
+        e = self._pose_error.Eval(context)
+        nu = self._velocity.Eval(context)
+        integral = context.get_discrete_state(self._integral).value()
+        # Anti-windup (1): the integral term is clamped to integral_limit.
+        integral_new = integral + self._period_s * e
+        limit = self._integral_limit / np.maximum(self._ki, np.finfo(float).tiny)
+        integral_new = np.clip(integral_new, -limit, limit)
+
+        feedback = self._kp * e + self._ki * integral_new + self._kd * nu
+        wrench = self._trim - feedback
+        if self._config.feedforward and self._arm_wrench.HasValue(context):
+            wrench = wrench - self._arm_wrench.Eval(context)
+        thrust = self._allocator.thrusts(wrench)
+        # Anti-windup (2): no integration while the thrusters cannot deliver.
+        if self._allocator.last_saturated:
+            integral_new = integral
+
+        discrete_state.get_mutable_vector(self._integral).SetFromVector(integral_new)
+        discrete_state.get_mutable_vector(self._wrench).SetFromVector(wrench)
+        discrete_state.get_mutable_vector(self._thrust).SetFromVector(thrust)
+        discrete_state.get_mutable_vector(self._rotor).SetFromVector(self._to_rotor(thrust))

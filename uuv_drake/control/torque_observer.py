@@ -1,10 +1,146 @@
-"""control/torque_observer.py — placeholder: only its config schema exists so far."""
+"""Load torque M_dz on each arm output shaft: drive load-torque observer or shaft sensor.
+
+The seed measures M_dz "with a simple one-component sensor or a drive
+load-torque observer". Both are here (``TorqueObserverConfig.kind``):
+
+``observer`` — a generalised-momentum observer of the *drive* subsystem, one
+per joint. The subsystem is the rotor + gearbox seen from the output shaft:
+its momentum is p = N² I_rotor v, its input the drive's torque u (command,
+clipped, minus the nominal friction model — what the drive knows), and the
+torque it loses to the load is M_dz: ṗ = u - M_dz. The observer
+
+    M̂_dz = K_O [ ∫(u - M̂_dz) dt - (p - p_0) ]
+
+obeys dM̂_dz/dt = K_O (M_dz - M̂_dz): a first-order lag of bandwidth K_O on the
+true load torque, whatever the arm, the vehicle or the water do. This is the
+GMO r = K_O[p - p_0 - ∫(τ + Cᵀq̇ - g + r)dt] with the drive as the "robot"
+(C = 0, g = 0, r = -M_dz), chosen over the arm rows of the full floating-base
+dynamics because (i) it yields M_dz, the quantity of the seed's split
+M_dz = M_wz + M_ez, whose model part M_wz the ForceEstimator computes from the
+underwater inverse dynamics — a full-model GMO would already subtract a model
+of the links and water and leave nothing for it; (ii) it needs no model of the
+vehicle's motion or the hydrodynamics (which on a floating base enter every
+arm row); (iii) it costs a few 6-vector operations per step.
+
+Discrete at ``period_s``: over each step the plant integrates
+p_k - p_{k-1} = h (u_{k-1} - M_dz), so d_k = u_{k-1} - (p_k - p_{k-1}) / h is
+the step's mean load torque and M̂_k = M̂_{k-1} + a (d_k - M̂_{k-1}),
+a = 1 - exp(-K_O h), the exact discretisation of the lag.
+
+``sensor`` — a one-axis torque sensor on each output shaft: the true shaft
+torque (``JointDrives.shaft_torque``) sampled at ``period_s`` plus white
+Gaussian noise (seeded).
+"""
+
+from __future__ import annotations
 
 import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from uuv_drake.control.drives import ARM_JOINT_NAMES, JointDrivesConfig
 
 
 @dataclasses.dataclass
 class TorqueObserverConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """How the load torque M_dz on the arm's output shafts is obtained."""
 
-    enabled: bool = True
+    kind: str = "observer"
+    """'observer' (drive load-torque / momentum observer) or 'sensor' (shaft sensor + noise)."""
+    bandwidth_radps: float = 50.0
+    """Observer gain K_O: the estimate lags the load torque with time constant 1/K_O [rad/s]."""
+    period_s: float = 1e-3
+    """Update period [s]."""
+    initialize_to_command: bool = True
+    """Start the observer at M̂_dz = u(0) (the drive in static balance) rather than zero."""
+    sensor_noise_std_Nm: list[float] = dataclasses.field(
+        default_factory=lambda: [0.2, 0.4, 0.2, 0.05, 0.05, 0.05]
+    )
+    """Sensor variant: standard deviation of the per-sample torque noise [N m]."""
+    seed: int = 0
+    """Sensor variant: seed of the noise generator (the diagram passes the scenario's)."""
+
+
+class TorqueObserver(LeafSystem):
+    """Load torque M_dz on the six arm output shafts, observed or sensed (discrete).
+
+    Input ports (kind 'observer'):
+      motor_torque_command (6,)  the drive's torque command at the output shaft [N m]
+      arm_state (12,)            arm [q; v] [rad, rad/s]
+    Input ports (kind 'sensor'):
+      shaft_torque (6,)          true shaft torque (JointDrives.shaft_torque) [N m]
+    Output ports:
+      tau_load_observed (6,)     M_dz: torque the shaft delivers to the link, positive
+                                 along the joint axis (= drive torque in static balance) [N m]
+    """
+
+    def __init__(self, config: TorqueObserverConfig, drives: JointDrivesConfig):
+        """``drives`` is the drive model the observer assumes (nominal friction, limits, N² I)."""
+        super().__init__()
+        if config.kind not in ("observer", "sensor"):
+            raise ValueError(f"TorqueObserverConfig.kind '{config.kind}': use 'observer' or 'sensor'")
+        n = len(ARM_JOINT_NAMES)
+        self._n = n
+        self._config = config
+        self._h = config.period_s
+        self._alpha = 1.0 - np.exp(-config.bandwidth_radps * config.period_s)
+        self._drives = drives
+        self._reflected = drives.reflected_inertia_kgm2() if drives.enabled else np.zeros(n)
+        self._limit = np.asarray(drives.torque_limit_Nm, dtype=float)
+        self._viscous = np.asarray(drives.viscous_friction_Nms, dtype=float)
+        self._coulomb = np.asarray(drives.coulomb_friction_Nm, dtype=float)
+        self._inv_vs = 1.0 / drives.coulomb_velocity_scale_radps
+        self._estimate = self.DeclareDiscreteState(n)
+        if config.kind == "observer":
+            self._command = self.DeclareVectorInputPort(name="motor_torque_command", size=n)
+            self._arm_state = self.DeclareVectorInputPort(name="arm_state", size=2 * n)
+            # [p_{k-1}, u_{k-1}]
+            self._memory = self.DeclareDiscreteState(2 * n)
+            self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize_observer)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=config.period_s, offset_sec=0.0, update=self._update_observer
+            )
+        else:
+            self._shaft = self.DeclareVectorInputPort(name="shaft_torque", size=n)
+            self._noise_std = np.asarray(config.sensor_noise_std_Nm, dtype=float)
+            self._rng = np.random.default_rng(config.seed)
+            self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize_sensor)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=config.period_s, offset_sec=0.0, update=self._update_sensor
+            )
+        self.DeclareStateOutputPort("tau_load_observed", self._estimate)
+
+    def _drive_torque(self, command: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """What the drive model says it applies: clip(command) - friction(v) [N m]."""
+        if not self._drives.enabled:
+            return np.asarray(command, dtype=float)
+        friction = self._viscous * v + self._coulomb * np.tanh(v * self._inv_vs)
+        return np.clip(command, -self._limit, self._limit) - friction
+
+    def _initialize_observer(self, context: Context, state: DiscreteValues) -> None:
+        v = self._arm_state.Eval(context)[self._n :]
+        u = self._drive_torque(self._command.Eval(context), v)
+        m0 = u if self._config.initialize_to_command else np.zeros(self._n)
+        state.set_value(self._estimate, m0)
+        state.set_value(self._memory, np.concatenate([self._reflected * v, u]))
+
+    def _update_observer(self, context: Context, state: DiscreteValues) -> None:
+        n = self._n
+        v = self._arm_state.Eval(context)[n:]
+        memory = context.get_discrete_state(self._memory).get_value()
+        estimate = context.get_discrete_state(self._estimate).get_value()
+        p = self._reflected * v
+        mean_load = memory[n:] - (p - memory[:n]) / self._h
+        state.set_value(self._estimate, estimate + self._alpha * (mean_load - estimate))
+        u = self._drive_torque(self._command.Eval(context), v)
+        state.set_value(self._memory, np.concatenate([p, u]))
+
+    def _initialize_sensor(self, context: Context, state: DiscreteValues) -> None:
+        # Re-seed so that every simulation from initialisation draws the same noise.
+        self._rng = np.random.default_rng(self._config.seed)
+        self._update_sensor(context, state)
+
+    def _update_sensor(self, context: Context, state: DiscreteValues) -> None:
+        noise = self._noise_std * self._rng.standard_normal(self._n)
+        state.set_value(self._estimate, self._shaft.Eval(context) + noise)

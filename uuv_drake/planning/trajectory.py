@@ -1,10 +1,363 @@
-"""planning/trajectory.py — placeholder: only its config schema exists so far."""
+"""ToolTrajectorySource: plays a sequence of tool paths with approach, press, run,
+release and retract phases, and the force setpoint profile.
+
+The paths arrive already transferred (eq. 3), projected and smoothed
+(``planning.paths.SmoothPath`` in W). The seed's rule that the tool moves along
+the path only once the set force is established at its first point is the
+PRESS phase: the system holds the pose there until its ``force_reached`` input
+is true. The progress through the phases is discrete state advanced by a
+periodic update, so every output is a function of the state alone (not of t).
+"""
+
+from __future__ import annotations
 
 import dataclasses
+import enum
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from uuv_drake.errors import ScenarioError
+from uuv_drake.planning.paths import SmoothPath, SpeedProfile
+
+__all__ = ["Phase", "PhaseSegment", "ToolTrajectorySource", "TrajectoryConfig", "plan_phases"]
 
 
 @dataclasses.dataclass
 class TrajectoryConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """Timing of the tool along its paths (scenario key ``trajectory``)."""
 
-    enabled: bool = True
+    speed_mps: float = 0.02
+    """Tool speed along a path [m/s] (seed: 2 cm/s)."""
+    start_stop_ramp_s: float = 2.0
+    """Duration of the smooth (quintic) speed-up and slow-down at a path's ends [s]."""
+    press_ramp_s: float = 2.0
+    """Force ramp from 0 to the first segment's setpoint at a path's first point [s];
+    the motion starts after this ramp once ``force_reached`` is true."""
+    end_dwell_s: float = 0.5
+    """Hold at the last point with the force applied before releasing [s]."""
+    release_ramp_s: float = 1.0
+    """Force ramp from the last setpoint down to 0 at a path's end [s]."""
+    approach_standoff_m: float = 0.05
+    """The tool comes in along the surface normal from this far off the first point [m]."""
+    approach_speed_mps: float = 0.01
+    """Speed of the approach along the normal and of the retract [m/s]."""
+    retract_distance_m: float = 0.05
+    """Distance the tool backs off along −a after a path [m]."""
+    transit_speed_mps: float = 0.05
+    """Speed of the moves between paths [m/s]."""
+    transit_angular_speed_radps: float = 0.3
+    """Largest rotation rate of the tool during moves between paths [rad/s]."""
+    transit_clearance_m: float = 0.05
+    """Moves between paths go up (+z in W) to this much above the higher end, across,
+    and down, so they do not cut through the object [m]."""
+    move_ramp_s: float = 1.0
+    """Smooth start/stop duration of approach, retract and transit moves [s]."""
+    tool_tip_radius_m: float = 0.025
+    """Radius of the tool's tip sphere [m] (models/tool.sdf: 0.025): the commanded G
+    (the sphere's centre) is this far off the surface along −a, so the sphere just
+    touches the path point."""
+    update_period_s: float = 0.001
+    """Period of the discrete update that advances the phase clock [s]."""
+    pause_run_on_force_loss: bool = False
+    """If true, motion along a path also stops whenever ``force_reached`` drops."""
+
+
+class Phase(enum.IntEnum):
+    """What the tool is doing; the ``phase`` output port carries the value."""
+
+    TRANSIT = 0
+    APPROACH = 1
+    PRESS = 2
+    RUN = 3
+    DWELL = 4
+    RELEASE = 5
+    RETRACT = 6
+    DONE = 7
+
+
+@dataclasses.dataclass
+class PhaseSegment:
+    """One phase of the plan. Straight moves go X_start → X_end; RUN follows ``path``.
+
+    duration_s: nominal duration (PRESS: the force ramp; it then waits for
+    ``force_reached``). force_start_N/force_end_N: the force setpoint ramp of
+    PRESS/RELEASE (other phases hold force_start_N, RUN follows the path).
+    """
+
+    phase: Phase
+    path_index: int
+    duration_s: float
+    X_start: RigidTransform
+    X_end: RigidTransform
+    force_start_N: float = 0.0
+    force_end_N: float = 0.0
+    profile: SpeedProfile | None = None
+    path: SmoothPath | None = None
+    axis_angle: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
+
+
+def _tool_pose(path: SmoothPath, s: float, tip_radius_m: float) -> RigidTransform:
+    """Pose of G (tip-sphere centre) touching the surface at T(s)."""
+    X = path.pose(s)
+    a = X.rotation().matrix()[:, 2]
+    return RigidTransform(X.rotation(), X.translation() - tip_radius_m * a)
+
+
+def _move(
+    phase: Phase, index: int, X0: RigidTransform, X1: RigidTransform,
+    speed_mps: float, angular_speed_radps: float, ramp_s: float,
+) -> PhaseSegment:
+    """A straight-line move with slerped orientation, timed by a smooth profile."""
+    distance = float(np.linalg.norm(X1.translation() - X0.translation()))
+    aa = (X0.rotation().inverse() @ X1.rotation()).ToAngleAxis()
+    angle = float(aa.angle())
+    axis_0 = aa.axis()
+    axis_W = X0.rotation().matrix() @ axis_0
+    cruise_s = max(distance / speed_mps, angle / angular_speed_radps)
+    # The profile runs a unit parameter λ ∈ [0, 1]; both position and angle follow λ.
+    profile = SpeedProfile(1.0, 1.0 / cruise_s, ramp_s) if cruise_s > 0 else None
+    duration = profile.duration_s if profile is not None else 0.0
+    return PhaseSegment(phase, index, duration, X0, X1, profile=profile,
+                        axis_angle=(axis_W, angle))
+
+
+def plan_phases(
+    paths: Sequence[SmoothPath],
+    config: TrajectoryConfig,
+    X_WG_initial: RigidTransform | None = None,
+) -> list[PhaseSegment]:
+    """The sequence of phases through ``paths``.
+
+    For each path: [TRANSIT] → APPROACH (standoff → contact along a) → PRESS →
+    RUN → DWELL → RELEASE → RETRACT, then DONE. The first TRANSIT is there only
+    if ``X_WG_initial`` is given (else the tool starts at the first standoff).
+    Transits between paths go up to ``transit_clearance_m`` above the higher
+    end, across, and down.
+    """
+    if not paths:
+        raise ScenarioError("the trajectory has no paths; add at least one to `paths:`")
+    c = config
+    plan: list[PhaseSegment] = []
+    X_prev = X_WG_initial
+    for k, path in enumerate(paths):
+        X_contact = _tool_pose(path, 0.0, c.tool_tip_radius_m)
+        a0 = X_contact.rotation().matrix()[:, 2]
+        X_standoff = RigidTransform(X_contact.rotation(),
+                                    X_contact.translation() - c.approach_standoff_m * a0)
+        if X_prev is not None:
+            z_top = max(X_prev.translation()[2], X_standoff.translation()[2]) + c.transit_clearance_m
+            p_up = X_prev.translation().copy()
+            p_up[2] = z_top
+            p_over = X_standoff.translation().copy()
+            p_over[2] = z_top
+            waypoints = [X_prev, RigidTransform(X_prev.rotation(), p_up),
+                         RigidTransform(X_standoff.rotation(), p_over), X_standoff]
+            for X0, X1 in itertools.pairwise(waypoints):
+                move = _move(Phase.TRANSIT, k, X0, X1, c.transit_speed_mps,
+                             c.transit_angular_speed_radps, c.move_ramp_s)
+                if move.duration_s > 0:
+                    plan.append(move)
+        approach = _move(Phase.APPROACH, k, X_standoff, X_contact, c.approach_speed_mps,
+                         c.transit_angular_speed_radps, c.move_ramp_s)
+        if approach.duration_s > 0:
+            plan.append(approach)
+        F0 = float(path.force_setpoint(0.0))
+        F1 = float(path.force_setpoint(path.length_m))
+        plan.append(PhaseSegment(Phase.PRESS, k, c.press_ramp_s, X_contact, X_contact, 0.0, F0))
+        plan.append(PhaseSegment(Phase.RUN, k, path.duration_s, X_contact,
+                                 _tool_pose(path, path.length_m, c.tool_tip_radius_m),
+                                 F0, F1, path=path))
+        X_end = plan[-1].X_end
+        plan.append(PhaseSegment(Phase.DWELL, k, c.end_dwell_s, X_end, X_end, F1, F1))
+        plan.append(PhaseSegment(Phase.RELEASE, k, c.release_ramp_s, X_end, X_end, F1, 0.0))
+        a1 = X_end.rotation().matrix()[:, 2]
+        X_retract = RigidTransform(X_end.rotation(), X_end.translation() - c.retract_distance_m * a1)
+        retract = _move(Phase.RETRACT, k, X_end, X_retract, c.approach_speed_mps,
+                        c.transit_angular_speed_radps, c.move_ramp_s)
+        if retract.duration_s > 0:
+            plan.append(retract)
+        X_prev = X_retract
+    plan.append(PhaseSegment(Phase.DONE, len(paths) - 1, math.inf, X_prev, X_prev))
+    return plan
+
+
+@dataclasses.dataclass
+class _Sample:
+    X_WG: RigidTransform
+    V_WG: np.ndarray
+    force_N: float
+    a_W: np.ndarray
+    s_m: float
+    phase: int
+    path_index: int
+
+
+class ToolTrajectorySource(LeafSystem):
+    """Desired tool pose, velocity and force setpoint along a sequence of paths.
+
+    Plays ``plan_phases(paths, config, X_WG_initial)``. A discrete state
+    [phase number, time in phase τ] advances every ``update_period_s``; PRESS
+    holds the first point of a path, ramps the force up over ``press_ramp_s``
+    and waits there, for any length of time, until ``force_reached`` is true
+    (seed: the motion starts only once the set force is established at the
+    path's first point). Outputs depend on the state only (no direct
+    feedthrough from the input, no dependence on t).
+
+    Tool frame G: z_G = a (approach, into the surface), x_G = b (along the
+    motion), y_G = a × b; G's origin is the tip-sphere centre,
+    ``tool_tip_radius_m`` off the surface point along −a.
+
+    Input ports:
+      force_reached (1,)      1 if the contact force has reached its setpoint, else 0
+    Output ports:
+      X_WG_desired (abstract RigidTransform)  desired pose of G in W
+      p_WG_desired (3,)       desired position of G in W [m]
+      R_WG_desired (9,)       desired R_WG, row-major flattened (R.flatten()) [-]
+      V_WG_desired (6,)       desired spatial velocity of G in W, Drake order
+                              [ω_WG_W (rad/s), v_WG_W (m/s)]
+      F_setpoint_W (3,)       force the tool is to exert on the object, W [N]
+                              (= force_setpoint_N · a)
+      force_setpoint_N (1,)   its magnitude [N]
+      path_s_m (1,)           arc length reached along the current path [m]
+      phase (1,)              ``Phase`` value (TRANSIT 0 … DONE 7)
+      path_index (1,)         index of the current path in ``paths``
+    """
+
+    def __init__(
+        self,
+        paths: Sequence[SmoothPath],
+        config: TrajectoryConfig | None = None,
+        X_WG_initial: RigidTransform | None = None,
+    ) -> None:
+        super().__init__()
+        self._config = config or TrajectoryConfig()
+        self._paths = list(paths)
+        self._plan = plan_phases(self._paths, self._config, X_WG_initial)
+        self._period = self._config.update_period_s
+        self._cache_key: tuple[float, float] | None = None
+        self._cache: _Sample | None = None
+
+        self._force_reached = self.DeclareVectorInputPort(name="force_reached", size=1)
+        self._state_index = self.DeclareDiscreteState(2)  # [phase number, τ]
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period, offset_sec=self._period, update=self._advance
+        )
+        deps = {self.xd_ticket()}
+        self.DeclareAbstractOutputPort(
+            "X_WG_desired", lambda: AbstractValue.Make(RigidTransform()),
+            lambda ctx, out: out.set_value(self._sample(ctx).X_WG),
+            prerequisites_of_calc=deps,
+        )
+        self._declare_vector("p_WG_desired", 3, lambda s: s.X_WG.translation(), deps)
+        self._declare_vector("R_WG_desired", 9,
+                             lambda s: s.X_WG.rotation().matrix().flatten(), deps)
+        self._declare_vector("V_WG_desired", 6, lambda s: s.V_WG, deps)
+        self._declare_vector("F_setpoint_W", 3, lambda s: s.force_N * s.a_W, deps)
+        self._declare_vector("force_setpoint_N", 1, lambda s: [s.force_N], deps)
+        self._declare_vector("path_s_m", 1, lambda s: [s.s_m], deps)
+        self._declare_vector("phase", 1, lambda s: [float(s.phase)], deps)
+        self._declare_vector("path_index", 1, lambda s: [float(s.path_index)], deps)
+
+    def _declare_vector(self, name: str, size: int, getter, deps) -> None:
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(np.asarray(getter(self._sample(context)), dtype=float))
+
+        self.DeclareVectorOutputPort(name, size, calc, prerequisites_of_calc=deps)
+
+    @property
+    def plan(self) -> list[PhaseSegment]:
+        """The phase sequence (read-only use)."""
+        return self._plan
+
+    def nominal_duration_s(self) -> float:
+        """Time to DONE if ``force_reached`` comes true as soon as each press ramp ends [s]."""
+        return float(sum(p.duration_s for p in self._plan if p.phase != Phase.DONE))
+
+    # -- state update --
+
+    def _advance(self, context: Context, discrete_state: DiscreteValues) -> None:
+        k_float, tau = context.get_discrete_state(self._state_index).get_value()
+        k = int(k_float)
+        segment = self._plan[k]
+        dt = self._period
+        if segment.phase == Phase.PRESS:
+            tau = min(tau + dt, segment.duration_s)
+            if tau >= segment.duration_s and self._force_reached.Eval(context)[0] > 0.5:
+                k, tau = k + 1, 0.0
+        elif segment.phase == Phase.RUN and self._config.pause_run_on_force_loss and (
+            self._force_reached.Eval(context)[0] <= 0.5
+        ):
+            pass
+        elif segment.phase != Phase.DONE:
+            tau += dt
+            # Carry the remainder over finished timed phases (never past a PRESS).
+            while self._plan[k].phase not in (Phase.PRESS, Phase.DONE) and (
+                tau >= self._plan[k].duration_s
+            ):
+                tau -= self._plan[k].duration_s
+                k += 1
+            if self._plan[k].phase == Phase.PRESS:
+                tau = min(tau, self._plan[k].duration_s)
+        discrete_state.set_value(self._state_index, [float(k), tau])
+
+    # -- outputs --
+
+    def _sample(self, context: Context) -> _Sample:
+        k_float, tau = context.get_discrete_state(self._state_index).get_value()
+        key = (k_float, tau)
+        if key != self._cache_key:
+            self._cache = self.evaluate(int(k_float), tau)
+            self._cache_key = key
+        return self._cache
+
+    def evaluate(self, k: int, tau: float) -> _Sample:
+        """Outputs in phase number k after τ seconds in it (pure; used by the ports)."""
+        seg = self._plan[k]
+        zero6 = np.zeros(6)
+        if seg.phase == Phase.RUN:
+            path = seg.path
+            s, sdot = path.timing.at(tau)
+            p, R, tangent, omega_s, force = path.lookup(s)
+            a = R[:, 2]
+            r_tip = self._config.tool_tip_radius_m
+            w = omega_s * sdot
+            # G sits r off the spline along −a, so v_G = ṡ·t − r·ȧ with ȧ = ω × a.
+            w_cross_a = np.array([w[1] * a[2] - w[2] * a[1], w[2] * a[0] - w[0] * a[2],
+                                  w[0] * a[1] - w[1] * a[0]])
+            V = np.empty(6)
+            V[:3] = w
+            V[3:] = tangent * sdot - r_tip * w_cross_a
+            X = RigidTransform(RotationMatrix(R), p - r_tip * a)
+            return _Sample(X, V, force, a, s, int(seg.phase), seg.path_index)
+        if seg.profile is not None:  # straight moves
+            lam, lam_dot = seg.profile.at(tau)
+            p0, p1 = seg.X_start.translation(), seg.X_end.translation()
+            axis_W, angle = seg.axis_angle
+            R = seg.X_start.rotation() @ RotationMatrix(
+                AngleAxis(lam * angle, seg.X_start.rotation().inverse() @ axis_W))
+            X = RigidTransform(R, p0 + lam * (p1 - p0))
+            V = np.concatenate([axis_W * angle * lam_dot, (p1 - p0) * lam_dot])
+            return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2], self._s_outside(seg),
+                           int(seg.phase), seg.path_index)
+        # Holds: PRESS, DWELL, RELEASE, DONE.
+        if seg.duration_s > 0 and math.isfinite(seg.duration_s):
+            x = min(max(tau / seg.duration_s, 0.0), 1.0)
+            blend = 0.5 - 0.5 * math.cos(math.pi * x)
+        else:
+            blend = 1.0
+        force = seg.force_start_N + (seg.force_end_N - seg.force_start_N) * blend
+        X = seg.X_start
+        return _Sample(X, zero6, force, X.rotation().matrix()[:, 2], self._s_outside(seg),
+                       int(seg.phase), seg.path_index)
+
+    def _s_outside(self, seg: PhaseSegment) -> float:
+        """Arc length reported outside RUN: 0 before the path, its length after."""
+        before = seg.phase in (Phase.TRANSIT, Phase.APPROACH, Phase.PRESS)
+        return 0.0 if before else self._paths[seg.path_index].length_m

@@ -1,17 +1,833 @@
-"""Hydrodynamic forces — placeholder: only its config schema exists so far."""
+"""Hydrodynamic forces on the vehicle and on every arm link (Fossen 6-DOF + Morison).
+
+Every body with hydrodynamic parameters (the vehicle hull, the arm links, the
+tool) gets, about its centre of buoyancy C, in its own body axes and in
+Fossen's order ν = [u, v, w, p, q, r], τ = [X, Y, Z, K, M, N]:
+
+    τ_hydro = −M_A ν̇_r − C_A(ν_r) ν_r − (D_l + D_q |ν_r|) ν_r + buoyancy,
+
+with ν_r = ν − ν_c the velocity relative to the water (current ν_c = [Rᵀ v_c, 0]),
+M_A the 6×6 added mass (any symmetric positive semidefinite matrix, anisotropic
+and coupled allowed), C_A(ν) the added-mass Coriolis matrix of Fossen (2011,
+eq. 6.43), C_A(ν)ν = [ω×p₁; v×p₁ + ω×p₂] with [p₁; p₂] = M_A ν, diagonal linear
+and quadratic damping, and buoyancy ρ∇g upward at C. Weight at r_g is Drake's
+own gravity on the rigid body, so the restoring term g(η) of Fossen is exact.
+
+Vehicle parameters come from ``HydrodynamicsConfig`` (the defaults describe a
+300 kg, 2.0 × 1.0 × 0.8 m work-class vehicle). Arm links and tool get defaults
+derived from their collision geometry (``body_hydro_parameters_from_geometry``):
+volume by Drake's ``CalcVolume``, C at the volume-weighted centroid, added mass
+of the ellipsoid with the same principal second moments (Lamb's ideal-flow
+coefficients, scaled to the shape's volume: ρV for a slender cylinder in cross
+flow, ρV/2 for a sphere, ≈ 0 along a slender axis), Morison quadratic drag
+½ρC_dA with A the projected area of each primitive, and a strip-theory
+rotational drag. Per-body overrides in ``BodyHydroConfig``. With
+``vehicle_volume_m3`` null (or ≤ 0) the vehicle volume is auto-trimmed so the
+whole system (vehicle + every hydro body) has buoyancy (1 + net_buoyancy_fraction)
+times its weight.
+
+Added mass: the fold-in design
+------------------------------
+Drake's SpatialInertia cannot hold an anisotropic M_A, and feeding −M_A·a_prev
+(last step's acceleration) as a force is what makes UUV Simulator and Gazebo
+blow up (UUV Simulator #96, #181, #411; gz-sim #1923): the fixed-point
+iteration M_RB a_k = τ − M_A a_{k−1} has ratio −M_RB⁻¹M_A, whose eigenvalues
+are negative and exceed 1 in magnitude as soon as M_A > M_RB on an axis, so the
+acceleration alternates in sign and grows.
+
+Here (``add_hydrodynamics``, before Finalize) every body with added mass gets a
+welded body ``<body>_added_mass`` at C carrying a fold-in spatial inertia
+M_fold = [m_f·1, 0; 0, I_f] (Fossen order) with M_fold − M_A ⪰ 0:
+m_f = λ_max(A₁₁) + ‖A₁₂‖₂, I_f = A₂₂ + ‖A₁₂‖₂·1, plus c·1 with
+c = max(0, λ₃ − λ₁ − λ₂) so that I_f satisfies the triangle inequality (a
+physically valid inertia). Only the residual R = M_A − M_fold ⪯ 0 is applied as
+a lagged force −R·a_prev, a_prev = (ν_n − ν_{n−1})/h from velocities in this
+system's discrete state. The plant then solves, at each step,
+
+    (M_RB + M_fold) a_n = τ − R a_{n−1},
+
+so the lag error e_n = a_n − a* obeys e_n = G e_{n−1} with the convergence ratio
+
+    G = (M_RB + M_fold)⁻¹ (M_fold − M_A)
+
+(generalised-coordinate form: M_RB and M_fold become Σ JᵀMJ). G is similar to
+the symmetric Q^{−1/2}(M_fold − M_A)Q^{−1/2}, Q = M_RB + M_fold, so its
+eigenvalues are real and ≥ 0, and they are < 1 because Q − (M_fold − M_A) =
+M_RB + M_A ≻ 0. The error therefore decays monotonically (no sign alternation,
+no blow-up) for ANY size of M_A. For a diagonal axis i the ratio is
+ρ_i = (m_f − M_A,ii)/(m + m_f): the first-step acceleration under a step force is
+(1 − ρ_i) of the exact one and the error shrinks by ρ_i per step (surge of the
+default vehicle: ρ = 0.48, error < 1 % after 7 ms). Where it is exact: in steady
+or slowly varying acceleration (error ∝ ρ/(1−ρ)·h·ȧ). Where it is approximate:
+the first few steps after an acceleration jump (contact impact, thrust step),
+where the response lags geometrically; along axes where M_A equals M_fold (the
+largest translational added mass) there is no lag at all.
+
+Drake applies gravity to the fold-in body; it is cancelled exactly by an upward
+force m_f g at C. Drake's Newton–Euler on the fold-in body (a mass at C) adds
+M_fold ν̇ + C_fold(ν)ν with C_fold(ν)ν = [m_f ω×v; ω×I_f ω] (absolute velocity
+ν); the applied force carries +C_fold(ν)ν − C_A(ν_r)ν_r so that the net is
+Fossen's C_A with the relative velocity. For a constant current, ν̇_r = ν̇ +
+[ω×v_c^B; 0] (the kinematic part is applied exactly, without lag); the
+Gauss–Markov part of the current is treated as quasi-steady (its
+Froude–Krylov/acceleration force is neglected).
+"""
+
 
 import dataclasses
+import math
+import typing
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    Box,
+    Capsule,
+    Cylinder,
+    Ellipsoid,
+    SceneGraph,
+    Sphere,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.tree import (
+    BodyIndex,
+    CalcSpatialInertia,
+    MultibodyForces,
+    RotationalInertia,
+    SpatialInertia,
+)
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from uuv_drake.errors import ScenarioError
 
 
 @dataclasses.dataclass
 class CurrentConfig:
-    """Water current (placeholder)."""
+    """Water current: a constant plus a first-order Gauss–Markov process per world axis."""
 
     velocity_W_mps: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Mean current velocity in world W [m/s]."""
+    gauss_markov_std_mps: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0]
+    )
+    """Stationary standard deviation of the Gauss–Markov part per world axis [m/s]."""
+    gauss_markov_time_constant_s: float = 30.0
+    """Correlation time of the Gauss–Markov part [s]."""
+
+
+@dataclasses.dataclass
+class BodyHydroConfig:
+    """Per-body override of the hydrodynamic parameters of an arm link, tool or other body.
+
+    Empty lists and volume ≤ 0 keep the value derived from the collision geometry.
+    """
+
+    body_name: str = ""
+    model_name: str = ""
+    """Model instance of the body; empty: the body name must be unique in the plant."""
+    volume_m3: float = 0.0
+    """Displaced volume [m³]; ≤ 0: from the collision geometry."""
+    center_of_buoyancy_B_m: list[float] = dataclasses.field(default_factory=list)
+    """Centre of buoyancy C in the body frame B [m]."""
+    added_mass_diagonal: list[float] = dataclasses.field(default_factory=list)
+    """Diagonal of M_A about C in B axes, Fossen order [kg, kg, kg, kg·m², kg·m², kg·m²]."""
+    linear_damping_diagonal: list[float] = dataclasses.field(default_factory=list)
+    """Diagonal of D_l [N·s/m ×3, N·m·s/rad ×3]."""
+    quadratic_damping_diagonal: list[float] = dataclasses.field(default_factory=list)
+    """Diagonal of D_q [N·s²/m² ×3, N·m·s²/rad² ×3]."""
 
 
 @dataclasses.dataclass
 class HydrodynamicsConfig:
-    """Hydrodynamic parameters (placeholder)."""
+    """Hydrodynamic parameters of the vehicle (Fossen) and of the arm links (Morison)."""
 
     water_density_kgpm3: float = 1025.0
+    vehicle_model_name: str = "uuv"
+    vehicle_body_name: str = "hull"
+    vehicle_volume_m3: typing.Optional[float] = None  # noqa: UP045 (yaml_load_typed needs it)
+    """Displaced volume of the vehicle [m³]; null or ≤ 0: auto-trim (see net_buoyancy_fraction)."""
+    net_buoyancy_fraction: float = 0.002
+    """Auto-trim: total buoyancy = (1 + this) × total weight of all hydro bodies [-]."""
+    vehicle_center_of_buoyancy_V_m: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0]
+    )
+    """Centre of buoyancy in the hull frame V [m] (the hull origin is the CB by convention)."""
+    vehicle_added_mass_diagonal: list[float] = dataclasses.field(
+        default_factory=lambda: [90.0, 300.0, 450.0, 30.0, 120.0, 100.0]
+    )
+    """−[X_u̇, Y_v̇, Z_ẇ, K_ṗ, M_q̇, N_ṙ] about the CB [kg ×3, kg·m² ×3]."""
+    vehicle_added_mass_matrix: list[float] = dataclasses.field(default_factory=list)
+    """Optional full symmetric 6×6 M_A, row-major, Fossen order; replaces the diagonal."""
+    vehicle_linear_damping_diagonal: list[float] = dataclasses.field(
+        default_factory=lambda: [60.0, 120.0, 150.0, 30.0, 60.0, 50.0]
+    )
+    """D_l diagonal [N·s/m ×3, N·m·s/rad ×3]."""
+    vehicle_quadratic_damping_diagonal: list[float] = dataclasses.field(
+        default_factory=lambda: [370.0, 820.0, 1130.0, 120.0, 400.0, 400.0]
+    )
+    """D_q diagonal (½ρC_dA: C_d ≈ 0.9–1.1 on 0.8, 1.6, 2.0 m²) [N·s²/m² ×3, N·m·s²/rad² ×3]."""
+    link_model_names: list[str] = dataclasses.field(default_factory=lambda: ["puma560", "tool"])
+    """Every body of these model instances (if present) gets geometry-derived parameters."""
+    link_added_mass_coefficient: float = 1.0
+    """Multiplier on the ideal-flow (Lamb ellipsoid) added mass of the links [-]."""
+    link_drag_coefficient: float = 1.0
+    """Morison drag coefficient C_d on the projected areas of the links [-]."""
+    bodies: list[BodyHydroConfig] = dataclasses.field(default_factory=list)
+    """Per-body overrides (and extra bodies outside link_model_names)."""
+
+
+@dataclasses.dataclass
+class HydroBodyParameters:
+    """Resolved hydrodynamic parameters of one body (numpy, SI, Fossen order about C)."""
+
+    body_name: str
+    model_name: str
+    volume_m3: float
+    p_BC_m: np.ndarray
+    added_mass: np.ndarray
+    linear_damping: np.ndarray
+    quadratic_damping: np.ndarray
+    fold_mass_kg: float = 0.0
+    fold_inertia_kgm2: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((3, 3)))
+
+
+@dataclasses.dataclass
+class HydrodynamicModel:
+    """What ``add_hydrodynamics`` resolved: the density and one entry per hydro body."""
+
+    water_density_kgpm3: float
+    bodies: list[HydroBodyParameters]
+    """The vehicle first, then the links in plant order."""
+
+
+# ----------------------------------------------------------------------------------------
+# Geometry-derived parameters.
+
+
+def _lamb_coefficients(semi_axes: np.ndarray) -> np.ndarray:
+    """Lamb's α₀, β₀, γ₀ of an ellipsoid with the given semi-axes (they sum to 2)."""
+    from scipy.integrate import quad
+
+    a2 = np.asarray(semi_axes, dtype=float) ** 2
+    abc = math.sqrt(a2.prod())
+
+    def integrand(lam: float, i: int) -> float:
+        return abc / ((a2[i] + lam) * math.sqrt(np.prod(a2 + lam)))
+
+    return np.array([quad(integrand, 0.0, np.inf, args=(i,))[0] for i in range(3)])
+
+
+def ellipsoid_added_mass(semi_axes: typing.Sequence[float], water_density_kgpm3: float):
+    """Ideal-flow added mass of an ellipsoid along and about its axes (Lamb 1932, §373).
+
+    Returns (translational (3,) [kg], rotational (3,) [kg·m²]).
+    """
+    s = np.asarray(semi_axes, dtype=float)
+    alpha = _lamb_coefficients(s)
+    volume = 4.0 / 3.0 * math.pi * s.prod()
+    m = water_density_kgpm3 * volume
+    translational = alpha / (2.0 - alpha) * m
+    rotational = np.zeros(3)
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        bj, bk = s[j] ** 2, s[k] ** 2
+        if abs(bj - bk) <= 1e-12 * max(bj, bk):
+            continue  # axisymmetric about i: rotating it moves no fluid
+        aj, ak = alpha[j], alpha[k]
+        rotational[i] = (
+            0.2 * m * (bj - bk) ** 2 * (ak - aj) / (2.0 * (bj - bk) + (bj + bk) * (aj - ak))
+        )
+    return translational, rotational
+
+
+def _shape_hydro(shape, water_density_kgpm3: float, added_mass_coefficient: float,
+                 drag_coefficient: float):
+    """(volume, p_SC (3,), M_A (6,6) about C in S axes, D_q (6,)) of one collision shape."""
+    rho = water_density_kgpm3
+    M_S = CalcSpatialInertia(shape, 1.0)
+    volume = M_S.get_mass()
+    p_SC = np.array(M_S.get_com())
+    unit_I = M_S.Shift(p_SC).CalcRotationalInertia().CopyToFullMatrix3() / volume
+    moments, R_SP = np.linalg.eigh(unit_I)
+    # Ellipsoid with the same principal second moments: I_xx/V = (b² + c²)/5, ...
+    a2 = 2.5 * (moments.sum() - 2.0 * moments)
+    semi = np.sqrt(np.maximum(a2, 1e-12 * max(a2.max(), 1e-12)))
+    trans, rot = ellipsoid_added_mass(semi, rho)
+    scale = volume / (4.0 / 3.0 * math.pi * semi.prod())
+    M_P = np.diag(np.concatenate([trans, rot]) * scale * added_mass_coefficient)
+    R6 = np.kron(np.eye(2), R_SP)
+    M_A = R6 @ M_P @ R6.T
+
+    # Projected areas A_i normal to S axes and extents L_i; symmetric axes carry no
+    # rotational drag.
+    if isinstance(shape, Box):
+        L = np.array([shape.width(), shape.depth(), shape.height()])
+        area = np.array([L[1] * L[2], L[0] * L[2], L[0] * L[1]])
+        symmetric = np.zeros(3, bool)
+    elif isinstance(shape, Cylinder):
+        r, h = shape.radius(), shape.length()
+        L = np.array([2 * r, 2 * r, h])
+        area = np.array([2 * r * h, 2 * r * h, math.pi * r * r])
+        symmetric = np.array([False, False, True])
+    elif isinstance(shape, Capsule):
+        r, h = shape.radius(), shape.length()
+        L = np.array([2 * r, 2 * r, h + 2 * r])
+        side = 2 * r * h + math.pi * r * r
+        area = np.array([side, side, math.pi * r * r])
+        symmetric = np.array([False, False, True])
+    elif isinstance(shape, Sphere):
+        r = shape.radius()
+        L = np.full(3, 2 * r)
+        area = np.full(3, math.pi * r * r)
+        symmetric = np.ones(3, bool)
+    elif isinstance(shape, Ellipsoid):
+        s = np.array([shape.a(), shape.b(), shape.c()])
+        L = 2 * s
+        area = math.pi * np.array([s[1] * s[2], s[0] * s[2], s[0] * s[1]])
+        symmetric = np.zeros(3, bool)
+    else:
+        # Mesh/convex: the equivalent ellipsoid, scaled to the shape's volume.
+        s = semi * scale ** (1.0 / 3.0)
+        L = 2 * (R_SP @ s)
+        L = np.abs(L)
+        area = math.pi * np.array([s[1] * s[2], s[0] * s[2], s[0] * s[1]])
+        area = np.abs(R_SP) @ area
+        symmetric = np.zeros(3, bool)
+    half_rho_cd = 0.5 * rho * drag_coefficient
+    d_trans = half_rho_cd * area
+    # Strip theory: a strip of length L_j, width L_i, turning about i at ω sweeps
+    # dF = ½ρC_d L_i (ωx)² dx → M = ρC_d L_i L_j⁴/64 per strip direction.
+    d_rot = np.zeros(3)
+    for i in range(3):
+        if symmetric[i]:
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        d_rot[i] = rho * drag_coefficient * L[i] * (L[j] ** 4 + L[k] ** 4) / 64.0
+    return volume, p_SC, M_A, np.concatenate([d_trans, d_rot])
+
+
+def _skew(r: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def body_hydro_parameters_from_geometry(
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    body,
+    water_density_kgpm3: float,
+    added_mass_coefficient: float = 1.0,
+    drag_coefficient: float = 1.0,
+) -> HydroBodyParameters:
+    """Buoyancy, added mass and drag of a body from its collision geometry.
+
+    Volume: Σ CalcVolume; C: volume-weighted centroid; M_A: Σ of each shape's
+    equivalent-ellipsoid added mass shifted to C; D_q: ½ρC_dA per axis from the
+    projected areas (rotated into B with |R_BS|), strip-theory rotational drag.
+    Returns zeros for a body without collision geometry.
+    """
+    inspector = scene_graph.model_inspector()
+    shapes = []
+    for geometry_id in plant.GetCollisionGeometriesForBody(body):
+        X_BS = inspector.GetPoseInFrame(geometry_id)
+        shapes.append(
+            (X_BS, _shape_hydro(inspector.GetShape(geometry_id), water_density_kgpm3,
+                                added_mass_coefficient, drag_coefficient))
+        )
+    total_volume = sum(s[1][0] for s in shapes)
+    p_BC = np.zeros(3)
+    if total_volume > 0.0:
+        p_BC = sum(s[1][0] * (s[0].rotation().matrix() @ s[1][1] + s[0].translation())
+                   for s in shapes) / total_volume
+    M_A = np.zeros((6, 6))
+    D_q = np.zeros(6)
+    for X_BS, (_, p_SC, M_S, d_S) in shapes:
+        R_BS = X_BS.rotation().matrix()
+        R6 = np.kron(np.eye(2), R_BS)
+        r = R_BS @ p_SC + X_BS.translation() - p_BC  # from C to the shape's centroid
+        H = np.eye(6)
+        H[:3, 3:] = -_skew(r)  # v_shape = v_C + ω × r
+        M_A += H.T @ (R6 @ M_S @ R6.T) @ H
+        absR = np.abs(R_BS)
+        D_q += np.concatenate([absR @ d_S[:3], absR @ d_S[3:]])
+    M_A = 0.5 * (M_A + M_A.T)
+    return HydroBodyParameters(
+        body_name=body.name(),
+        model_name=plant.GetModelInstanceName(body.model_instance()),
+        volume_m3=float(total_volume),
+        p_BC_m=p_BC,
+        added_mass=M_A,
+        linear_damping=np.zeros(6),
+        quadratic_damping=D_q,
+    )
+
+
+def fold_in_inertia(added_mass: np.ndarray) -> tuple[float, np.ndarray]:
+    """(m_f, I_f) with diag(m_f·1, I_f) − M_A ⪰ 0 and I_f a physically valid inertia."""
+    M_A = 0.5 * (np.asarray(added_mass) + np.asarray(added_mass).T)
+    coupling = np.linalg.norm(M_A[:3, 3:], 2)
+    m_f = float(np.linalg.eigvalsh(M_A[:3, :3]).max() + coupling)
+    I_f = M_A[3:, 3:] + coupling * np.eye(3)
+    lam = np.sort(np.linalg.eigvalsh(I_f))
+    I_f = I_f + max(0.0, lam[2] - lam[0] - lam[1]) * np.eye(3)
+    # A hair of slack so Drake's validity checks never see rounding at equality.
+    tol = 1e-9 * max(m_f, 1.0)
+    return m_f * (1.0 + 1e-12), I_f + tol * np.eye(3)
+
+
+def _apply_override(params: HydroBodyParameters, override: BodyHydroConfig) -> None:
+    if override.volume_m3 > 0.0:
+        params.volume_m3 = float(override.volume_m3)
+    if override.center_of_buoyancy_B_m:
+        params.p_BC_m = _vector(override.center_of_buoyancy_B_m, 3, "center_of_buoyancy_B_m")
+    if override.added_mass_diagonal:
+        params.added_mass = np.diag(_vector(override.added_mass_diagonal, 6,
+                                            "added_mass_diagonal"))
+    if override.linear_damping_diagonal:
+        params.linear_damping = _vector(override.linear_damping_diagonal, 6,
+                                        "linear_damping_diagonal")
+    if override.quadratic_damping_diagonal:
+        params.quadratic_damping = _vector(override.quadratic_damping_diagonal, 6,
+                                           "quadratic_damping_diagonal")
+
+
+def _vector(values, size: int, name: str) -> np.ndarray:
+    v = np.asarray(values, dtype=float)
+    if v.shape != (size,):
+        raise ScenarioError(f"hydrodynamics: {name} needs {size} numbers, got {len(values)}")
+    return v
+
+
+def add_hydrodynamics(
+    plant: MultibodyPlant, scene_graph: SceneGraph, config: HydrodynamicsConfig
+) -> HydrodynamicModel:
+    """Resolve all hydro parameters and add the welded added-mass bodies (before Finalize).
+
+    Call after every model is parsed and before ``plant.Finalize()``; pass the result
+    to ``HydrodynamicForces``. Raises ScenarioError for unknown names or a vehicle
+    that cannot be trimmed (links alone more buoyant than the target).
+    """
+    if plant.is_finalized():
+        raise ScenarioError("add_hydrodynamics must be called before plant.Finalize()")
+    rho = config.water_density_kgpm3
+    if not plant.HasModelInstanceNamed(config.vehicle_model_name):
+        raise ScenarioError(f"hydrodynamics: no model '{config.vehicle_model_name}' in the plant")
+    vehicle_instance = plant.GetModelInstanceByName(config.vehicle_model_name)
+    if not plant.HasBodyNamed(config.vehicle_body_name, vehicle_instance):
+        raise ScenarioError(
+            f"hydrodynamics: no body '{config.vehicle_body_name}' in '{config.vehicle_model_name}'"
+        )
+    hull = plant.GetBodyByName(config.vehicle_body_name, vehicle_instance)
+    if config.vehicle_added_mass_matrix:
+        M_A = _vector(config.vehicle_added_mass_matrix, 36, "vehicle_added_mass_matrix")
+        M_A = M_A.reshape(6, 6)
+        if not np.allclose(M_A, M_A.T, atol=1e-9 * max(1.0, np.abs(M_A).max())):
+            raise ScenarioError("hydrodynamics: vehicle_added_mass_matrix must be symmetric")
+    else:
+        M_A = np.diag(_vector(config.vehicle_added_mass_diagonal, 6,
+                              "vehicle_added_mass_diagonal"))
+    if np.linalg.eigvalsh(M_A).min() < -1e-9 * max(1.0, np.abs(M_A).max()):
+        raise ScenarioError("hydrodynamics: the vehicle added mass must be positive semidefinite")
+    vehicle = HydroBodyParameters(
+        body_name=hull.name(),
+        model_name=config.vehicle_model_name,
+        volume_m3=float(config.vehicle_volume_m3 or 0.0),
+        p_BC_m=_vector(config.vehicle_center_of_buoyancy_V_m, 3,
+                       "vehicle_center_of_buoyancy_V_m"),
+        added_mass=M_A,
+        linear_damping=_vector(config.vehicle_linear_damping_diagonal, 6,
+                               "vehicle_linear_damping_diagonal"),
+        quadratic_damping=_vector(config.vehicle_quadratic_damping_diagonal, 6,
+                                  "vehicle_quadratic_damping_diagonal"),
+    )
+
+    overrides = {}
+    for override in config.bodies:
+        if override.model_name:
+            if not plant.HasModelInstanceNamed(override.model_name):
+                raise ScenarioError(f"hydrodynamics.bodies: no model '{override.model_name}'")
+            instance = plant.GetModelInstanceByName(override.model_name)
+            if not plant.HasBodyNamed(override.body_name, instance):
+                raise ScenarioError(f"hydrodynamics.bodies: no body '{override.body_name}' "
+                                    f"in '{override.model_name}'")
+            body = plant.GetBodyByName(override.body_name, instance)
+        else:
+            if not plant.HasBodyNamed(override.body_name):
+                raise ScenarioError(f"hydrodynamics.bodies: no body '{override.body_name}'")
+            body = plant.GetBodyByName(override.body_name)
+        overrides[int(body.index())] = override
+
+    link_bodies = []
+    trim_instances = {vehicle_instance}
+    for name in config.link_model_names:
+        if plant.HasModelInstanceNamed(name):
+            instance = plant.GetModelInstanceByName(name)
+            trim_instances.add(instance)
+            link_bodies += [plant.get_body(i) for i in plant.GetBodyIndices(instance)]
+    listed = {int(b.index()) for b in link_bodies} | {int(hull.index())}
+    link_bodies += [plant.get_body(BodyIndex(i)) for i in overrides if i not in listed]
+
+    bodies = [vehicle]
+    body_list = [hull]
+    for body in link_bodies:
+        params = body_hydro_parameters_from_geometry(
+            plant, scene_graph, body, rho, config.link_added_mass_coefficient,
+            config.link_drag_coefficient)
+        if int(body.index()) in overrides:
+            _apply_override(params, overrides[int(body.index())])
+            trim_instances.add(body.model_instance())
+        if (params.volume_m3 > 0.0 or np.any(params.added_mass)
+                or np.any(params.linear_damping) or np.any(params.quadratic_damping)):
+            bodies.append(params)
+            body_list.append(body)
+
+    if vehicle.volume_m3 <= 0.0:
+        total_mass = sum(plant.get_body(i).default_mass()
+                         for instance in trim_instances for i in plant.GetBodyIndices(instance))
+        link_volume = sum(p.volume_m3 for p in bodies[1:])
+        vehicle.volume_m3 = (1.0 + config.net_buoyancy_fraction) * total_mass / rho - link_volume
+        if vehicle.volume_m3 <= 0.0:
+            raise ScenarioError(
+                "hydrodynamics: cannot auto-trim the vehicle: the links alone displace more "
+                "water than the target buoyancy; set vehicle_volume_m3 or lower net buoyancy")
+
+    for params, body in zip(bodies, body_list):
+        params.added_mass = 0.5 * (params.added_mass + params.added_mass.T)
+        if np.abs(params.added_mass).max() <= 0.0:
+            continue
+        m_f, I_f = fold_in_inertia(params.added_mass)
+        params.fold_mass_kg, params.fold_inertia_kgm2 = m_f, I_f
+        I = RotationalInertia(I_f[0, 0], I_f[1, 1], I_f[2, 2], I_f[0, 1], I_f[0, 2], I_f[1, 2])
+        fold_body = plant.AddRigidBody(
+            f"{body.name()}_added_mass", body.model_instance(),
+            SpatialInertia.MakeFromCentralInertia(m_f, np.zeros(3), I))
+        plant.WeldFrames(body.body_frame(), fold_body.body_frame(),
+                         RigidTransform(params.p_BC_m))
+    return HydrodynamicModel(water_density_kgpm3=rho, bodies=bodies)
+
+
+# ----------------------------------------------------------------------------------------
+# The force law (vectorised over bodies).
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (cheaper than np.cross for small n)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+class _Stacked:
+    """Per-body constants stacked for the vectorised force law."""
+
+    def __init__(self, plant: MultibodyPlant, model: HydrodynamicModel):
+        rho = model.water_density_kgpm3
+        g_W = np.asarray(plant.gravity_field().gravity_vector(), dtype=float)
+        self.body_indices = [
+            plant.GetBodyByName(p.body_name, plant.GetModelInstanceByName(p.model_name)).index()
+            for p in model.bodies
+        ]
+        self.n = len(model.bodies)
+        self.p_BC = np.array([p.p_BC_m for p in model.bodies], dtype=float).reshape(-1, 3)
+        self.M_A = np.array([p.added_mass for p in model.bodies], dtype=float)
+        M_fold = np.zeros_like(self.M_A)
+        for i, p in enumerate(model.bodies):
+            M_fold[i, :3, :3] = p.fold_mass_kg * np.eye(3)
+            M_fold[i, 3:, 3:] = p.fold_inertia_kgm2
+        self.M_fold = M_fold
+        self.M_residual = self.M_A - M_fold
+        self.M_A_trans = np.ascontiguousarray(self.M_A[:, :, :3])
+        self.m_fold = np.array([p.fold_mass_kg for p in model.bodies])
+        self.I_fold = np.array([p.fold_inertia_kgm2 for p in model.bodies]).reshape(-1, 3, 3)
+        self.D_l = np.array([p.linear_damping for p in model.bodies], dtype=float)
+        self.D_q = np.array([p.quadratic_damping for p in model.bodies], dtype=float)
+        volume = np.array([p.volume_m3 for p in model.bodies])
+        self.f_buoyancy_W = -rho * volume[:, None] * g_W[None, :]
+        self.f_fold_gravity_cancel_W = -self.m_fold[:, None] * g_W[None, :]
+        self.has_fold = bool(np.any(self.m_fold > 0.0))
+
+
+def _relative_velocities(S: _Stacked, R_WB, w_W, v_WBo_W, v_current_W):
+    """Body-frame ν at C, ν_r, the current in B, and R_WB (all (n, ·))."""
+    RT = R_WB.transpose(0, 2, 1)
+    wv_B = RT @ np.stack([w_W, v_WBo_W, np.broadcast_to(v_current_W, w_W.shape)], axis=2)
+    w_B = wv_B[:, :, 0]
+    v_C_B = wv_B[:, :, 1] + _cross(w_B, S.p_BC)
+    vc_B = wv_B[:, :, 2]
+    nu = np.concatenate([v_C_B, w_B], axis=1)
+    nu_r = np.concatenate([v_C_B - vc_B, w_B], axis=1)
+    return nu, nu_r, vc_B
+
+
+def _body_frame_wrenches(S: _Stacked, nu, nu_r, vc_B, nu_dot, fold_in: bool):
+    """τ (n, 6), Fossen order in body axes about C, without buoyancy.
+
+    fold_in=True: what must be applied next to the welded added-mass bodies,
+    −(M_A − M_fold)ν̇ − M_A[ω×v_c; 0] − C_A(ν_r)ν_r + C_fold(ν)ν − Dν_r.
+    fold_in=False: the physical −M_A ν̇_r − C_A(ν_r)ν_r − Dν_r.
+    """
+    w = nu[:, 3:]
+    v = nu[:, :3]
+    v_r = nu_r[:, :3]
+    p = (S.M_A @ nu_r[:, :, None])[:, :, 0]
+    p1, p2 = p[:, :3], p[:, 3:]
+    w_fold = (S.I_fold @ w[:, :, None])[:, :, 0]
+    crosses = _cross(np.concatenate([w, v_r, w, w, w, w]),
+                     np.concatenate([p1, p1, p2, vc_B, v, w_fold]))
+    n = S.n
+    c_w_p1, c_vr_p1, c_w_p2 = crosses[:n], crosses[n:2 * n], crosses[2 * n:3 * n]
+    c_w_vc, c_w_v, c_w_Iw = crosses[3 * n:4 * n], crosses[4 * n:5 * n], crosses[5 * n:]
+    M = S.M_residual if fold_in else S.M_A
+    tau = -(M @ nu_dot[:, :, None])[:, :, 0]
+    tau -= (S.M_A_trans @ c_w_vc[:, :, None])[:, :, 0]
+    tau[:, :3] -= c_w_p1
+    tau[:, 3:] -= c_vr_p1 + c_w_p2
+    if fold_in:
+        tau[:, :3] += S.m_fold[:, None] * c_w_v
+        tau[:, 3:] += c_w_Iw
+    tau -= (S.D_l + S.D_q * np.abs(nu_r)) * nu_r
+    return tau
+
+
+def _world_wrenches(S: _Stacked, R_WB, tau, fold_in: bool):
+    """(n, 6) SpatialForce order [m_W; f_W] about C, with buoyancy (and fold gravity cancel)."""
+    m_W = (R_WB @ tau[:, 3:, None])[:, :, 0]
+    f_W = (R_WB @ tau[:, :3, None])[:, :, 0] + S.f_buoyancy_W
+    if fold_in:
+        f_W += S.f_fold_gravity_cancel_W
+    return np.concatenate([m_W, f_W], axis=1)
+
+
+def _nu_dot_from_spatial_accelerations(S: _Stacked, R_WB, w_W, v_WBo_W, A_WB):
+    """Fossen ν̇ (body-frame derivative at C) from Drake's A_WB at Bo in W, (n, 6) [α; a]."""
+    RT = R_WB.transpose(0, 2, 1)
+    alpha_W, a_Bo_W = A_WB[:, :3], A_WB[:, 3:]
+    p_BC_W = (R_WB @ S.p_BC[:, :, None])[:, :, 0]
+    a_C_W = a_Bo_W + _cross(alpha_W, p_BC_W) + _cross(w_W, _cross(w_W, p_BC_W))
+    v_C_W = v_WBo_W + _cross(w_W, p_BC_W)
+    a_C_B = (RT @ a_C_W[:, :, None])[:, :, 0]
+    w_B = (RT @ w_W[:, :, None])[:, :, 0]
+    v_C_B = (RT @ v_C_W[:, :, None])[:, :, 0]
+    return np.concatenate([a_C_B - _cross(w_B, v_C_B), (RT @ alpha_W[:, :, None])[:, :, 0]],
+                          axis=1)
+
+
+class HydrodynamicForces(LeafSystem):
+    """Fossen/Morison hydrodynamics of every hydro body as applied spatial forces.
+
+    Built from the ``HydrodynamicModel`` that ``add_hydrodynamics`` returned (which also
+    added the welded ``<body>_added_mass`` bodies; see the module docstring). Runs at
+    the plant's time step: discrete state holds each body's last ν (for a_prev) and
+    the Gauss–Markov current.
+
+    Input ports:
+      body_poses                 plant's body_poses output (list of X_WB)
+      body_spatial_velocities    plant's body_spatial_velocities output (list of V_WB)
+    Output ports:
+      spatial_forces             list of ExternallyAppliedSpatialForce, one per hydro body,
+                                 at its centre of buoyancy (for the plant's
+                                 applied_spatial_force input)
+      current_velocity_W (3,)    water current in world W [m/s]
+      vehicle_hydro_wrench_V (6,) physical hydrodynamic wrench on the vehicle (added
+                                 mass with the lagged ν̇, C_A, damping, buoyancy), about
+                                 its CB, in V, SpatialForce order [N·m; N]
+    """
+
+    def __init__(self, plant: MultibodyPlant, model: HydrodynamicModel,
+                 current: CurrentConfig | None = None, seed: int = 0,
+                 time_step: float | None = None):
+        super().__init__()
+        self._S = _Stacked(plant, model)
+        self._plant = plant
+        self._model = model
+        current = current or CurrentConfig()
+        self._h = float(time_step if time_step is not None else plant.time_step())
+        if self._h <= 0.0:
+            raise ScenarioError("HydrodynamicForces needs a discrete plant (time_step > 0)")
+        self._current_mean = _vector(current.velocity_W_mps, 3, "current.velocity_W_mps")
+        self._current_std = _vector(current.gauss_markov_std_mps, 3,
+                                    "current.gauss_markov_std_mps")
+        tau_c = max(float(current.gauss_markov_time_constant_s), self._h)
+        self._gm_a = math.exp(-self._h / tau_c)
+        self._gm_b = self._current_std * math.sqrt(1.0 - self._gm_a ** 2)
+        self._gm_active = bool(np.any(self._current_std > 0.0))
+        self._seed = int(seed)
+        self._noise_block = (-1, None)
+        n = self._S.n
+        self._i_current = 6 * n
+        self._i_init = 6 * n + 3
+        x0 = np.zeros(6 * n + 4)
+        x0[self._i_current:self._i_init] = self._current_mean
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._h, offset_sec=0.0,
+                                                update=self._update)
+
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", plant.get_body_poses_output_port().Allocate())
+        self._velocities = self.DeclareAbstractInputPort(
+            "body_spatial_velocities",
+            plant.get_body_spatial_velocities_output_port().Allocate())
+        self._kinematics = self.DeclareCacheEntry(
+            description="hydro body kinematics",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()),
+                                         calc=self._calc_kinematics),
+            prerequisites_of_calc={self._poses.ticket(), self._velocities.ticket()})
+        self._wrenches = self.DeclareCacheEntry(
+            description="hydro wrenches",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()),
+                                         calc=self._calc_wrenches),
+            prerequisites_of_calc={self._poses.ticket(), self._velocities.ticket(),
+                                   self.xd_ticket()})
+
+        self._forces = []
+        for body_index, p_BC in zip(self._S.body_indices, self._S.p_BC):
+            F = ExternallyAppliedSpatialForce()
+            F.body_index = body_index
+            F.p_BoBq_B = p_BC
+            self._forces.append(F)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_spatial_forces,
+            prerequisites_of_calc={self._wrenches.ticket()})
+        self.DeclareVectorOutputPort(
+            "current_velocity_W", BasicVector(3), self._calc_current,
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "vehicle_hydro_wrench_V", BasicVector(6), self._calc_vehicle_wrench,
+            prerequisites_of_calc={self._wrenches.ticket()})
+
+    @property
+    def model(self) -> HydrodynamicModel:
+        """The resolved parameters (vehicle first)."""
+        return self._model
+
+    # -- per-step computations -----------------------------------------------------------
+
+    def _body_kinematics(self, poses, velocities):
+        idx = self._S.body_indices
+        A = np.array([poses[i].GetAsMatrix34() for i in idx])
+        V = np.array([velocities[i].get_coeffs() for i in idx])
+        return A[:, :, :3], V[:, :3], V[:, 3:]
+
+    def _calc_kinematics(self, context, value):
+        R, w_W, v_W = self._body_kinematics(self._poses.Eval(context),
+                                            self._velocities.Eval(context))
+        value.set_value((R, w_W, v_W))
+
+    def _calc_wrenches(self, context, value):
+        S = self._S
+        R, w_W, v_W = self._kinematics.Eval(context)
+        x = context.get_discrete_state_vector().get_value()
+        current = x[self._i_current:self._i_init]
+        nu, nu_r, vc_B = _relative_velocities(S, R, w_W, v_W, current)
+        if x[self._i_init] > 0.0:
+            a_prev = (nu - x[:self._i_current].reshape(S.n, 6)) / self._h
+        else:
+            a_prev = np.zeros_like(nu)
+        tau = _body_frame_wrenches(S, nu, nu_r, vc_B, a_prev, fold_in=True)
+        value.set_value((_world_wrenches(S, R, tau, fold_in=True), tau, a_prev, nu, R))
+
+    def _calc_spatial_forces(self, context, output):
+        F_W = self._wrenches.Eval(context)[0]
+        for force, F in zip(self._forces, F_W):
+            force.F_Bq_W = SpatialForce(F)
+        output.set_value(self._forces)
+
+    def _calc_current(self, context, output):
+        x = context.get_discrete_state_vector().get_value()
+        output.SetFromVector(x[self._i_current:self._i_init])
+
+    def _calc_vehicle_wrench(self, context, output):
+        S = self._S
+        _, tau, a_prev, nu, R = self._wrenches.Eval(context)
+        w = nu[0, 3:]
+        # Remove the fold-in correction: +M_fold a_prev + C_fold(ν)ν restores −M_A ν̇_r.
+        tau_phys = tau[0] - S.M_fold[0] @ a_prev[0]
+        tau_phys[:3] -= S.m_fold[0] * np.cross(w, nu[0, :3])
+        tau_phys[3:] -= np.cross(w, S.I_fold[0] @ w)
+        f = tau_phys[:3] + R[0].T @ S.f_buoyancy_W[0]
+        output.SetFromVector(np.concatenate([tau_phys[3:], f]))
+
+    def _noise(self, step: int) -> np.ndarray:
+        # Blocks of samples keyed by (seed, block): a pure function of the step index,
+        # so reruns and re-initialised contexts reproduce the same current.
+        block_size = 1024
+        block, offset = divmod(step, block_size)
+        if self._noise_block[0] != block:
+            rng = np.random.default_rng([self._seed, block])
+            self._noise_block = (block, rng.standard_normal((block_size, 3)))
+        return self._noise_block[1][offset]
+
+    def _update(self, context, discrete_state):
+        R, w_W, v_W = self._kinematics.Eval(context)
+        x = context.get_discrete_state_vector().get_value()
+        current = x[self._i_current:self._i_init]
+        nu, _, _ = _relative_velocities(self._S, R, w_W, v_W, current)
+        x_next = np.empty_like(x)
+        x_next[:self._i_current] = nu.ravel()
+        if self._gm_active:
+            step = round(context.get_time() / self._h)
+            deviation = current - self._current_mean
+            x_next[self._i_current:self._i_init] = (
+                self._current_mean + self._gm_a * deviation + self._gm_b * self._noise(step))
+        else:
+            x_next[self._i_current:self._i_init] = current
+        x_next[self._i_init] = 1.0
+        discrete_state.set_value(x_next)
+
+    # -- for estimators -------------------------------------------------------------------
+
+    def CalcHydroWrenches(self, plant_context, v_dot: np.ndarray,
+                          current_velocity_W: np.ndarray | None = None,
+                          fold_in: bool = True) -> np.ndarray:
+        """(n_bodies, 6) wrenches [m_W; f_W] about each C for the plant state and v̇.
+
+        Same force law as the system, with the true body accelerations (from v̇)
+        in place of the lagged a_prev. fold_in=True: the forces the system applies
+        next to the welded added-mass bodies (use with CalcInverseDynamics of this
+        plant); fold_in=False: the full physical hydrodynamic wrench (−M_A ν̇_r, ...).
+        """
+        S = self._S
+        plant = self._plant
+        R, w_W, v_W = self._body_kinematics(
+            plant.get_body_poses_output_port().Eval(plant_context),
+            plant.get_body_spatial_velocities_output_port().Eval(plant_context))
+        A_all = plant.CalcSpatialAccelerationsFromVdot(plant_context, np.asarray(v_dot))
+        A_WB = np.array([A_all[int(i)].get_coeffs() for i in S.body_indices])
+        nu_dot = _nu_dot_from_spatial_accelerations(S, R, w_W, v_W, A_WB)
+        current = (self._current_mean if current_velocity_W is None
+                   else np.asarray(current_velocity_W, dtype=float))
+        nu, nu_r, vc_B = _relative_velocities(S, R, w_W, v_W, current)
+        tau = _body_frame_wrenches(S, nu, nu_r, vc_B, nu_dot, fold_in=fold_in)
+        return _world_wrenches(S, R, tau, fold_in=fold_in)
+
+    def CalcHydroMultibodyForces(self, plant_context, v_dot: np.ndarray,
+                                 current_velocity_W: np.ndarray | None = None,
+                                 fold_in: bool = True) -> MultibodyForces:
+        """The wrenches of ``CalcHydroWrenches`` as MultibodyForces (for CalcInverseDynamics)."""
+        plant = self._plant
+        forces = MultibodyForces(plant)
+        F_W = self.CalcHydroWrenches(plant_context, v_dot, current_velocity_W, fold_in)
+        for body_index, p_BC, F in zip(self._S.body_indices, self._S.p_BC, F_W):
+            body = plant.get_body(body_index)
+            p_BC_W = plant.EvalBodyPoseInWorld(plant_context, body).rotation() @ p_BC
+            body.AddInForce(plant_context, p_BC_W, SpatialForce(F), plant.world_frame(), forces)
+        return forces
+
+
+def generalized_hydro_forces(hydro: HydrodynamicForces, plant_context, v_dot: np.ndarray,
+                             current_velocity_W: np.ndarray | None = None,
+                             fold_in: bool = True) -> np.ndarray:
+    """Hydrodynamic generalized forces (nv,) for a plant state and acceleration v̇.
+
+    Buoyancy + drag + added mass of every hydro body, by the same force law as
+    ``HydrodynamicForces`` (true accelerations instead of the lag). With fold_in=True
+    these are the applied forces that, together with the welded added-mass bodies
+    already in the plant's mass matrix, make up the hydrodynamics: underwater inverse
+    dynamics is ``plant.CalcInverseDynamics(ctx, v̇, hydro.CalcHydroMultibodyForces(ctx,
+    v̇))``, or equivalently ID(v̇) in the plant minus this vector.
+    """
+    plant = hydro._plant
+    forces = hydro.CalcHydroMultibodyForces(plant_context, v_dot, current_velocity_W, fold_in)
+    return plant.CalcGeneralizedForces(plant_context, forces)

@@ -1,0 +1,71 @@
+"""Thrust allocation: exact inside the envelope, better than clipping outside."""
+
+import numpy as np
+import pytest
+
+from uuv_drake.control.allocation import (
+    ThrustAllocator,
+    ThrusterGeometryConfig,
+    allocation_matrix_from_geometry,
+    check_allocation_matrix,
+    clip_allocation,
+)
+from uuv_drake.errors import ScenarioError
+
+THRUST_MAX_N = 100.0
+THRUST_MIN_N = -70.0
+
+
+@pytest.fixture(scope="module")
+def allocator():
+    B = allocation_matrix_from_geometry(ThrusterGeometryConfig())
+    return ThrustAllocator(B, THRUST_MIN_N, THRUST_MAX_N)
+
+
+def test_matrix_of_the_default_layout_has_full_rank_and_known_columns():
+    geometry = ThrusterGeometryConfig()
+    B = allocation_matrix_from_geometry(geometry)
+    assert np.linalg.matrix_rank(B) == 6
+    k, l, h = geometry.k_m, geometry.l_m, geometry.h_m
+    # T1 at (-k, +l, 0) pushing +x: yaw moment -l, surge force 1.
+    np.testing.assert_allclose(B[:, 0], [0, 0, -l, 1, 0, 0])
+    # T3 at (0, 0, -h) pushing +y: roll moment +h.
+    np.testing.assert_allclose(B[:, 2], [h, 0, 0, 0, 1, 0])
+    # T4 at (+k, 0, 0) pushing +z: pitch moment -k (nose up is -my).
+    np.testing.assert_allclose(B[:, 3], [0, -k, 0, 0, 0, 1])
+
+
+def test_geometry_mismatch_names_both():
+    B = allocation_matrix_from_geometry(ThrusterGeometryConfig())
+    with pytest.raises(ScenarioError, match="thruster_1.*sdf.*stabiliser.geometry"):
+        check_allocation_matrix(B, ThrusterGeometryConfig(l_m=0.4))
+    check_allocation_matrix(B, ThrusterGeometryConfig())
+
+
+def test_wrenches_inside_the_envelope_are_reproduced(allocator):
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        T_true = rng.uniform(THRUST_MIN_N, THRUST_MAX_N, 6)
+        w = allocator.B @ T_true
+        T = allocator.thrusts(w)
+        assert not allocator.last_saturated
+        np.testing.assert_allclose(allocator.B @ T, w, atol=1e-9)
+
+
+def test_wrenches_outside_the_envelope_beat_clipping_and_respect_limits(allocator):
+    rng = np.random.default_rng(4)
+    improved = 0
+    for _ in range(50):
+        T_true = rng.uniform(3 * THRUST_MIN_N, 3 * THRUST_MAX_N, 6)
+        T_true[0] = 2.5 * THRUST_MAX_N  # at least one thruster is out of range
+        w = allocator.B @ T_true
+        T = allocator.thrusts(w)
+        assert allocator.last_saturated
+        assert np.all(T >= THRUST_MIN_N) and np.all(T <= THRUST_MAX_N)
+        error_qp = np.linalg.norm(allocator.B @ T - w)
+        error_clip = np.linalg.norm(
+            allocator.B @ clip_allocation(allocator.B, w, THRUST_MIN_N, THRUST_MAX_N) - w
+        )
+        assert error_qp <= error_clip * (1 + 1e-6) + 1e-6
+        improved += error_qp < 0.99 * error_clip
+    assert improved > 25

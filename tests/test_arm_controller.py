@@ -1,0 +1,449 @@
+"""ArmController: double correction, tracking, joint limits, and its pure functions."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+
+from uuv_drake.control.arm_controller import (
+    MODELS_DIR,
+    ArmController,
+    ArmControllerConfig,
+    _make_parser,
+    damped_least_squares_with_limits,
+    friction_compensation,
+    rotation_error,
+)
+from uuv_drake.control.drives import JointDrives, JointDrivesConfig
+
+# A non-singular working configuration (Corke's "nominal" qn), arm hanging under the hull.
+Q_NOMINAL = np.array([0.0, np.pi / 4, -np.pi, 0.0, np.pi / 4, 0.0])
+DRIFT_m = 0.05
+DRIFT_rad = np.deg2rad(3.0)
+TOLERANCE_m = 1e-3
+DRIFT_START_s = 0.5
+DRIFT_DURATION_s = 2.0
+DRIFT_PD_FREQUENCY_rad_per_s = 20.0
+
+
+class _LineSource(LeafSystem):
+    """Tool pose moving from X_WG_start along a straight line at constant speed, then still."""
+
+    def __init__(self, X_WG_start: RigidTransform, direction_W, speed_mps, length_m, start_s):
+        super().__init__()
+        self._X0 = X_WG_start
+        self._u = np.asarray(direction_W, dtype=float) / np.linalg.norm(direction_W)
+        self._speed, self._length, self._start = speed_mps, length_m, start_s
+        self.DeclareAbstractOutputPort(
+            "X_WG_desired", lambda: Value(RigidTransform()), self._calc_pose,
+            prerequisites_of_calc={self.time_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "V_WG_desired", 6, self._calc_velocity, prerequisites_of_calc={self.time_ticket()}
+        )
+
+    def s(self, t: float) -> float:
+        return float(np.clip((t - self._start) * self._speed, 0.0, self._length))
+
+    def moving(self, t: float) -> bool:
+        return 0.0 < (t - self._start) * self._speed < self._length
+
+    def p_WG(self, t: float) -> np.ndarray:
+        return self._X0.translation() + self.s(t) * self._u
+
+    def _calc_pose(self, context, output):
+        output.set_value(RigidTransform(self._X0.rotation(), self.p_WG(context.get_time())))
+
+    def _calc_velocity(self, context, output: BasicVector):
+        v = self._speed * self._u if self.moving(context.get_time()) else np.zeros(3)
+        output.SetFromVector(np.concatenate([np.zeros(3), v]))
+
+
+class _DriftingVehicle(LeafSystem):
+    """Pushes the free hull along a smooth drift to ``_drifted_pose()`` and reports its pose.
+
+    A PD wrench on the hull toward X_WV*(t) = s(t)-interpolated drift (cosine step
+    from DRIFT_START_s over DRIFT_DURATION_s), plus the whole system's weight. The
+    hull need not follow exactly: the controller is given the hull's *true* pose.
+    """
+
+    def __init__(self, plant: MultibodyPlant, vehicle):
+        super().__init__()
+        from pydrake.multibody.math import SpatialForce
+        from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+
+        self._hull = plant.GetBodyByName("hull", vehicle)
+        self._index = int(self._hull.index())
+        context = plant.CreateDefaultContext()
+        self._mass = plant.CalcTotalMass(context)
+        self._weight = -self._mass * plant.gravity_field().gravity_vector()
+        self._drift = _drifted_pose()
+        axis_angle = self._drift.rotation().ToAngleAxis()
+        self._axis, self._angle = axis_angle.axis(), axis_angle.angle()
+        self._force = ExternallyAppliedSpatialForce()
+        self._force.body_index = self._hull.index()
+        self._SpatialForce = SpatialForce
+        self._poses = self.DeclareAbstractInputPort("poses", Value([RigidTransform()]))
+        self._velocities = self.DeclareAbstractInputPort(
+            "velocities", plant.get_body_spatial_velocities_output_port().Allocate()
+        )
+        self.DeclareAbstractOutputPort(
+            "forces", lambda: Value([ExternallyAppliedSpatialForce()]), self._calc_forces
+        )
+        self.DeclareVectorOutputPort("p_WV_measured", 3, self._calc_p)
+        self.DeclareVectorOutputPort("R_WV_measured", 9, self._calc_R)
+
+    def X_WV_prescribed(self, t: float) -> tuple[RigidTransform, float]:
+        """Prescribed pose and ds/dt of the drift fraction s(t)."""
+        from pydrake.common.eigen_geometry import AngleAxis
+
+        tau = np.clip((t - DRIFT_START_s) / DRIFT_DURATION_s, 0.0, 1.0)
+        s = 0.5 * (1.0 - np.cos(np.pi * tau))
+        sdot = 0.5 * np.pi * np.sin(np.pi * tau) / DRIFT_DURATION_s if 0 < tau < 1 else 0.0
+        X = RigidTransform(
+            RotationMatrix(AngleAxis(s * self._angle, self._axis)),
+            s * self._drift.translation(),
+        )
+        return X, sdot
+
+    def _X_WV(self, context) -> RigidTransform:
+        return self._poses.Eval(context)[self._index]
+
+    def _calc_forces(self, context, output):
+        X_WV = self._X_WV(context)
+        V_WV = self._velocities.Eval(context)[self._index]
+        X_star, sdot = self.X_WV_prescribed(context.get_time())
+        omega = DRIFT_PD_FREQUENCY_rad_per_s
+        kp, kd = omega**2, 2.0 * omega
+        e_p = X_star.translation() - X_WV.translation()
+        e_R = rotation_error(X_star.rotation().matrix(), X_WV.rotation().matrix())
+        v_star = sdot * self._drift.translation()
+        w_star = sdot * self._angle * self._axis
+        force = self._mass * (kp * e_p + kd * (v_star - V_WV.translational())) + self._weight
+        torque = self._mass * (kp * e_R + kd * (w_star - V_WV.rotational()))
+        self._force.F_Bq_W = self._SpatialForce(torque, force)
+        output.set_value([self._force])
+
+    def _calc_p(self, context, output: BasicVector):
+        output.SetFromVector(self._X_WV(context).translation())
+
+    def _calc_R(self, context, output: BasicVector):
+        output.SetFromVector(self._X_WV(context).rotation().matrix().reshape(9))
+
+
+def _drifted_pose() -> RigidTransform:
+    """Vehicle drifted 5 cm and rotated 3° (about a skew axis) from the station X_WV = I."""
+    axis = np.array([1.0, -1.0, 2.0]) / np.sqrt(6.0)
+    direction = np.array([1.0, 2.0, -1.0]) / np.sqrt(6.0)
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    return RigidTransform(RotationMatrix(AngleAxis(DRIFT_rad, axis)), DRIFT_m * direction)
+
+
+def _configure_reflected_inertia(plant: MultibodyPlant, config: JointDrivesConfig) -> None:
+    """Gear ratio and rotor inertia on the arm's actuators, before Finalize.
+
+    Same as ``drives.configure_joint_actuators``, which cannot be used before
+    Finalize in drake 1.51: ``GetJointActuatorIndices(model_instance)`` is empty
+    until then (the unfiltered ``GetJointActuatorIndices()`` is not).
+    """
+    for index in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(index)
+        i = int(actuator.joint().name().rsplit("_", 1)[1]) - 1
+        actuator.set_default_gear_ratio(config.gear_ratio[i])
+        actuator.set_default_rotor_inertia(config.rotor_inertia_kgm2[i])
+
+
+def _build(
+    config: ArmControllerConfig, X_WV_true: RigidTransform | None, target, use_drives=True
+):
+    """Plant (vehicle, arm, tool) + drives + ArmController.
+
+    With ``X_WV_true`` the hull is welded there and navigation reports that pose;
+    with None the hull floats, pushed along a prescribed drift by
+    :class:`_DriftingVehicle`, and navigation reports its true pose (no delay).
+    ``target`` is either a RigidTransform (a still tool pose) or a LeafSystem with
+    X_WG_desired / V_WG_desired outputs.
+    """
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(MultibodyPlant(time_step=1e-3))
+    parser = _make_parser(plant)
+    (vehicle,) = parser.AddModels(str(MODELS_DIR / "uuv.sdf"))
+    (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
+    (tool,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
+    if X_WV_true is not None:
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("hull", vehicle), X_WV_true)
+    plant.WeldFrames(
+        plant.GetFrameByName("arm_mount", vehicle), plant.GetFrameByName("puma_base", arm)
+    )
+    plant.WeldFrames(
+        plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body", tool)
+    )
+    drives_config = JointDrivesConfig(enabled=use_drives)
+    if use_drives:
+        _configure_reflected_inertia(plant, drives_config)
+    plant.Finalize()
+
+    if use_drives:
+        friction = {
+            "viscous_friction_Nms_per_rad": drives_config.viscous_friction_Nms,
+            "coulomb_friction_Nm": drives_config.coulomb_friction_Nm,
+            "reflected_inertia_kgm2": drives_config.reflected_inertia_kgm2(),
+        }
+        config.friction_smoothing_speed_rad_per_s = drives_config.coulomb_velocity_scale_radps
+    else:
+        friction = {}
+    controller = builder.AddSystem(
+        ArmController(config, X_WV_station=RigidTransform(), **friction)
+    )
+    drives = builder.AddSystem(JointDrives(drives_config))
+    if isinstance(target, RigidTransform):
+        pose = builder.AddSystem(ConstantValueSource(Value(target)))
+        builder.Connect(pose.get_output_port(), controller.GetInputPort("X_WG_desired"))
+        velocity = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+        builder.Connect(velocity.get_output_port(), controller.GetInputPort("V_WG_desired"))
+    else:
+        builder.AddSystem(target)
+        builder.Connect(
+            target.GetOutputPort("X_WG_desired"), controller.GetInputPort("X_WG_desired")
+        )
+        builder.Connect(
+            target.GetOutputPort("V_WG_desired"), controller.GetInputPort("V_WG_desired")
+        )
+    k = builder.AddSystem(ConstantVectorSource([0.0]))
+    builder.Connect(k.get_output_port(), controller.GetInputPort("k_displacement_m"))
+    if X_WV_true is not None:
+        for name, value in [
+            ("p_WV_measured", X_WV_true.translation()),
+            ("R_WV_measured", X_WV_true.rotation().matrix().reshape(9)),
+        ]:
+            source = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
+            builder.Connect(source.get_output_port(), controller.GetInputPort(name))
+    else:
+        vehicle_driver = builder.AddSystem(_DriftingVehicle(plant, vehicle))
+        builder.Connect(plant.get_body_poses_output_port(), vehicle_driver.GetInputPort("poses"))
+        builder.Connect(
+            plant.get_body_spatial_velocities_output_port(),
+            vehicle_driver.GetInputPort("velocities"),
+        )
+        builder.Connect(
+            vehicle_driver.GetOutputPort("forces"), plant.get_applied_spatial_force_input_port()
+        )
+        for name in ("p_WV_measured", "R_WV_measured"):
+            builder.Connect(vehicle_driver.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(plant.get_state_output_port(arm), controller.GetInputPort("arm_state"))
+    builder.Connect(plant.get_state_output_port(arm), drives.GetInputPort("arm_state"))
+    builder.Connect(
+        controller.GetOutputPort("motor_torque_command"),
+        drives.GetInputPort("motor_torque_command"),
+    )
+    builder.Connect(drives.GetOutputPort("joint_actuation"), plant.get_actuation_input_port(arm))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, arm, Q_NOMINAL)
+    G = plant.GetFrameByName("tool_tip", tool)
+    return diagram, context, plant, plant_context, G, controller
+
+
+def _X_VG_nominal() -> RigidTransform:
+    """Tool pose in V at Q_NOMINAL, from the controller's own arm model."""
+    controller = ArmController(ArmControllerConfig())
+    model = controller.arm_model
+    context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(context, Q_NOMINAL)
+    return model.tool_frame.CalcPoseInWorld(context)
+
+
+def _tool_error_after_drift(double_correction: bool) -> tuple[float, float]:
+    """World tool position / rotation error [m, rad] after 1.5 s with a drifted vehicle."""
+    X_WG_target = _X_VG_nominal()  # the still object's point, station X_WV = I
+    X_WV_true = _drifted_pose()
+    config = ArmControllerConfig(double_correction=double_correction)
+    diagram, context, plant, plant_context, G, _ = _build(config, X_WV_true, X_WG_target)
+    simulator = Simulator(diagram, context)
+    simulator.AdvanceTo(1.5)
+    X_WG = plant.CalcRelativeTransform(plant_context, plant.world_frame(), G)
+    position_error = np.linalg.norm(X_WG.translation() - X_WG_target.translation())
+    rotation = np.linalg.norm(
+        rotation_error(X_WG_target.rotation().matrix(), X_WG.rotation().matrix())
+    )
+    return position_error, rotation
+
+
+def test_double_correction_holds_the_tool_on_a_still_object():
+    position_error, rotation = _tool_error_after_drift(double_correction=True)
+    assert position_error < TOLERANCE_m
+    assert rotation < np.deg2rad(0.05)
+
+
+def test_double_correction_holds_the_tool_while_the_vehicle_drifts():
+    X_WG_target = _X_VG_nominal()
+    config = ArmControllerConfig(double_correction=True)
+    diagram, context, plant, plant_context, G, _ = _build(config, None, X_WG_target)
+    hull = plant.GetBodyByName("hull")
+    simulator = Simulator(diagram, context)
+    worst, t, sample = 0.0, 0.0, 0.01
+    while t < DRIFT_START_s + DRIFT_DURATION_s + 0.5:
+        t += sample
+        simulator.AdvanceTo(t)
+        p_WG = plant.CalcRelativeTransform(plant_context, plant.world_frame(), G).translation()
+        worst = max(worst, float(np.linalg.norm(p_WG - X_WG_target.translation())))
+    X_WV = plant.EvalBodyPoseInWorld(plant_context, hull)
+    drift_m = np.linalg.norm(X_WV.translation())
+    drift_rad = X_WV.rotation().ToAngleAxis().angle()
+    print(f"live drift {drift_m * 1e3:.1f} mm / {np.rad2deg(drift_rad):.2f} deg: "
+          f"max tool error {worst * 1e3:.3f} mm")
+    assert drift_m == pytest.approx(DRIFT_m, rel=0.1)  # the vehicle did drift
+    assert drift_rad == pytest.approx(DRIFT_rad, rel=0.1)
+    assert worst < TOLERANCE_m
+
+
+def test_without_double_correction_the_tool_follows_the_drift():
+    position_error, rotation = _tool_error_after_drift(double_correction=False)
+    # The tool stays fixed in V, so its world error is the drift (5 cm translation
+    # plus 3° about an axis through the CB, acting on the ~1 m lever of the tool).
+    X_VG = _X_VG_nominal()
+    expected = np.linalg.norm((_drifted_pose() @ X_VG).translation() - X_VG.translation())
+    assert position_error == pytest.approx(expected, rel=0.05)
+    assert position_error > 0.9 * DRIFT_m
+    assert rotation == pytest.approx(DRIFT_rad, rel=0.05)
+
+
+def test_tracks_a_straight_line_within_a_millimetre_rms():
+    speed, length, start = 0.02, 0.10, 0.3
+    X_WG_start = _X_VG_nominal()
+    line = _LineSource(X_WG_start, [1.0, 0.5, 0.3], speed, length, start)
+    diagram, context, plant, plant_context, G, _ = _build(
+        ArmControllerConfig(), RigidTransform(), line
+    )
+    simulator = Simulator(diagram, context)
+    errors = []
+    t, t_end, sample = 0.0, start + length / speed + 0.2, 0.01
+    while t < t_end:
+        t += sample
+        simulator.AdvanceTo(t)
+        if line.moving(t):
+            p_WG = plant.CalcRelativeTransform(plant_context, plant.world_frame(), G).translation()
+            errors.append(np.linalg.norm(p_WG - line.p_WG(t)))
+    errors = np.asarray(errors)
+    rms = float(np.sqrt(np.mean(errors**2)))
+    print(f"line tracking: rms {rms * 1e3:.3f} mm, max {errors.max() * 1e3:.3f} mm")
+    assert len(errors) > 0.9 * length / speed / sample
+    assert rms < TOLERANCE_m
+
+
+def _controller_alone(config: ArmControllerConfig, q_measured, X_WG_target):
+    """ArmController with every input fixed (vehicle at the station)."""
+    controller = ArmController(config)
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("X_WG_desired").FixValue(context, X_WG_target)
+    controller.GetInputPort("V_WG_desired").FixValue(context, np.zeros(6))
+    controller.GetInputPort("k_displacement_m").FixValue(context, [0.0])
+    controller.GetInputPort("p_WV_measured").FixValue(context, np.zeros(3))
+    controller.GetInputPort("R_WV_measured").FixValue(context, np.eye(3).reshape(9))
+    controller.GetInputPort("arm_state").FixValue(
+        context, np.concatenate([q_measured, np.zeros(6)])
+    )
+    return controller, context
+
+
+def test_ik_respects_the_joint_limits():
+    config = ArmControllerConfig()
+    model = ArmController(config).arm_model
+    upper = model.q_upper[0] - config.joint_limit_margin_rad
+    q_start = Q_NOMINAL.copy()
+    q_start[0] = upper - 0.1
+    # A target that needs joint 1 0.3 rad beyond its limit.
+    q_target = q_start.copy()
+    q_target[0] = upper + 0.3
+    plant_context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(plant_context, q_target)
+    X_VG_target = model.tool_frame.CalcPoseInWorld(plant_context)
+    controller, context = _controller_alone(config, q_start, X_VG_target)
+    simulator = Simulator(controller, context)
+    simulator.AdvanceTo(0.5)
+    q_d = controller.GetOutputPort("q_desired").Eval(context)
+    assert np.all(q_d <= model.q_upper - config.joint_limit_margin_rad + 1e-12)
+    assert np.all(q_d >= model.q_lower + config.joint_limit_margin_rad - 1e-12)
+    assert q_d[0] == pytest.approx(upper, abs=1e-6)  # pressed against the limit
+    v_d = controller.GetOutputPort("v_desired").Eval(context)
+    assert np.all(np.abs(v_d) <= model.v_limit + 1e-12)
+
+
+def test_k_displacement_moves_the_target_along_the_approach_direction():
+    config = ArmControllerConfig()
+    X_WG = _X_VG_nominal()
+    controller, context = _controller_alone(config, Q_NOMINAL, X_WG)
+    controller.GetInputPort("k_displacement_m").FixValue(context, [0.004])
+    p_VG, _ = controller.target_in_vehicle_frame(context)
+    expected = X_WG.translation() + 0.004 * X_WG.rotation().matrix()[:, 2]
+    np.testing.assert_allclose(p_VG, expected, atol=1e-12)
+
+
+def test_double_correction_formula():
+    config = ArmControllerConfig(double_correction=True)
+    X_WV = _drifted_pose()
+    X_WG = RigidTransform(RollPitchYaw(0.3, -0.2, 1.0), [0.9, 0.1, -1.2])
+    controller, context = _controller_alone(config, Q_NOMINAL, X_WG)
+    controller.GetInputPort("p_WV_measured").FixValue(context, X_WV.translation())
+    controller.GetInputPort("R_WV_measured").FixValue(context, X_WV.rotation().matrix().reshape(9))
+    p_VG, R_VG = controller.target_in_vehicle_frame(context)
+    X_VG = X_WV.inverse() @ X_WG
+    np.testing.assert_allclose(p_VG, X_VG.translation(), atol=1e-12)
+    np.testing.assert_allclose(R_VG, X_VG.rotation().matrix(), atol=1e-12)
+
+
+def test_rotation_error_is_the_log_map():
+    axis = np.array([0.2, -0.5, 0.8]) / np.linalg.norm([0.2, -0.5, 0.8])
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    R_current = RollPitchYaw(0.1, 0.4, -0.7).ToRotationMatrix().matrix()
+    for angle in [1e-9, 0.01, 1.0, 3.0]:
+        R_target = RotationMatrix(AngleAxis(angle, axis)).matrix() @ R_current
+        np.testing.assert_allclose(rotation_error(R_target, R_current), angle * axis, atol=1e-9)
+
+
+def test_damped_least_squares_without_active_limits_solves_the_system():
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(6, 6))
+    v_true = rng.normal(size=6)
+    big = np.full(6, 1e3)
+    v = damped_least_squares_with_limits(J, J @ v_true, 1e-6, -big, big, big, 6)
+    np.testing.assert_allclose(v, v_true, atol=1e-6)
+    # A speed limit scales the whole vector: the direction is kept.
+    limit = np.full(6, 0.5 * np.max(np.abs(v_true)))
+    v = damped_least_squares_with_limits(J, J @ v_true, 1e-6, -big, big, limit, 6)
+    np.testing.assert_allclose(v, 0.5 * v_true, atol=1e-6)
+
+
+def test_friction_compensation_values():
+    b, fc, vs = np.array([2.0]), np.array([3.0]), 0.05
+    assert friction_compensation(np.array([1.0]), b, fc, vs)[0] == pytest.approx(
+        2.0 + 3.0 * np.tanh(20.0)
+    )
+    assert friction_compensation(np.array([0.0]), b, fc, vs)[0] == 0.0
+    assert friction_compensation(np.array([-vs]), b, fc, vs)[0] == pytest.approx(
+        -2.0 * vs - 3.0 * np.tanh(1.0)
+    )
+
+
+def test_update_cost_is_reported():
+    controller, context = _controller_alone(ArmControllerConfig(), Q_NOMINAL, _X_VG_nominal())
+    controller.GetInputPort("V_WG_desired").FixValue(context, [0, 0, 0, 0.02, 0, 0])
+    simulator = Simulator(controller, context)
+    simulator.AdvanceTo(0.1)  # warm up
+    duration_s = 1.0
+    start = time.perf_counter()
+    simulator.AdvanceTo(0.1 + duration_s)
+    per_update_us = (time.perf_counter() - start) / (duration_s / 1e-3) * 1e6
+    print(f"ArmController update: {per_update_us:.1f} us")
+    assert per_update_us < 1000.0  # 1 kHz must fit in real time with room to spare

@@ -1,0 +1,63 @@
+"""Linearised hover loop: stable with margins at default gains, unstable when overdriven."""
+
+import dataclasses
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+from pydrake.systems.framework import DiagramBuilder
+
+from uuv_drake.analysis.linearize import (
+    PlantSide,
+    build_minimal_plant_side,
+    format_report,
+    linearize_loop,
+)
+from uuv_drake.control.navigation import NavigationConfig
+from uuv_drake.control.stabiliser import StabiliserConfig
+
+ACTUATOR_TIME_CONSTANT_S = 0.1
+REQUIRED_PHASE_MARGIN_DEG = 45.0
+
+
+def test_default_gains_are_stable_with_45_degrees_phase_margin():
+    report = linearize_loop(build_minimal_plant_side(), NavigationConfig(), StabiliserConfig(),
+                            ACTUATOR_TIME_CONSTANT_S)
+    assert report.stable
+    assert np.all(report.continuous_eigenvalues().real < 0)
+    assert np.all(report.phase_margin_deg >= REQUIRED_PHASE_MARGIN_DEG), format_report(report)
+    assert np.all(report.gain_margin_dB > 6.0)
+    assert "phase margin" in format_report(report)
+
+
+def test_destabilising_gain_gives_an_unstable_eigenvalue():
+    fast = dataclasses.replace(StabiliserConfig(), natural_frequency_radps=[4.0] * 6)
+    report = linearize_loop(build_minimal_plant_side(), NavigationConfig(), fast,
+                            ACTUATOR_TIME_CONSTANT_S)
+    assert not report.stable
+    assert np.any(report.continuous_eigenvalues().real > 0)
+
+
+def test_finite_differences_match_drake_linearize_on_a_bare_plant():
+    """The fallback route agrees with Drake's Linearize where both apply."""
+    from uuv_drake.analysis.linearize import _discrete_jacobians, _linearize_plant_side
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=1e-3, use_sampled_output_ports=False), builder)
+    plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
+    body = plant.AddRigidBody("hull", SpatialInertia.MakeFromCentralInertia(
+        500.0, np.zeros(3), RotationalInertia(50.0, 150.0, 180.0)))
+    plant.Finalize()
+    side = PlantSide(plant, plant.get_applied_generalized_force_input_port(), plant, body,
+                     RigidTransform(), np.zeros(6), np.ones(6), "bare plant")
+    A, B, _, _, method = _linearize_plant_side(side)
+    assert method == "drake Linearize"
+    context = plant.CreateDefaultContext()
+    plant.get_applied_generalized_force_input_port().FixValue(context, np.zeros(6))
+    A_fd, (B_fd,) = _discrete_jacobians(plant, context,
+                                        [plant.get_applied_generalized_force_input_port()])
+    kept = [i for i in range(13) if i != body.floating_positions_start()]
+    np.testing.assert_allclose(A_fd[np.ix_(kept, kept)], A, atol=1e-6)
+    np.testing.assert_allclose(B_fd[kept], B, atol=1e-8)

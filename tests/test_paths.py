@@ -1,0 +1,283 @@
+"""Tool paths: generation, eq. (3) transfer, projection onto a dented + fouled barrel, B-spline."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from uuv_drake.errors import InputDataError, ScenarioError
+from uuv_drake.geometry import TriangleSurface
+from uuv_drake.plant.objects import Dent, Fouling, barrel_mesh
+from uuv_drake.planning.paths import (
+    PathConfig,
+    SmoothPath,
+    SpeedProfile,
+    eq3_transforms,
+    load_path,
+    make_model_path,
+    project_path,
+    save_path_csv,
+    transfer_path,
+)
+
+R_MODEL = 0.29
+DENT = Dent(center_axial_m=0.08, center_angle_rad=0.0, depth_m=0.020, radius_m=0.06)
+FOULING = Fouling(thickness_m=0.010, center_axial_m=-0.11, extent_axial_m=0.16,
+                  center_angle_rad=0.0, extent_angle_rad=2 * np.pi)  # a band all around
+HOLE_X = -0.11  # a hole in the scan on the top generatrix, in the fouled band
+HOLE_RADIUS = 0.02
+X_WO = RigidTransform(RollPitchYaw(0.1, -0.05, 0.7), [1.2, -0.4, -1.3])
+
+
+def real_barrel(spacing_m: float, keep=None) -> TriangleSurface:
+    """The real barrel (hoops, the dent, the fouling band) in W, ~spacing_m triangles;
+    ``keep(centroids_O)`` selects triangles (to make a partial scan with a hole)."""
+    V, F = barrel_mesh(R_MODEL, 0.88, n_around=round(2 * np.pi * R_MODEL / spacing_m),
+                       n_along=round(0.88 / spacing_m), dents=[DENT], fouling=FOULING)
+    if keep is not None:
+        F = F[keep(V[F].mean(axis=1))]
+    return TriangleSurface(V, F, "O").transformed(X_WO, "W")
+
+
+@pytest.fixture(scope="module")
+def barrel():
+    """(real surface in W, scan in W): the scan is a coarser triangulation of the real
+    surface, its upper part only (what a camera above sees), with a hole."""
+
+    def visible(c):
+        hole = np.hypot(c[:, 0] - HOLE_X, np.hypot(c[:, 1], c[:, 2] - R_MODEL)) < HOLE_RADIUS
+        return (c[:, 2] > -0.05) & (np.abs(c[:, 0]) < 0.43) & ~hole
+
+    return real_barrel(0.004), real_barrel(0.007, keep=visible)
+
+
+def distance_to(surface: TriangleSurface, points: np.ndarray) -> np.ndarray:
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(surface.vertices.astype(np.float32)),
+                        o3d.core.Tensor(surface.triangles.astype(np.uint32)))
+    return scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy()
+
+
+LONGITUDINAL = PathConfig(name="longitudinal")
+TRANSVERSE = PathConfig(name="transverse", kind="barrel_transverse", segment_forces_N=[60.0, 90.0],
+                        axial_position_m=FOULING.center_axial_m)
+
+
+# --- model paths -----------------------------------------------------------------------
+
+
+def test_model_paths_lie_on_the_model_with_unit_orthogonal_frames():
+    for config in (LONGITUDINAL, TRANSVERSE):
+        path = make_model_path(config)
+        radius = np.hypot(path.points[:, 1], path.points[:, 2])
+        np.testing.assert_allclose(radius, config.barrel_radius_m, atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(path.approach, axis=1), 1.0, atol=1e-12)
+        np.testing.assert_allclose(np.sum(path.approach * path.along, axis=1), 0.0, atol=1e-12)
+        # a' points into the barrel: toward its axis.
+        radial = path.points.copy()
+        radial[:, 0] = 0.0
+        assert np.all(np.sum(path.approach * radial, axis=1) < 0)
+        # b' follows the motion.
+        step = np.diff(path.points, axis=0)
+        assert np.all(np.sum(step * path.along[:-1], axis=1) > 0)
+    lon = make_model_path(LONGITUDINAL)
+    assert list(np.unique(lon.force_N)) == [60.0, 90.0] and lon.segment.max() == 2
+    assert lon.force_N[0] == 60 and lon.force_N[len(lon) // 2] == 90 and lon.force_N[-1] == 60
+    tra = make_model_path(TRANSVERSE)
+    np.testing.assert_allclose(tra.points[[0, -1], 2], 0.0, atol=1e-12)  # a semicircle
+    assert tra.force_N[0] == 60 and tra.force_N[-1] == 90
+
+
+def test_bad_path_configs_are_scenario_errors():
+    with pytest.raises(ScenarioError, match="unknown kind"):
+        make_model_path(PathConfig(kind="spiral"))
+    with pytest.raises(ScenarioError, match="segment_fractions"):
+        make_model_path(PathConfig(segment_fractions=[0.5, 0.5]))
+
+
+def test_load_path_csv_and_yaml_round_trip(tmp_path):
+    path = make_model_path(LONGITUDINAL)
+    save_path_csv(tmp_path / "p.csv", path)
+    loaded = load_path(tmp_path / "p.csv")
+    np.testing.assert_allclose(loaded.points, path.points, atol=1e-6)
+    np.testing.assert_allclose(loaded.approach, path.approach, atol=1e-6)
+    np.testing.assert_array_equal(loaded.segment, path.segment)
+    (tmp_path / "p.yaml").write_text(
+        "name: mine\npoints: [[0, 0, 0.29], [0.1, 0, 0.29], [0.2, 0, 0.29]]\n"
+        "approach: [0, 0, -1]\nalong: [1, 0, 0]\nforce_N: [50, 50, 70]\n"
+    )
+    mine = load_path(tmp_path / "p.yaml")
+    assert mine.name == "mine" and list(mine.segment) == [0, 0, 1]
+    with pytest.raises(InputDataError, match="not found"):
+        load_path(tmp_path / "missing.csv")
+    (tmp_path / "mm.yaml").write_text(
+        "points: [[0, 0, 290], [100, 0, 290]]\napproach: [0, 0, -1]\nalong: [1, 0, 0]\nforce_N: 60\n"
+    )
+    with pytest.raises(InputDataError, match="millimetres"):
+        load_path(tmp_path / "mm.yaml")
+
+
+# --- transfer, eq. (3) -----------------------------------------------------------------
+
+
+def test_transfer_is_exact_for_a_known_pose_and_equals_literal_eq3():
+    path = make_model_path(TRANSVERSE)
+    moved = transfer_path(path, X_WO)
+    np.testing.assert_allclose(moved.points, np.array([X_WO @ p for p in path.points]), atol=1e-9)
+    R = X_WO.rotation().matrix()
+    np.testing.assert_allclose(moved.approach, path.approach @ R.T, atol=1e-9)
+    np.testing.assert_allclose(moved.along, path.along @ R.T, atol=1e-9)
+    assert moved.frame == "W" and not moved.projected.any()
+
+    # Literal eq. (3) with a non-trivial split M_r2·M_r1 and centroid H_K.
+    H_K = np.array([0.02, -0.01, 0.15])
+    M_r1 = RotationMatrix(RollPitchYaw(0.3, 0.2, -0.4)).matrix()
+    parts = eq3_transforms(X_WO, H_K, M_r1)
+    M_r2 = parts.X_Mr2.rotation().matrix()
+    H_D = parts.X_HD.translation()
+    literal = H_D + (M_r2 @ M_r1 @ (path.points - H_K).T).T
+    moved_split = transfer_path(path, X_WO, H_K, M_r1)
+    np.testing.assert_allclose(moved_split.points, literal, atol=1e-9)
+    np.testing.assert_allclose(moved_split.approach, (M_r2 @ M_r1 @ path.approach.T).T, atol=1e-9)
+    np.testing.assert_allclose(parts.composed().GetAsMatrix4(), X_WO.GetAsMatrix4(), atol=1e-12)
+    np.testing.assert_allclose(M_r2 @ M_r1, R, atol=1e-12)
+
+
+# --- projection onto the scanned, dented, fouled barrel ----------------------------------
+
+
+def test_projection_puts_the_path_on_the_real_surface(barrel):
+    real, scan = barrel
+    path_W = transfer_path(make_model_path(LONGITUDINAL), X_WO)
+    miss = distance_to(real, path_W.points)
+    # Without projection the tool would aim up to the dent depth off the real barrel.
+    assert miss.max() == pytest.approx(DENT.depth_m, abs=1e-3)
+
+    projected = project_path(path_W, scan, LONGITUDINAL)
+    x_O = np.array([X_WO.inverse() @ p for p in projected.points])[:, 0]
+    in_hole = np.abs(x_O - HOLE_X) < HOLE_RADIUS - 0.007
+    assert in_hole.any() and not projected.projected[in_hole].any()
+    assert projected.projected.sum() >= len(projected) - in_hole.sum() - 4
+    on = projected.projected
+    assert distance_to(real, projected.points[on]).max() < 0.5e-3
+    # The hole sits in the fouled part: filling with the neighbours' offset stays on the surface,
+    assert distance_to(real, projected.points[~on]).max() < 1.0e-3
+    # while falling back to the model point would be a fouling-thickness off.
+    model_fill = project_path(path_W, scan, PathConfig(name="m", hole_fill="model"))
+    assert distance_to(real, model_fill.points[~model_fill.projected]).max() > 0.8 * FOULING.thickness_m
+
+    # a_j follows the real surface's normal (into it), b_j stays perpendicular: the
+    # reference is the fine real mesh's facet normal under each point.
+    _, n_real = real.cast(projected.points - 0.05 * projected.approach, projected.approach)
+    cos = np.abs(np.sum(projected.approach * n_real, axis=1))
+    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    # Where the surface bends (dent walls tilt up to 28°, the fouling's edges ~20°) the
+    # normal smoothing blurs a little; on the plain parts a_j is the exact normal.
+    flank = FOULING.extent_axial_m / 8
+    fouling_edges = FOULING.center_axial_m + np.array([-1, 1]) * (FOULING.extent_axial_m / 2 - flank)
+    bent = (np.abs(x_O - DENT.center_axial_m) < DENT.radius_m + 0.01) | (
+        np.min(np.abs(x_O[:, None] - fouling_edges), axis=1) < flank + 0.01)
+    assert angle[on].max() < 4.0
+    assert angle[on & ~bent].max() < 0.5
+    np.testing.assert_allclose(np.sum(projected.approach * projected.along, 1), 0.0, atol=1e-12)
+
+
+def test_projection_along_camera_direction_and_transverse_arc(barrel):
+    real, scan = barrel
+    path_W = transfer_path(make_model_path(TRANSVERSE), X_WO)
+    assert distance_to(real, path_W.points).min() > 0.9 * FOULING.thickness_m  # in the fouled part
+    projected = project_path(path_W, scan, TRANSVERSE)
+    on = projected.projected
+    assert on.mean() > 0.85  # the lowest points of the arc lie below what the camera saw
+    assert distance_to(real, projected.points[on]).max() < 0.5e-3
+    # The seed's ±o projection (camera straight above): fine near the top, the same hits.
+    o_W = X_WO.rotation().matrix() @ np.array([0.0, 0.0, -1.0])
+    config_o = PathConfig(name="o", kind="barrel_transverse", projection_direction="camera",
+                          axial_position_m=FOULING.center_axial_m)
+    along_o = project_path(path_W, scan, config_o, o_W=o_W)
+    top = np.abs(np.arange(len(path_W)) - len(path_W) // 2) < 20
+    assert along_o.projected[top].all()
+    assert distance_to(real, along_o.points[top]).max() < 0.5e-3
+    with pytest.raises(ScenarioError, match="o_W"):
+        project_path(path_W, scan, config_o)
+
+
+# --- smoothing and timing --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def smooth(barrel):
+    _, scan = barrel
+    projected = project_path(transfer_path(make_model_path(LONGITUDINAL), X_WO), scan, LONGITUDINAL)
+    return projected, SmoothPath(projected, LONGITUDINAL, speed_mps=0.02, start_stop_ramp_s=2.0)
+
+
+def test_bspline_passes_through_projected_points_with_bounded_curvature(smooth):
+    from scipy.spatial import cKDTree
+
+    projected, path = smooth
+    s_fine = np.linspace(0.0, path.length_m, int(path.length_m / 1e-4))
+    curve = path.position(s_fine)
+    gap, _ = cKDTree(curve).query(projected.points)
+    assert gap.max() < 0.2e-3
+    kappa = path.curvature(s_fine)
+    tool_tip_radius = 0.025
+    assert kappa.max() < 1.0 / tool_tip_radius  # a 25 mm tip sphere can follow every bend
+    assert kappa.max() > 10.0  # ... and the dent is really there
+    # Orientation: unit, z_G = a, x_G along the tangent.
+    R = path.pose(0.31).rotation().matrix()
+    np.testing.assert_allclose(R[:, 2], path.approach(0.31), atol=1e-9)
+    assert R[:, 0] @ path.tangent(0.31) > 0.9999
+
+
+def test_speed_is_the_set_speed_between_smooth_start_and_stop(smooth):
+    _, path = smooth
+    timing = path.timing
+    assert timing.duration_s == pytest.approx(path.length_m / 0.02 + 2.0)
+    dt = 0.01
+    t = np.arange(0.0, timing.duration_s + dt, dt)
+    p = path.position(path.s_of_t(t))
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    t_mid = 0.5 * (t[1:] + t[:-1])
+    cruise = (t_mid > timing.ramp_s) & (t_mid < timing.duration_s - timing.ramp_s)
+    np.testing.assert_allclose(speed[cruise], 0.02, rtol=0.02)
+    assert speed[0] < 1e-4 and speed[-1] < 1e-4 and speed.max() < 0.02 * 1.02
+    np.testing.assert_allclose(path.s_of_t([0.0, 1e9]), [0.0, path.length_m])
+
+
+def test_speed_profile_is_smooth_and_consistent():
+    profile = SpeedProfile(length_m=0.1, speed_mps=0.02, ramp_s=2.0)
+    t = np.linspace(0, profile.duration_s, 2001)
+    s = profile.s_of_t(t)
+    np.testing.assert_allclose(np.gradient(s, t), profile.sdot_of_t(t), atol=2e-5)
+    assert np.all(np.diff(s) >= 0)
+    scalar = np.array([profile.at(t_k) for t_k in t])  # the per-step fast path agrees
+    np.testing.assert_allclose(scalar[:, 0], s, atol=1e-12)
+    np.testing.assert_allclose(scalar[:, 1], profile.sdot_of_t(t), atol=1e-12)
+    short = SpeedProfile(length_m=0.01, speed_mps=0.02, ramp_s=2.0)  # too short for full ramps
+    assert short.ramp_s == pytest.approx(0.5) and short.s_of_t(short.duration_s) == pytest.approx(0.01)
+
+
+def test_force_profile_switches_at_segment_boundaries_with_the_ramp(smooth):
+    _, path = smooth
+    edges = path.segment_edges_m
+    assert len(edges) == 2
+    # The boundaries stay where they are on the object (thirds of the model line),
+    # though the projected path is longer than the model's (dent, fouling).
+    x_O = np.array([(X_WO.inverse() @ path.position(e))[0] for e in edges])
+    third = LONGITUDINAL.line_length_m / 6
+    np.testing.assert_allclose(x_O, [-third, third], atol=LONGITUDINAL.point_spacing_m)
+    ramp = LONGITUDINAL.force_ramp_s * 0.02
+    assert path.force_ramp_m == pytest.approx(ramp)
+    for edge, before, after in zip(edges, (60.0, 90.0), (90.0, 60.0)):
+        F = path.force_setpoint(np.array([edge - ramp / 2 - 1e-6, edge, edge + ramp / 2 + 1e-6]))
+        np.testing.assert_allclose(F, [before, 0.5 * (before + after), after], atol=1e-6)
+    # Monotone inside the ramp, which at the set speed lasts force_ramp_s.
+    s = np.linspace(edges[0] - ramp, edges[0] + ramp, 101)
+    assert np.all(np.diff(path.force_setpoint(s)) >= 0)
+    assert math.isclose(path.force_setpoint(0.0), 60.0) and path.force_setpoint(path.length_m) == 60

@@ -1,0 +1,54 @@
+"""Scenario loading: typed schema, unknown keys, --set overrides."""
+
+import pytest
+
+from uuv_drake.errors import ScenarioError
+from uuv_drake.scenarios import list_scenarios, load_scenario, scenario_from_yaml
+
+
+def test_shipped_scenarios_load():
+    names = list_scenarios()
+    assert "hover" in names
+    for name in names:
+        scenario = load_scenario(name)
+        assert scenario.name == name
+        assert scenario.duration_s > 0
+
+
+def test_unknown_key_names_key_and_file(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("duration_s: 1.0\ncurrent:\n  velocty_W_mps: [0, 0, 0]\n")
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(str(path))
+    message = str(e.value)
+    assert "current.velocty_W_mps" in message
+    assert str(path) in message
+    assert "\n" not in message
+
+
+def test_set_overrides_nested_fields():
+    scenario = load_scenario("hover", ["current.velocity_W_mps=[0.1, 0.0, -0.05]", "seed=7",
+                                       "plant.multibody.time_step=0.002"])
+    assert scenario.current.velocity_W_mps == [0.1, 0.0, -0.05]
+    assert scenario.seed == 7
+    assert scenario.plant.multibody.time_step == 0.002
+
+
+def test_set_unknown_key_fails():
+    with pytest.raises(ScenarioError, match="unknown key 'plant.no_such_field'"):
+        load_scenario("hover", ["plant.no_such_field=3"])
+
+
+def test_bad_value_type_fails():
+    with pytest.raises(ScenarioError):
+        load_scenario("hover", ["duration_s=[1, 2]"])
+
+
+def test_unknown_scenario_name():
+    with pytest.raises(ScenarioError, match="unknown scenario 'nope'"):
+        load_scenario("nope")
+
+
+def test_inline_yaml():
+    scenario = scenario_from_yaml("duration_s: 2.5\nseed: 3\n")
+    assert scenario.duration_s == 2.5 and scenario.seed == 3

@@ -1,0 +1,657 @@
+"""Pure registration functions of the identification stage (seed eq. (1)); no Drake.
+
+The seed's method: segment the known object from the stereo cloud, pre-align
+the model cloud K_q on the segment's centroid, ICP, remove the model points the
+camera cannot see, ICP again, giving the shift p_k and rotation M_k of eq. (1),
+
+    D_q = H_k + M_k · n_q + p_k,   n_q = K_q − H_k,   H_k = (1/m) Σ K_q,
+
+so the aligned model cloud D_q lies on the scanned object.
+
+Going past the seed: it pre-aligns position only, which works only when the
+object's orientation is roughly known.  ``register`` works from any
+orientation with a multi-start over a fixed, well-spread set of rotations
+(see ``start_rotations``) pruned by the object's declared symmetry, each
+refined by a coarse ICP on voxel-downsampled clouds; the best few are refined
+at full resolution.  Why multi-start and not FPFH + RANSAC: the objects here
+(a barrel, a starfish) are smooth and symmetric, so FPFH descriptors on a
+noisy partial stereo scan are ambiguous and RANSAC needs many iterations to
+find a consensus; a handful of symmetry-pruned ICP starts on ~10³ points is
+deterministic, cheaper (tens of ms) and its basin of convergence (~30–45°)
+covers the rotation space once the starts are that close.  Open3D's own FPFH +
+RANSAC + ICP pipeline is kept as ``open3d_baseline_register`` for comparison.
+
+ICP direction: the (partial) scene is registered *onto* the (complete) model
+with point-to-plane ICP using the model's exact mesh normals — every scene
+point has a true correspondence on the model, and no normals have to be
+estimated on the noisy scan.  The seed's hidden-point step is kept: after the
+first ICP the model is moved into the scene, the points the camera cannot see
+are removed (Open3D ``hidden_point_removal``), and the second ICP runs against
+the visible part only, which rejects scene points that matched the far side.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from uuv_drake.errors import IdentificationError, InputDataError
+
+_GOLDEN_SUPER_FIBONACCI_PSI = 1.533751168755204288118041  # Alexa (2022), root of ψ⁴ = ψ + 4
+_SQRT2 = np.sqrt(2.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameters and results.
+
+
+@dataclasses.dataclass
+class RegistrationParams:
+    """Parameters of segmentation and registration (embedded in the scenario).
+
+    Lengths in metres; fractions are of the model's diameter (bounding-box diagonal) so the
+    same defaults serve a 1 m barrel and a 0.3 m starfish.
+    """
+
+    fine_voxel_m: float = 0.01
+    """Voxel of the fine scene cloud [m]; 1 cm keeps ~10⁴ points on a barrel at 1 m."""
+    model_fine_voxel_m: float = 0.015
+    """Voxel of the fine model cloud [m]; with exact normals point-to-plane needs no more."""
+    coarse_voxel_fraction: float = 0.03
+    """Voxel of the coarse clouds (segmentation, multi-start) as a fraction of the model diameter."""
+    n_candidate_rotations: int = 72
+    """Size of the super-Fibonacci rotation set before pruning by symmetry."""
+    min_start_spacing_deg: float = 40.0
+    """Starts closer than this (modulo symmetry) are dropped; ≈ the ICP basin of convergence."""
+    n_refine_best: int = 2
+    """At most this many of the best coarse starts are refined at the fine resolution …"""
+    refine_fitness_margin: float = 0.05
+    """… namely those whose coarse fitness is within this of the best one."""
+    coarse_max_correspondence_fraction: float = 0.15
+    """Coarse ICP correspondence distance, fraction of model diameter."""
+    coarse_inlier_fraction: float = 0.03
+    """Inlier distance used to score starts, fraction of model diameter."""
+    coarse_iterations: int = 15
+    fine_max_correspondence_m: float = 0.03
+    """First fine ICP correspondence distance [m]."""
+    final_max_correspondence_m: float = 0.01
+    """Second (post hidden-point removal) ICP correspondence distance [m]; ≈ 4σ of the scan."""
+    fine_iterations: int = 15
+    icp_relative_tolerance: float = 1e-5
+    hpr_radius_factor: float = 100.0
+    """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
+    # Segmentation.
+    plane_distance_m: float = 0.015
+    """RANSAC inlier distance of the seabed/table plane [m]."""
+    plane_ransac_iterations: int = 300
+    min_plane_extent_factor: float = 1.2
+    """The dominant plane is removed only when its inliers span more than this × model diameter
+    (a seabed or table is larger than the object; a barrel's flat end cap is not)."""
+    dbscan_eps_voxels: float = 2.5
+    """DBSCAN neighbourhood radius in coarse voxels."""
+    dbscan_min_points: int = 8
+    min_size_ratio: float = 0.35
+    """A cluster's two largest extents must be at least this fraction of the model's."""
+    max_size_ratio: float = 1.3
+    """… and at most this multiple of the model's (noise, flying pixels)."""
+    crop_margin_voxels: float = 1.5
+    """Fine points within this many coarse voxels of the chosen cluster belong to the object."""
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Symmetry:
+    """Rotational symmetry of an object, in its model frame.
+
+    continuous_axis: the object is unchanged by any rotation about this axis (barrel: x).
+    n_fold, n_fold_axis: unchanged by rotations of 2π/n about n_fold_axis (starfish: 5, z).
+    flip_axis: additionally unchanged by a 180° rotation about this axis (barrel: z).
+    """
+
+    continuous_axis: tuple[float, float, float] | None = None
+    n_fold: int = 1
+    n_fold_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    flip_axis: tuple[float, float, float] | None = None
+
+    def discrete_elements(self) -> np.ndarray:
+        """The finite part of the symmetry group as (G, 3, 3) rotation matrices."""
+        axis = _unit(np.asarray(self.n_fold_axis, dtype=float))
+        elems = [_axis_angle(axis, 2.0 * np.pi * k / self.n_fold) for k in range(self.n_fold)]
+        if self.flip_axis is not None:
+            F = _axis_angle(_unit(np.asarray(self.flip_axis, dtype=float)), np.pi)
+            elems += [E @ F for E in elems]
+        return np.array(elems)
+
+
+NO_SYMMETRY = Symmetry()
+BARREL_SYMMETRY = Symmetry(continuous_axis=(1.0, 0.0, 0.0), flip_axis=(0.0, 0.0, 1.0))
+STARFISH_SYMMETRY = Symmetry(n_fold=5, n_fold_axis=(0.0, 0.0, 1.0))
+
+
+@dataclasses.dataclass
+class SegmentationResult:
+    """The object's points cut out of a scene cloud."""
+
+    points: np.ndarray
+    """(K, 3) object points at the fine voxel resolution [m]."""
+    plane: np.ndarray | None
+    """Removed plane (a, b, c, d), ax + by + cz + d = 0, or None when no dominant plane."""
+    n_clusters: int
+    size_ratio: np.ndarray
+    """The chosen cluster's two largest extents over the model's."""
+
+
+@dataclasses.dataclass
+class RegistrationResult:
+    """Outcome of ``register``: the pose of eq. (1) and its quality.
+
+    X_SM (4×4) maps model coordinates into scene coordinates; with the seed's notation
+    D_q = X_SM · K_q = H_k + M_k n_q + p_k, so M_k = X_SM[:3, :3] and
+    p_k = X_SM[:3, 3] + M_k H_k − H_k.
+    """
+
+    X_SM: np.ndarray
+    fitness: float
+    """Fraction of scene object points with a visible-model point within the final distance."""
+    inlier_rmse_m: float
+    aligned_model_points: np.ndarray
+    """D_q: the whole model cloud moved into the scene by X_SM."""
+    visible_mask: np.ndarray
+    """Which points of the fine model cloud (``PreparedModel.fine_points``) the camera sees."""
+    n_starts: int
+    time_ms: float
+
+    @property
+    def M_k(self) -> np.ndarray:
+        return self.X_SM[:3, :3]
+
+    def p_k(self, H_k: np.ndarray) -> np.ndarray:
+        """Seed's shift p_k of eq. (1) for the model centroid H_k."""
+        return self.X_SM[:3, 3] + self.M_k @ H_k - H_k
+
+
+# ---------------------------------------------------------------------------------------------
+# Small helpers.
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions [w, x, y, z] → (N, 3, 3)."""
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def _homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, :3] = R
+    X[:3, 3] = p
+    return X
+
+
+def _invert(X: np.ndarray) -> np.ndarray:
+    R = X[:3, :3]
+    return _homogeneous(R.T, -R.T @ X[:3, 3])
+
+
+def _as_points(points, name: str) -> np.ndarray:
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    P = P[np.isfinite(P).all(axis=1)]
+    if len(P) == 0:
+        raise InputDataError(f"{name} has no finite points; pass a non-empty (N, 3) cloud in metres")
+    return P
+
+
+def _pcd(points: np.ndarray, normals: np.ndarray | None = None):
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(normals)
+    return pcd
+
+
+def _voxel_down(points: np.ndarray, normals: np.ndarray | None, voxel_m: float):
+    """Voxel downsampling: centroids for a scan; for a model with normals, one member point
+    per voxel (averaging would cancel opposite normals at thin walls and edges)."""
+    if normals is None:
+        return np.asarray(_pcd(points).voxel_down_sample(voxel_m).points), None
+    keys = np.floor(np.asarray(points) / voxel_m).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return np.asarray(points)[first], np.asarray(normals)[first]
+
+
+def model_diameter(model_points: np.ndarray) -> float:
+    """Bounding-box diagonal of the model [m]."""
+    P = np.asarray(model_points)
+    return float(np.linalg.norm(P.max(axis=0) - P.min(axis=0)))
+
+
+def principal_extents(points: np.ndarray) -> np.ndarray:
+    """Extents of the cloud along its principal axes, largest first [m]."""
+    P = np.asarray(points) - np.mean(points, axis=0)
+    _, _, Vt = np.linalg.svd(P, full_matrices=False)
+    Q = P @ Vt.T
+    return np.sort(Q.max(axis=0) - Q.min(axis=0))[::-1]
+
+
+# ---------------------------------------------------------------------------------------------
+# Symmetry-aware rotation error and start rotations.
+
+
+def rotation_error_deg(
+    R_est: np.ndarray, R_true: np.ndarray, symmetry: Symmetry | None = None
+) -> float | np.ndarray:
+    """Smallest rotation angle [deg] between R_est and any symmetric equivalent of R_true.
+
+    With a continuous axis a the rotation about a is free, and the distance from R_est to the
+    coset {R_true g Rot(a, θ)} is the angle between R_est a and R_true g a.  R_est may be a
+    stack (N, 3, 3); the result then has shape (N,).
+    """
+    symmetry = symmetry or NO_SYMMETRY
+    R_est = np.asarray(R_est, dtype=float)
+    stacked = R_est.ndim == 3
+    R_est = R_est.reshape(-1, 3, 3)
+    best = np.full(len(R_est), np.inf)
+    for g in symmetry.discrete_elements():
+        R_g = np.asarray(R_true) @ g
+        if symmetry.continuous_axis is not None:
+            a = _unit(np.asarray(symmetry.continuous_axis, dtype=float))
+            cos = np.clip((R_est @ a) @ (R_g @ a), -1.0, 1.0)
+        else:
+            trace = np.einsum("nij,ij->n", R_est, R_g)
+            cos = np.clip((trace - 1.0) / 2.0, -1.0, 1.0)
+        best = np.minimum(best, np.degrees(np.arccos(cos)))
+    return best if stacked else float(best[0])
+
+
+def start_rotations(
+    n_candidates: int, min_spacing_deg: float, symmetry: Symmetry | None = None
+) -> np.ndarray:
+    """A fixed, well-spread set of rotations (N, 3, 3), pruned so no two are symmetric twins.
+
+    Candidates are the super-Fibonacci spiral on the unit quaternions (Alexa, CVPR 2022), a
+    deterministic near-uniform covering of SO(3); greedily a candidate is kept when it is at
+    least ``min_spacing_deg`` (modulo ``symmetry``) from every one kept before.
+    """
+    s = np.arange(n_candidates) + 0.5
+    r = np.sqrt(s / n_candidates)
+    R_ = np.sqrt(1.0 - s / n_candidates)
+    alpha = 2.0 * np.pi * s / _SQRT2
+    beta = 2.0 * np.pi * s / _GOLDEN_SUPER_FIBONACCI_PSI
+    q = np.stack([r * np.sin(alpha), r * np.cos(alpha), R_ * np.sin(beta), R_ * np.cos(beta)], 1)
+    candidates = np.concatenate([np.eye(3)[None], _quat_to_matrix(q)])
+    kept: list[np.ndarray] = []
+    for R in candidates:
+        if not kept or np.all(
+            rotation_error_deg(np.array(kept), R, symmetry) >= min_spacing_deg
+        ):
+            kept.append(R)
+    return np.array(kept)
+
+
+# ---------------------------------------------------------------------------------------------
+# Segmentation.
+
+
+def segment_object(
+    scene_points: np.ndarray,
+    model_extent: np.ndarray,
+    params: RegistrationParams | None = None,
+) -> SegmentationResult:
+    """Cut the object out of a scene: drop the dominant plane, cluster, pick by size.
+
+    model_extent: the model's principal extents (``principal_extents(model)``), largest first.
+    Raises IdentificationError when no cluster is the model's size.
+    """
+    import open3d as o3d
+
+    params = params or RegistrationParams()
+    P = _as_points(scene_points, "scene cloud")
+    model_extent = np.sort(np.asarray(model_extent, dtype=float))[::-1]
+    diameter = float(np.linalg.norm(model_extent))
+    coarse_voxel = params.coarse_voxel_fraction * diameter
+    fine, _ = _voxel_down(P, None, params.fine_voxel_m)
+    coarse = _pcd(fine).voxel_down_sample(coarse_voxel)
+    C = np.asarray(coarse.points)
+    if len(C) < params.dbscan_min_points:
+        raise IdentificationError("scene cloud too sparse to hold the object; scan closer or denser")
+
+    plane = None
+    keep = np.ones(len(C), bool)
+    if len(C) >= 3:
+        o3d.utility.random.seed(params.seed)
+        plane_model, inliers = coarse.segment_plane(
+            distance_threshold=max(params.plane_distance_m, coarse_voxel / 2.0),
+            ransac_n=3,
+            num_iterations=params.plane_ransac_iterations,
+        )
+        inliers = np.asarray(inliers)
+        if len(inliers) >= 3 and np.linalg.norm(np.ptp(C[inliers], axis=0)) > (
+            params.min_plane_extent_factor * diameter
+        ):
+            plane = np.asarray(plane_model)
+            keep[inliers] = False
+    C_obj = C[keep]
+    if len(C_obj) < params.dbscan_min_points:
+        raise IdentificationError("no object above the dominant plane; check the scene and model")
+    labels = np.asarray(
+        _pcd(C_obj).cluster_dbscan(
+            eps=params.dbscan_eps_voxels * coarse_voxel, min_points=params.dbscan_min_points
+        )
+    )
+    n_clusters = int(labels.max()) + 1 if len(labels) else 0
+    best, best_score, best_ratio = None, np.inf, None
+    for k in range(n_clusters):
+        members = C_obj[labels == k]
+        if len(members) < params.dbscan_min_points:
+            continue
+        ratio = principal_extents(members)[:2] / model_extent[:2]
+        if np.any(ratio < params.min_size_ratio) or np.any(ratio > params.max_size_ratio):
+            continue
+        score = float(np.sum(np.abs(np.log(ratio))))
+        if score < best_score:
+            best, best_score, best_ratio = members, score, ratio
+    if best is None:
+        raise IdentificationError(
+            f"no cluster of the model's size among {n_clusters}; check the model or scan range"
+        )
+    # Fine points near the chosen coarse cluster (and off the plane) are the object.
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(best).query(fine, distance_upper_bound=params.crop_margin_voxels * coarse_voxel)
+    mask = np.isfinite(dist)
+    if plane is not None:
+        mask &= np.abs(fine @ plane[:3] + plane[3]) > max(params.plane_distance_m, coarse_voxel / 2)
+    return SegmentationResult(fine[mask], plane, n_clusters, best_ratio)
+
+
+# ---------------------------------------------------------------------------------------------
+# Registration steps.
+
+
+def prealign_centroid(
+    model_points: np.ndarray,
+    scene_points: np.ndarray,
+    R: np.ndarray | None = None,
+    *,
+    model_normals: np.ndarray | None = None,
+    camera_position: np.ndarray | None = None,
+) -> np.ndarray:
+    """X_SM (4×4) rotating the model by R and putting its centroid on the scene's (seed step 1).
+
+    With normals and a camera position the centroid of the camera-facing model points is used
+    instead of the whole model's: a partial scan's centroid lies on the visible side, about a
+    radius in front of the object's centre, and matching like with like removes that offset.
+    """
+    R = np.eye(3) if R is None else np.asarray(R)
+    M = np.asarray(model_points) @ R.T
+    if model_normals is not None and camera_position is not None:
+        # Back-face cull with the model placed at the scene centroid (exact for convex shapes).
+        toward = np.asarray(camera_position) - np.mean(scene_points, axis=0)
+        facing = (np.asarray(model_normals) @ R.T) @ toward > 0.0
+        if np.any(facing):
+            M = M[facing]
+    return _homogeneous(R, np.mean(scene_points, axis=0) - np.mean(M, axis=0))
+
+
+def icp(
+    source_points: np.ndarray,
+    target_points: np.ndarray,
+    target_normals: np.ndarray,
+    X_init: np.ndarray,
+    max_correspondence_m: float,
+    *,
+    iterations: int = 30,
+    relative_tolerance: float = 1e-7,
+    target_pcd=None,
+):
+    """Point-to-plane ICP (Open3D); returns (X_TS 4×4, fitness, inlier_rmse_m).
+
+    X_init and the result map source into target coordinates.  ``target_pcd`` lets a caller
+    reuse an Open3D cloud across many calls.
+    """
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    target = target_pcd if target_pcd is not None else _pcd(target_points, target_normals)
+    result = reg.registration_icp(
+        _pcd(source_points),
+        target,
+        max_correspondence_m,
+        np.asarray(X_init, dtype=np.float64),
+        reg.TransformationEstimationPointToPlane(),
+        reg.ICPConvergenceCriteria(
+            relative_fitness=relative_tolerance,
+            relative_rmse=relative_tolerance,
+            max_iteration=iterations,
+        ),
+    )
+    return np.asarray(result.transformation), float(result.fitness), float(result.inlier_rmse)
+
+
+def remove_hidden_points(
+    model_points_in_scene: np.ndarray,
+    camera_position: np.ndarray,
+    *,
+    radius_factor: float = RegistrationParams.hpr_radius_factor,
+) -> np.ndarray:
+    """Boolean mask of the points visible from the camera (Katz et al. hidden-point removal).
+
+    Open3D's ``hidden_point_removal`` with spherical-flip radius = radius_factor × the largest
+    camera–point distance (Open3D's recommended scale).  Seed step 3: "model points not
+    visible to the camera because scanning is one-directional are removed".
+    """
+    P = np.asarray(model_points_in_scene, dtype=np.float64)
+    camera = np.asarray(camera_position, dtype=np.float64).reshape(3)
+    radius = radius_factor * float(np.max(np.linalg.norm(P - camera, axis=1)))
+    _, visible = _pcd(P).hidden_point_removal(camera, radius)
+    mask = np.zeros(len(P), bool)
+    mask[np.asarray(visible, dtype=int)] = True
+    return mask
+
+
+@dataclasses.dataclass
+class PreparedModel:
+    """A model cloud made ready for repeated ``register`` calls (downsampled clouds, starts)."""
+
+    points: np.ndarray
+    """K_q (M, 3) as given [m, model frame]."""
+    normals: np.ndarray
+    fine_points: np.ndarray
+    fine_normals: np.ndarray
+    coarse_points: np.ndarray
+    coarse_normals: np.ndarray
+    diameter_m: float
+    starts: np.ndarray
+    """(S, 3, 3) start rotations, pruned by the model's symmetry."""
+    symmetry: Symmetry
+    coarse_pcd: object = None
+    fine_pcd: object = None
+
+
+def prepare_model(
+    model_points: np.ndarray,
+    model_normals: np.ndarray | None = None,
+    *,
+    symmetry: Symmetry | None = None,
+    params: RegistrationParams | None = None,
+) -> PreparedModel:
+    """Downsample the model once (coarse and fine levels) and build its start rotations."""
+    params = params or RegistrationParams()
+    symmetry = symmetry or NO_SYMMETRY
+    K = _as_points(model_points, "model cloud")
+    if model_normals is None:
+        model_normals = _estimate_outward_normals(K)
+    N = _unit(np.asarray(model_normals, dtype=float).reshape(-1, 3))
+    diameter = model_diameter(K)
+    K_f, N_f = _voxel_down(K, N, params.model_fine_voxel_m)
+    K_c, N_c = _voxel_down(K, N, params.coarse_voxel_fraction * diameter)
+    starts = start_rotations(params.n_candidate_rotations, params.min_start_spacing_deg, symmetry)
+    return PreparedModel(
+        K, N, K_f, N_f, K_c, N_c, diameter, starts, symmetry, _pcd(K_c, N_c), _pcd(K_f, N_f)
+    )
+
+
+def register(
+    model,
+    scene_points: np.ndarray,
+    camera_position: np.ndarray | None = None,
+    *,
+    model_normals: np.ndarray | None = None,
+    symmetry: Symmetry | None = None,
+    params: RegistrationParams | None = None,
+) -> RegistrationResult:
+    """Pose of the model in the scene from any initial orientation (seed eq. (1)).
+
+    model: K_q as (M, 3) points in model coordinates with outward normals (M, 3) (exact ones
+    from the mesh; estimated if absent), or a ``PreparedModel`` (faster when repeated).
+    scene_points (N, 3): the segmented object in scene coordinates (camera frame for a
+    camera cloud; camera_position defaults to its origin).
+
+    Steps: for each symmetry-pruned start rotation, pre-align the centroid (seed step 1) and
+    run a coarse point-to-plane ICP of the scene onto the model; score by fitness; refine the
+    best ``n_refine_best`` at the fine voxel (step 2); remove the model points the camera
+    cannot see (step 3); ICP again against the visible model (step 4).
+    """
+    t0 = time.perf_counter()
+    params = params or RegistrationParams()
+    if not isinstance(model, PreparedModel):
+        model = prepare_model(model, model_normals, symmetry=symmetry, params=params)
+    camera = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
+    S = _as_points(scene_points, "scene object cloud")
+    diameter = model.diameter_m
+    coarse_voxel = params.coarse_voxel_fraction * diameter
+    S_c, _ = _voxel_down(S, None, coarse_voxel)
+    S_f, _ = _voxel_down(S, None, params.fine_voxel_m)
+    K_c, N_c = model.coarse_points, model.coarse_normals
+
+    scored = []
+    inlier_m = params.coarse_inlier_fraction * diameter
+    for R in model.starts:
+        X_SM0 = prealign_centroid(K_c, S_c, R, model_normals=N_c, camera_position=camera)
+        X_MS, _, _ = icp(
+            S_c, K_c, N_c, _invert(X_SM0),
+            params.coarse_max_correspondence_fraction * diameter,
+            iterations=params.coarse_iterations, target_pcd=model.coarse_pcd,
+        )  # fmt: skip
+        _, fitness, rmse = icp(
+            S_c, K_c, N_c, X_MS, inlier_m, iterations=0, target_pcd=model.coarse_pcd
+        )
+        scored.append((fitness, -rmse, X_MS))
+    scored.sort(key=lambda s: (s[0], s[1]), reverse=True)
+
+    K_f, N_f = model.fine_points, model.fine_normals
+    best = None
+    for coarse_fitness, _, X_MS in scored[: params.n_refine_best]:
+        if coarse_fitness < scored[0][0] - params.refine_fitness_margin:
+            break
+        X_MS, fitness, rmse = icp(
+            S_f, K_f, N_f, X_MS, params.fine_max_correspondence_m,
+            iterations=params.fine_iterations,
+            relative_tolerance=params.icp_relative_tolerance, target_pcd=model.fine_pcd,
+        )  # fmt: skip
+        if best is None or (fitness, -rmse) > (best[1], -best[2]):
+            best = (X_MS, fitness, rmse)
+    X_MS = best[0]
+
+    # Seed step 3: drop the model points the camera cannot see, then ICP again (step 4).
+    X_SM = _invert(X_MS)
+    visible = remove_hidden_points(
+        K_f @ X_SM[:3, :3].T + X_SM[:3, 3], camera, radius_factor=params.hpr_radius_factor
+    )
+    X_MS, fitness, rmse = icp(
+        S_f, K_f[visible], N_f[visible], X_MS, params.final_max_correspondence_m,
+        iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,
+    )  # fmt: skip
+    X_SM = _invert(X_MS)
+    return RegistrationResult(
+        X_SM=X_SM,
+        fitness=fitness,
+        inlier_rmse_m=rmse,
+        aligned_model_points=model.points @ X_SM[:3, :3].T + X_SM[:3, 3],
+        visible_mask=visible,
+        n_starts=len(model.starts),
+        time_ms=1e3 * (time.perf_counter() - t0),
+    )
+
+
+def _estimate_outward_normals(points: np.ndarray) -> np.ndarray:
+    """Normals of a model cloud without a mesh, oriented away from its centroid."""
+    pcd = _pcd(points)
+    pcd.estimate_normals()
+    N = np.asarray(pcd.normals)
+    flip = np.einsum("ij,ij->i", N, points - points.mean(axis=0)) < 0
+    N[flip] *= -1
+    return N
+
+
+def open3d_baseline_register(
+    model_points: np.ndarray,
+    scene_points: np.ndarray,
+    *,
+    voxel_m: float = 0.02,
+    fine_max_correspondence_m: float = 0.01,
+    ransac_iterations: int = 100000,
+    ransac_confidence: float = 0.999,
+    seed: int = 0,
+):
+    """Open3D's tutorial global registration: FPFH + RANSAC, then point-to-plane ICP.
+
+    For the benchmark comparison only.  Returns (X_SM 4×4, fitness, inlier_rmse_m, time_ms).
+    The radii follow Open3D's tutorial: normals at 2 voxels, FPFH at 5, RANSAC distance 1.5.
+    """
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    t0 = time.perf_counter()
+    o3d.utility.random.seed(seed)
+
+    def prepare(points):
+        pcd = _pcd(_as_points(points, "cloud")).voxel_down_sample(voxel_m)
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel_m, max_nn=30))
+        fpfh = reg.compute_fpfh_feature(
+            pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel_m, max_nn=100)
+        )
+        return pcd, fpfh
+
+    source, source_fpfh = prepare(model_points)
+    target, target_fpfh = prepare(scene_points)
+    distance = 1.5 * voxel_m
+    ransac = reg.registration_ransac_based_on_feature_matching(
+        source, target, source_fpfh, target_fpfh, True, distance,
+        reg.TransformationEstimationPointToPoint(False), 3,
+        [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+         reg.CorrespondenceCheckerBasedOnDistance(distance)],
+        reg.RANSACConvergenceCriteria(ransac_iterations, ransac_confidence),
+    )  # fmt: skip
+    fine_target = _pcd(_as_points(scene_points, "scene cloud"))
+    fine_target.estimate_normals(
+        o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel_m, max_nn=30)
+    )
+    result = reg.registration_icp(
+        _pcd(_as_points(model_points, "model cloud")), fine_target, fine_max_correspondence_m,
+        ransac.transformation, reg.TransformationEstimationPointToPlane(),
+    )  # fmt: skip
+    return (
+        np.asarray(result.transformation),
+        float(result.fitness),
+        float(result.inlier_rmse),
+        1e3 * (time.perf_counter() - t0),
+    )

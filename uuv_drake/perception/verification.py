@@ -1,0 +1,324 @@
+"""Verification of an identified pose by projecting a check path onto two surfaces (seed eq. (2)).
+
+The scan and the aligned model D_q are triangulated; points c_i of a check path lie in the
+plane through the camera S perpendicular to o = (H_D − S)/|H_D − S| (H_D the centroid of
+D_q); rays from c_i along o meet the scanned surface at C_i and the model at C'_i,
+
+    C_i = c_i + [((c_i − V0) × (V1 − V0)) · (V2 − V0)] / [(o × (V2 − V0)) · (V1 − V0)] · o,  (2)
+
+and Q = sqrt(Σ E_i² / n), E_i = |C_i − C'_i|, is compared with a threshold.
+
+Going past the seed: (a) a ray whose scan point lies well *in front of* the model is an
+occlusion (something between camera and object) and is left out, while a scan point *behind*
+the model surface means the camera saw through where the model says there is matter — the
+strongest evidence against the pose — and counts in full; (b) the threshold is a rule, not
+a number picked by experiment (see ``acceptance_threshold``); (c) too few rays hitting both
+surfaces is "not verified", never a pass.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from uuv_drake.geometry import TriangleSurface
+
+
+@dataclasses.dataclass
+class VerificationParams:
+    """Check path, acceptance rule and scan triangulation (embedded in the scenario)."""
+
+    ring_radius_fractions: tuple[float, ...] = (0.15, 0.35, 0.55, 0.75, 0.95, 1.15, 1.35)
+    """Check path: concentric circles, radii as fractions of the model's silhouette radius;
+    the outer ones probe around the silhouette for scanned matter the model does not explain."""
+    foreground_margin_factor: float = 3.0
+    """A ray that misses the model but meets the scan within the model's depth range ± this
+    many thresholds is unexplained foreground (a box's corner around a barrel's end cap)."""
+    points_per_ring: int = 48
+    # Threshold rule: k_sigma σ_z(range) + k_pixel · range / f.
+    focal_length_px: float = 700.0
+    baseline_m: float = 0.12
+    sigma_disparity_px: float = 0.2
+    k_sigma: float = 1.5
+    """Multiple of the stereo depth noise σ_z in the threshold."""
+    k_pixel: float = 1.0
+    """Multiple of the pixel footprint z/f (triangulation / sampling error) in the threshold."""
+    occlusion_factor: float = 3.0
+    """A scan point this many thresholds in front of the model is an occluder, not evidence."""
+    occlusion_gap_fraction: float = 0.1
+    """… and at least this fraction of the model's diameter in front: a nearer surface is not
+    an occluder but a wrong shape (a box face in front of a barrel's curve)."""
+    min_hit_fraction: float = 0.3
+    """Of the rays that hit the model, at least this fraction must hit both surfaces."""
+    min_hits: int = 12
+    min_support_fraction: float = 0.7
+    """Of the rays that hit the model, at least this fraction must agree with the scan within
+    the threshold: an occluder may hide up to ~half the object, a wrong shape or pose leaves
+    few rays in agreement even where it lies in front of the model."""
+    # Grid triangulation.
+    max_edge_pixels: float = 8.0
+    """A grid triangle is kept when its edges are shorter than this many pixel footprints
+    (depth discontinuities — object edges, flying pixels — are longer)."""
+
+
+@dataclasses.dataclass
+class VerificationResult:
+    """Outcome of eq. (2): Q, the acceptance and the two projected paths."""
+
+    Q_m: float
+    accepted: bool
+    threshold_m: float
+    C: np.ndarray
+    """(K, 3) path points projected on the scanned surface (rays that count)."""
+    C_prime: np.ndarray
+    """(K, 3) the same rays on the aligned model surface."""
+    hit_fraction: float
+    """Counted rays over rays that hit the model."""
+    support_fraction: float
+    """Rays with |E_i| ≤ threshold over rays that see the model unoccluded or unexplained
+    foreground."""
+    n_occluded: int
+    reason: str
+
+
+def ray_triangle_intersect(origin, direction, v0, v1, v2, *, eps: float = 1e-12) -> float:
+    """Distance t ≥ 0 along ``direction`` to triangle (v0, v1, v2), or inf (Möller–Trumbore).
+
+    This is eq. (2): t = ((c − V0) × (V1 − V0)) · (V2 − V0) / ((o × (V2 − V0)) · (V1 − V0)),
+    with the barycentric tests that keep the hit inside the triangle.  A ray parallel to the
+    triangle's plane (|det| < eps) misses.  ``direction`` need not be unit; t is in its units.
+    """
+    c, o = np.asarray(origin, float), np.asarray(direction, float)
+    v0, v1, v2 = (np.asarray(v, float) for v in (v0, v1, v2))
+    e1, e2 = v1 - v0, v2 - v0
+    p = np.cross(o, e2)
+    det = float(p @ e1)
+    if abs(det) < eps:
+        return np.inf
+    s = c - v0
+    u = float(s @ p) / det
+    if u < 0.0 or u > 1.0:
+        return np.inf
+    q = np.cross(s, e1)
+    v = float(o @ q) / det
+    if v < 0.0 or u + v > 1.0:
+        return np.inf
+    t = float(e2 @ q) / det
+    return t if t >= 0.0 else np.inf
+
+
+def acceptance_threshold(range_m: float, params: VerificationParams | None = None) -> float:
+    """Largest Q [m] accepted at a camera–object range.
+
+    threshold = k_sigma · σ_z + k_pixel · z / f,  σ_z = z² σ_d / (f b).
+
+    Why it separates: at the correct pose E_i is the scan's depth noise (RMS ≈ σ_z, the
+    triangulated surface averaging a little) plus the sampling error of a grid whose pixels
+    are z/f wide; a wrong pose adds an error of the size of the pose error times the local
+    surface slope, which for the 3 cm / 10° errors to be caught is ≥ 1 cm over a large part
+    of the path, several times the threshold (≈ 6 mm at 1 m, 1.8 cm at 3 m).
+    """
+    params = params or VerificationParams()
+    z = float(range_m)
+    sigma_z = z * z * params.sigma_disparity_px / (params.focal_length_px * params.baseline_m)
+    return params.k_sigma * sigma_z + params.k_pixel * z / params.focal_length_px
+
+
+def grid_triangulate(
+    grid: np.ndarray, params: VerificationParams | None = None, frame: str = "C"
+) -> TriangleSurface:
+    """Two triangles per grid cell whose corners are valid and without a depth jump.
+
+    grid (H, W, 3) organised points in the camera frame, NaN where there is no depth.  The
+    jump rule is scale-free: an edge is too long when longer than ``max_edge_pixels`` pixel
+    footprints, the footprint being the median edge length over depth in this grid.
+    """
+    params = params or VerificationParams()
+    G = np.asarray(grid, dtype=np.float64)
+    H, W, _ = G.shape
+    P = G.reshape(-1, 3)
+    valid = np.isfinite(P).all(axis=1)
+    idx = np.arange(H * W).reshape(H, W)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    depth = np.linalg.norm(np.where(valid[:, None], P, 0.0), axis=1)
+
+    def edge(i, j):
+        with np.errstate(invalid="ignore"):
+            return np.linalg.norm(P[i] - P[j], axis=1) / np.maximum(
+                np.minimum(depth[i], depth[j]), 1e-9
+            )
+
+    rel_ab, rel_ac, rel_bd, rel_cd, rel_bc = (edge(*e) for e in ((a, b), (a, c), (b, d), (c, d), (b, c)))
+    both = valid[a] & valid[b]
+    pitch = np.nanmedian(rel_ab[both]) if both.any() else np.inf
+    limit = params.max_edge_pixels * pitch
+    with np.errstate(invalid="ignore"):
+        t1 = valid[a] & valid[b] & valid[c] & (rel_ab < limit) & (rel_ac < limit) & (rel_bc < limit)
+        t2 = valid[b] & valid[c] & valid[d] & (rel_bd < limit) & (rel_cd < limit) & (rel_bc < limit)
+    tris = np.vstack([np.stack([a, c, b], 1)[t1], np.stack([b, c, d], 1)[t2]])
+    used = np.unique(tris)
+    remap = np.full(H * W, -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return TriangleSurface(P[used], remap[tris], frame)
+
+
+def triangulate_unorganised(
+    points: np.ndarray,
+    camera_position: np.ndarray | None = None,
+    params: VerificationParams | None = None,
+    *,
+    pixel_rad: float | None = None,
+) -> TriangleSurface:
+    """Triangulate an unorganised scan by re-gridding it as the camera saw it.
+
+    Points are projected onto an image plane of the camera at ``camera_position`` looking at
+    the cloud's centroid, binned into pixels of angular size ``pixel_rad`` (default: the
+    median nearest-neighbour spacing over depth), averaged per pixel, then grid-triangulated.
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, dtype=np.float64)
+    S = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
+    z_axis = P.mean(axis=0) - S
+    z_axis /= np.linalg.norm(z_axis)
+    x_axis = np.cross([0.0, 1.0, 0.0] if abs(z_axis[1]) < 0.9 else [1.0, 0.0, 0.0], z_axis)
+    x_axis /= np.linalg.norm(x_axis)
+    y_axis = np.cross(z_axis, x_axis)
+    L = (P - S) @ np.stack([x_axis, y_axis, z_axis], 1)
+    front = L[:, 2] > 0
+    L = L[front]
+    if pixel_rad is None:
+        d, _ = cKDTree(L).query(L, k=2)
+        pixel_rad = float(np.median(d[:, 1] / L[:, 2]))
+    u = np.floor(L[:, 0] / L[:, 2] / pixel_rad).astype(np.int64)
+    v = np.floor(L[:, 1] / L[:, 2] / pixel_rad).astype(np.int64)
+    u -= u.min()
+    v -= v.min()
+    Wd, Hd = int(u.max()) + 1, int(v.max()) + 1
+    flat = v * Wd + u
+    sums = np.zeros((Hd * Wd, 3))
+    np.add.at(sums, flat, P[front])
+    counts = np.bincount(flat, minlength=Hd * Wd)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grid = (sums / counts[:, None]).reshape(Hd, Wd, 3)
+    return grid_triangulate(grid, params)
+
+
+def check_path(
+    center: np.ndarray,
+    camera_position: np.ndarray,
+    radius: float,
+    n: int,
+    *,
+    kind: str = "circle",
+    line_direction: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Check-path points c_i (n, 3) and the ray direction o (3,) of eq. (2).
+
+    o = (H_D − S)/|H_D − S|; the points lie in the plane through S perpendicular to o, on a
+    circle of ``radius`` about the line S + t·o ("circle"), or evenly on a segment of length
+    2·radius across it ("line", along ``line_direction`` projected into the plane).
+    """
+    S = np.asarray(camera_position, dtype=float).reshape(3)
+    o = np.asarray(center, dtype=float).reshape(3) - S
+    o /= np.linalg.norm(o)
+    seed_axis = np.array([1.0, 0.0, 0.0]) if abs(o[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    if line_direction is not None:
+        seed_axis = np.asarray(line_direction, dtype=float)
+    u = seed_axis - (seed_axis @ o) * o
+    u /= np.linalg.norm(u)
+    v = np.cross(o, u)
+    if kind == "circle":
+        theta = 2.0 * np.pi * np.arange(n) / n
+        pts = S + radius * (np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * v)
+    elif kind == "line":
+        pts = S + np.linspace(-radius, radius, n)[:, None] * u
+    else:
+        raise ValueError(f"unknown check path kind '{kind}'; use circle or line")
+    return pts, o
+
+
+def verify(
+    scan_surface: TriangleSurface,
+    model_surface: TriangleSurface,
+    camera_position: np.ndarray | None = None,
+    *,
+    center: np.ndarray | None = None,
+    params: VerificationParams | None = None,
+) -> VerificationResult:
+    """Eq. (2) check of an identified pose: Q over concentric check circles, and acceptance.
+
+    scan_surface: the triangulated scan (``grid_triangulate``); model_surface: the model mesh
+    moved by the identified pose (``TriangleSurface.transformed``); both in the camera frame
+    when camera_position is None (then S is the origin).  center: H_D, the centroid of the
+    aligned model cloud D_q (default: the area-weighted centroid of model_surface).
+    """
+    params = params or VerificationParams()
+    S = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
+    if center is None:
+        center = _area_centroid(model_surface)
+    H_D = np.asarray(center, dtype=float)
+    range_m = float(np.linalg.norm(H_D - S))
+    threshold = acceptance_threshold(range_m, params)
+    o = (H_D - S) / range_m
+    # Silhouette radius of the model seen along o.
+    rel = model_surface.vertices - H_D
+    r_max = float(np.max(np.linalg.norm(rel - np.outer(rel @ o, o), axis=1)))
+    origins = np.vstack([
+        check_path(H_D, S, f * r_max, params.points_per_ring)[0]
+        for f in params.ring_radius_fractions
+    ])  # fmt: skip
+    directions = np.broadcast_to(o, origins.shape)
+    t_scan, _ = scan_surface.cast(origins, directions)
+    t_model, _ = model_surface.cast(origins, directions)
+    on_model = np.isfinite(t_model)
+    both = on_model & np.isfinite(t_scan)
+    with np.errstate(invalid="ignore"):
+        error = t_scan - t_model  # > 0: the scan lies behind the model surface
+        supported = both & (np.abs(error) <= threshold)
+        margin = params.foreground_margin_factor * threshold
+        t_lo = np.min(t_model[on_model]) - margin if on_model.any() else np.inf
+        t_hi = np.max(t_model[on_model]) + margin if on_model.any() else -np.inf
+        unexplained = ~on_model & (t_scan >= t_lo) & (t_scan <= t_hi)
+    diameter = float(np.linalg.norm(np.ptp(model_surface.vertices, axis=0)))
+    gap = max(params.occlusion_factor * threshold, params.occlusion_gap_fraction * diameter)
+    occluded = both & (error < -gap)
+    counted = both & ~occluded
+    n_model = int(on_model.sum())
+    n_counted = int(counted.sum())
+    hit_fraction = n_counted / n_model if n_model else 0.0
+    n_unexplained = int(unexplained.sum())
+    n_visible = n_model - int(occluded.sum()) + n_unexplained
+    support = int(supported.sum()) / n_visible if n_visible else 0.0
+    Q = float(np.sqrt(np.mean(error[counted] ** 2))) if n_counted else np.inf
+    C = origins[counted] + t_scan[counted, None] * o
+    C_prime = origins[counted] + t_model[counted, None] * o
+    if n_counted < params.min_hits or hit_fraction < params.min_hit_fraction:
+        reason = (
+            f"only {n_counted} of {n_model} check rays hit both surfaces; "
+            "object not in view or occluded"
+        )
+        accepted = False
+    elif support < params.min_support_fraction:
+        reason = (
+            f"only {support:.0%} of the model's check rays agree with the scan; "
+            "wrong object or pose"
+        )
+        accepted = False
+    elif Q > threshold:
+        reason = f"Q = {Q * 1e3:.1f} mm over the {threshold * 1e3:.1f} mm threshold"
+        accepted = False
+    else:
+        reason = "verified"
+        accepted = True
+    return VerificationResult(
+        Q, accepted, threshold, C, C_prime, hit_fraction, support, int(occluded.sum()), reason
+    )
+
+
+def _area_centroid(surface: TriangleSurface) -> np.ndarray:
+    V, T = surface.vertices, surface.triangles
+    area = 0.5 * np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]), axis=1)
+    return (V[T].mean(axis=1) * area[:, None]).sum(axis=0) / area.sum()

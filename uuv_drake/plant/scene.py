@@ -1,0 +1,213 @@
+"""The scene: MultibodyPlant + SceneGraph holding vehicle, arm, tool, objects, seabed.
+
+``add_scene(builder, scenario)`` parses the models, hangs the PUMA arm under the
+vehicle at ``arm_mount``, welds the tool on the flange, adds the *real* objects
+(with their dents and fouling) and the seabed, lets the hydrodynamics module add
+its added-mass bodies, and finalises the plant.
+"""
+
+
+
+import dataclasses
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
+from pydrake.systems.framework import DiagramBuilder
+
+from uuv_drake.plant.objects import ObjectConfig, add_object, add_seabed
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+
+ARM_JOINTS = tuple(f"puma_joint_{i}" for i in range(1, 7))
+
+__all__ = [
+    "ARM_JOINTS",
+    "ArmConfig",
+    "MODELS_DIR",
+    "ObjectConfig",
+    "PlantConfig",
+    "Scene",
+    "VehicleConfig",
+    "add_scene",
+    "make_parser",
+]
+
+
+@dataclasses.dataclass
+class PlantConfig:
+    """The multibody plant and the water it lives in."""
+
+    multibody: MultibodyPlantConfig = dataclasses.field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=1e-3, discrete_contact_approximation="lagged"
+        )
+    )
+    gravity_mps2: float = 9.81
+    seabed_z_W_m: float = -1.75
+    """Height of the seabed's top face in W [m]; the vehicle's CB starts at z = 0."""
+    seabed: bool = True
+
+
+@dataclasses.dataclass
+class VehicleConfig:
+    """Where the vehicle starts and where it is asked to hold station."""
+
+    initial_position_W_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    initial_rpy_W_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    initial_velocity_V: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 6)
+    """Initial spatial velocity in V, Drake order [ω; v] [rad/s, m/s]."""
+    station_position_W_m: list[float] = dataclasses.field(default_factory=list)
+    """Station-keeping set point; empty = the initial position."""
+    station_rpy_W_rad: list[float] = dataclasses.field(default_factory=list)
+    """Station-keeping set attitude; empty = the initial attitude."""
+
+    def X_WV_initial(self) -> RigidTransform:
+        return RigidTransform(RollPitchYaw(self.initial_rpy_W_rad), self.initial_position_W_m)
+
+    def X_WV_station(self) -> RigidTransform:
+        p = self.station_position_W_m or self.initial_position_W_m
+        rpy = self.station_rpy_W_rad or self.initial_rpy_W_rad
+        return RigidTransform(RollPitchYaw(rpy), p)
+
+
+@dataclasses.dataclass
+class ArmConfig:
+    """The PUMA arm's start and, when no arm controller runs, how it is held."""
+
+    initial_q_rad: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    )
+    hold_kp_Nm_per_rad: list[float] = dataclasses.field(
+        default_factory=lambda: [2000.0, 4000.0, 1500.0, 200.0, 200.0, 100.0]
+    )
+    """Stiffness of the plant's built-in joint PD that holds the arm still (no arm controller)."""
+    hold_kd_Nms_per_rad: list[float] = dataclasses.field(
+        default_factory=lambda: [200.0, 400.0, 150.0, 10.0, 10.0, 5.0]
+    )
+    tool: bool = True
+
+
+@dataclasses.dataclass
+class Scene:
+    """Handles to what ``add_scene`` built."""
+
+    plant: MultibodyPlant
+    scene_graph: object
+    vehicle: ModelInstanceIndex
+    arm: ModelInstanceIndex
+    tool: ModelInstanceIndex | None
+    objects: dict[str, ModelInstanceIndex]
+    object_configs: dict[str, ObjectConfig]
+    mesh_dir: Path
+    hydro_bodies: list[str]
+
+
+def make_parser(plant: MultibodyPlant) -> Parser:
+    """A Parser that resolves ``package://uuv_drake/...``."""
+    parser = Parser(plant)
+    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
+    return parser
+
+
+def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -> Scene:
+    """Add the plant and scene graph of ``scenario`` to ``builder``; returns the finalised Scene."""
+    from uuv_drake.plant.hydrodynamics import add_added_mass_bodies
+
+    plant, scene_graph = AddMultibodyPlant(scenario.plant.multibody, builder)
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -scenario.plant.gravity_mps2])
+    parser = make_parser(plant)
+
+    # Add the vehicle, the arm hanging under it, and the tool on the flange.
+    (vehicle,) = parser.AddModels(str(MODELS_DIR / "uuv.sdf"))
+    (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
+    plant.WeldFrames(
+        plant.GetFrameByName("arm_mount", vehicle), plant.GetFrameByName("puma_base", arm)
+    )
+    tool = None
+    if scenario.arm.tool:
+        (tool,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
+        plant.WeldFrames(
+            plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body", tool)
+        )
+
+    # Add the real objects (with their deviations from the models) and the seabed.
+    if mesh_dir is None:
+        mesh_dir = Path(tempfile.mkdtemp(prefix="uuv_drake_meshes_"))
+    mesh_dir.mkdir(parents=True, exist_ok=True)
+    objects, object_configs = {}, {}
+    for config in scenario.objects:
+        objects[config.name] = add_object(plant, config, mesh_dir)
+        object_configs[config.name] = config
+    if scenario.plant.seabed:
+        add_seabed(plant, scenario.plant.seabed_z_W_m)
+
+    # Add the hydrodynamic added-mass bodies (see plant/hydrodynamics.py), then finalise.
+    hydro_bodies = [plant.GetBodyByName("hull", vehicle).name()]
+    hydro_bodies += [plant.get_body(b).name() for b in plant.GetBodyIndices(arm)
+                     if plant.get_body(b).name() != "puma_link_0"]
+    if tool is not None:
+        hydro_bodies += [plant.get_body(b).name() for b in plant.GetBodyIndices(tool)]
+    add_added_mass_bodies(plant, scene_graph, scenario.hydrodynamics, hydro_bodies)
+
+    if "arm_control" not in scenario.stages:
+        _hold_arm_with_joint_pd(plant, arm, scenario.arm)
+    plant.Finalize()
+    _filter_hull_arm_collisions(plant, scene_graph, vehicle, arm)
+    _set_default_state(plant, vehicle, arm, scenario)
+    return Scene(plant, scene_graph, vehicle, arm, tool, objects, object_configs, mesh_dir,
+                 hydro_bodies)
+
+
+def _hold_arm_with_joint_pd(plant: MultibodyPlant, arm: ModelInstanceIndex, config: ArmConfig):
+    """Give the arm actuators the plant's built-in (implicit) PD gains for holding still."""
+    for i, name in enumerate(ARM_JOINTS):
+        # Drake names an SDF joint's actuator after the joint.
+        actuator = plant.GetJointActuatorByName(name, arm)
+        actuator.set_controller_gains(
+            PdControllerGains(p=config.hold_kp_Nm_per_rad[i], d=config.hold_kd_Nms_per_rad[i])
+        )
+
+
+def _filter_hull_arm_collisions(plant, scene_graph, vehicle, arm) -> None:
+    """The shoulder hub sits inside the hull's collision box by design: exclude hull–arm pairs."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    def geometries(instance):
+        ids = []
+        for b in plant.GetBodyIndices(instance):
+            ids += plant.GetCollisionGeometriesForBody(plant.get_body(b))
+        return GeometrySet(ids)
+
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeBetween(geometries(vehicle), geometries(arm))
+    )
+
+
+def _set_default_state(plant: MultibodyPlant, vehicle, arm, scenario) -> None:
+    hull = plant.GetBodyByName("hull", vehicle)
+    plant.SetDefaultFreeBodyPose(hull, scenario.vehicle.X_WV_initial())
+    for name, q in zip(ARM_JOINTS, scenario.arm.initial_q_rad):
+        plant.GetJointByName(name, arm).set_default_angle(q)
+
+
+def set_initial_velocity(plant: MultibodyPlant, plant_context, scene: Scene, scenario) -> None:
+    """Apply the scenario's initial vehicle velocity (given in V) to a plant context."""
+    from pydrake.multibody.math import SpatialVelocity
+
+    hull = plant.GetBodyByName("hull", scene.vehicle)
+    R_WV = scenario.vehicle.X_WV_initial().rotation()
+    V = np.asarray(scenario.vehicle.initial_velocity_V, dtype=float)
+    plant.SetFreeBodySpatialVelocity(
+        hull, SpatialVelocity(R_WV @ V[:3], R_WV @ V[3:]), plant_context
+    )

@@ -1,0 +1,139 @@
+"""``run_scenario``: simulate one scenario and write its outputs.
+
+Outputs in ``out`` (written to a temporary folder first and moved into place
+at the end, so a failed run leaves nothing half-written):
+``metrics.json``, ``plots/*.png``, ``recording.html``, ``diagram.svg``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.systems.analysis import Simulator
+
+from uuv_drake.diagram import make_diagram
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What a run produced: the metrics dict and where the files are."""
+
+    metrics: dict
+    out: Path
+    logs: dict
+
+    def summary(self) -> str:
+        m = self.metrics
+        lines = [f"scenario {m['scenario']}: {m['sim']['sim_s']:.1f} s simulated in "
+                 f"{m['sim']['wall_s']:.1f} s ({m['sim']['realtime_factor']:.1f}x real time)"]
+        if "vehicle" in m:
+            v = m["vehicle"]
+            lines.append(f"  vehicle: max |Δp| {v['max_position_deviation_mm']:.2f} mm, "
+                         f"max attitude {v['max_attitude_deviation_deg']:.3f} deg")
+        if "identification" in m:
+            i = m["identification"]
+            lines.append(f"  identification: accepted={i['accepted']} "
+                         f"Δp {i['position_error_mm']:.2f} mm, ΔR {i['rotation_error_deg']:.3f} deg, "
+                         f"Q {i['Q_mm']:.2f} mm, {i['time_ms']:.0f} ms")
+        for p in m.get("paths", []):
+            segs = ", ".join(f"{s['setpoint_N']:.0f} N: rms {s['rms_error_N']:.2f} N"
+                             for s in p["segments"])
+            lines.append(f"  path {p['name']}: {segs}; deviation rms "
+                         f"{p['rms_path_deviation_mm']:.2f} mm, max {p['max_path_deviation_mm']:.2f} mm")
+        lines.append(f"  outputs in {self.out}/")
+        return "\n".join(lines)
+
+
+def _progress(total_s: float, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=round(total_s, 3), unit="sim s", disable=not enabled,
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+
+
+def simulate(diagram, scenario, *, progress: bool = True, meshcat: Meshcat | None = None,
+             chunk_s: float = 0.25):
+    """Advance a fresh simulator of ``diagram`` to ``scenario.duration_s``; returns (simulator, wall_s)."""
+    from uuv_drake.plant.scene import set_initial_velocity
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant = diagram.scene.plant
+    set_initial_velocity(plant, plant.GetMyMutableContextFromRoot(context), diagram.scene,
+                         scenario)
+    simulator.Initialize()
+    if meshcat is not None:
+        meshcat.StartRecording(frames_per_second=1.0 / scenario.output.publish_period_s)
+    bar = _progress(scenario.duration_s, progress)
+    start = time.perf_counter()
+    t = 0.0
+    while t < scenario.duration_s - 1e-9:
+        t = min(t + chunk_s, scenario.duration_s)
+        simulator.AdvanceTo(t)
+        bar.update(round(t - bar.n, 3))
+    wall_s = time.perf_counter() - start
+    bar.close()
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    return simulator, wall_s
+
+
+def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool = True) -> RunResult:
+    """Build, simulate and write every output of ``scenario`` into ``out``."""
+    from uuv_drake import metrics as metrics_module
+    from uuv_drake import plots
+
+    out = Path(out)
+    staging = Path(tempfile.mkdtemp(prefix=".uuv_drake_run_", dir=out.parent if out.parent.exists()
+                                    else None))
+    try:
+        viewer = None
+        if meshcat or scenario.output.recording:
+            viewer = Meshcat(MeshcatParams()) if meshcat else Meshcat()
+            if meshcat:
+                print(f"Meshcat: {viewer.web_url()}")
+        diagram = make_diagram(scenario, meshcat=viewer, mesh_dir=staging / "meshes")
+        simulator, wall_s = simulate(diagram, scenario, progress=progress, meshcat=viewer)
+        logs = metrics_module.collect_logs(diagram, simulator.get_context())
+        metrics = metrics_module.compute_metrics(diagram, scenario, logs, wall_s)
+        (staging / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        if scenario.output.plots:
+            plots.write_plots(diagram, scenario, logs, staging / "plots")
+        if scenario.output.recording and viewer is not None:
+            (staging / "recording.html").write_text(viewer.StaticHtml())
+        if scenario.output.diagram_svg:
+            write_diagram_svg(diagram, staging / "diagram.svg")
+        shutil.rmtree(staging / "meshes", ignore_errors=True)
+        if out.exists():
+            shutil.rmtree(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(staging), str(out))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return RunResult(metrics, out, logs)
+
+
+def write_diagram_svg(diagram, path: Path, max_depth: int = 1) -> None:
+    """The Graphviz picture of the diagram, as SVG (needs Graphviz's ``dot``)."""
+    dot = diagram.GetGraphvizString(max_depth=max_depth)
+    try:
+        svg = subprocess.run(["dot", "-Tsvg"], input=dot.encode(), capture_output=True,
+                             check=True, timeout=60).stdout
+    except (FileNotFoundError, subprocess.CalledProcessError):
+        import pydot
+
+        (graph,) = pydot.graph_from_dot_data(dot)
+        svg = graph.create_svg()
+    path.write_bytes(svg)
+
+
+__all__ = ["RunResult", "run_scenario", "simulate", "write_diagram_svg", "np"]

@@ -1,10 +1,11 @@
-# The vehicle hovering with the arm held still in a current. The thrusters hold
-# a constant trim (the wrench that cancels the net weight/buoyancy at the start
-# pose); the closed-loop stabiliser is the `stabiliser` stage.
-description: Vehicle + arm hovering in a 0.2 m/s current, thrusters at constant trim.
+# Station keeping: the vehicle with the arm held still hovers in a 0.2 m/s
+# current; the stabiliser holds the pose from delayed (100 ms), noisy,
+# 10 Hz navigation.
+description: Vehicle + arm station keeping in a 0.2 m/s current (closed loop).
 seed: 1
-duration_s: 30.0
-stages: []
+duration_s: 60.0
+stages: [stabiliser]
 current:
   velocity_W_mps: [0.2, 0.0, 0.0]
-objects: []
+output:
+  transient_s: 30.0

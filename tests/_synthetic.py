@@ -143,6 +143,22 @@ def in_view_scan(surface_O, rng, range_m=1.0, max_shift_m=0.5, **scan_kwargs):
             return X, grid
 
 
+def occlude(grid: np.ndarray, object_grid: np.ndarray, fraction: float, depth_m: float):
+    """Grid with a flat occluder at depth_m covering the image columns that hold the first
+    ``fraction`` of the object's pixels (object_grid: a scan of the object alone)."""
+    H, W, _ = grid.shape
+    obj = np.isfinite(object_grid[..., 2])
+    cols = np.where(obj.any(axis=0))[0]
+    cum = np.cumsum(obj.sum(axis=0)[cols]) / obj.sum()
+    cut = cols[min(np.searchsorted(cum, fraction), len(cols) - 1)]
+    f = FULL_FOCAL_PX * W / FULL_WIDTH_PX
+    u, v = np.meshgrid(np.arange(W) - (W - 1) / 2, np.arange(H) - (H - 1) / 2)
+    plate = np.stack([u / f * depth_m, v / f * depth_m, np.full(u.shape, depth_m)], -1)
+    out = grid.copy()
+    out[:, :cut] = plate[:, :cut]
+    return out
+
+
 def finite(grid: np.ndarray) -> np.ndarray:
     P = grid.reshape(-1, 3)
     return P[np.isfinite(P).all(axis=1)]

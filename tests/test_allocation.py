@@ -69,3 +69,14 @@ def test_wrenches_outside_the_envelope_beat_clipping_and_respect_limits(allocato
         assert error_qp <= error_clip * (1 + 1e-6) + 1e-6
         improved += error_qp < 0.99 * error_clip
     assert improved > 25
+
+
+def test_thrust_limits_from_the_thruster_config():
+    from uuv_drake.control.allocation import thrust_limits_N
+    from uuv_drake.plant.thrusters import ThrusterConfig
+
+    config = ThrusterConfig()
+    T_min, T_max = thrust_limits_N(config, 6)
+    n = config.max_rotor_speed_rps
+    np.testing.assert_allclose(T_max, min(config.max_thrust_N, config.k_forward_N_per_rps2 * n**2))
+    np.testing.assert_allclose(T_min, -min(config.max_thrust_N, config.k_reverse_N_per_rps2 * n**2))

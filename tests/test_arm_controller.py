@@ -447,3 +447,14 @@ def test_update_cost_is_reported():
     per_update_us = (time.perf_counter() - start) / (duration_s / 1e-3) * 1e6
     print(f"ArmController update: {per_update_us:.1f} us")
     assert per_update_us < 1000.0  # 1 kHz must fit in real time with room to spare
+
+
+def test_config_loads_from_yaml():
+    from pydrake.common.yaml import yaml_load_typed
+
+    config = yaml_load_typed(
+        schema=ArmControllerConfig,
+        data="double_correction: false\nservo_natural_frequency_rad_per_s: [50, 50, 50, 80, 80, 80]",
+    )
+    assert config.double_correction is False
+    assert config.servo_natural_frequency_rad_per_s[3] == 80.0

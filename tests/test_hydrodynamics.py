@@ -275,8 +275,9 @@ def test_surge_terminal_speed_quadratic_damping():
 
 
 @pytest.mark.parametrize("axis", range(6))
-def test_step_response_acceleration_equals_force_over_total_mass(axis):
-    config = _config(vehicle_volume_m3=_neutral_volume(),
+@pytest.mark.parametrize("extrapolation", [0.0, 1.0])
+def test_step_response_acceleration_equals_force_over_total_mass(axis, extrapolation):
+    config = _config(vehicle_volume_m3=_neutral_volume(), added_mass_extrapolation=extrapolation,
                      vehicle_linear_damping_diagonal=[0.0] * 6,
                      vehicle_quadratic_damping_diagonal=[0.0] * 6)
     tau = np.zeros(6)
@@ -299,7 +300,14 @@ def test_step_response_acceleration_equals_force_over_total_mass(axis):
     accel = np.diff(Vs[:, drake_index]) / H
     assert accel[0] / exact == pytest.approx(1 - ratio, abs=1e-3)
     errors = np.abs(accel[:15] / exact - 1)
-    assert np.all(np.diff(errors) <= 1e-9)
+    if extrapolation == 0.0:
+        # Plain lag: error ρ^k, monotone.
+        np.testing.assert_allclose(errors, ratio ** np.arange(1, 16), atol=1e-3)
+        assert np.all(np.diff(errors) <= 1e-9)
+    else:
+        # Extrapolated: bounded by the root modulus √ρ (up to the polynomial factor).
+        assert np.all(errors[10:] <= 12 * np.sqrt(ratio) ** np.arange(11, 16) + 1e-3)
+    assert abs(accel[30] / exact - 1) < 0.01
     print(f"axis {axis}: slope/exact {slope / exact:.5f}, ratio {ratio:.3f}, "
           f"first {accel[0] / exact:.4f}")
 
@@ -437,10 +445,13 @@ def test_generalized_hydro_forces_close_underwater_inverse_dynamics():
     plant.SetPositionsAndVelocities(ctx, x_n)
     hydro = sim["hydro"]
     tau_hydro = generalized_hydro_forces(hydro, ctx, v_dot)
+    # (Drake's CalcInverseDynamics leaves gravity out: subtract τ_g explicitly.)
+    tau_g = plant.CalcGravityGeneralizedForces(ctx)
     tau_id = plant.CalcInverseDynamics(ctx, v_dot, hydro.CalcHydroMultibodyForces(ctx, v_dot))
     np.testing.assert_allclose(
         tau_id, plant.CalcInverseDynamics(ctx, v_dot, MultibodyForces(plant)) - tau_hydro,
         atol=1e-9)
+    tau_id -= tau_g
     arm = slice(plant.num_velocities() - 2, None)
     residual = np.abs(tau_id[arm]).max() / np.abs(tau_hydro[arm]).max()
     print("joint hydro torques", tau_hydro[arm], "ID residual", tau_id[arm])

@@ -5,14 +5,15 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from uuv_drake.analysis.linearize import build_minimal_plant_side
+from uuv_drake.analysis.linearize import MinimalVehicleConfig, build_minimal_plant_side
 from uuv_drake.control.navigation import Navigation, NavigationConfig, delay_samples
 
 RAMP_MPS = 0.5
+PLANT_STEP_S = MinimalVehicleConfig().time_step_s
 
 
 def _ramp_navigation(config: NavigationConfig):
-    side = build_minimal_plant_side()
+    side = build_minimal_plant_side(MinimalVehicleConfig(linear_damping=[0.0] * 6))
     builder = DiagramBuilder()
     plant_side = builder.AddSystem(side.system)
     nav = builder.AddSystem(Navigation(side.plant, side.body, RigidTransform(), config, seed=1))
@@ -40,7 +41,8 @@ def test_output_lags_a_ramp_by_the_delay():
         simulator.AdvanceTo(k * period + 1e-9)
         p_nav = nav.GetOutputPort("p_WV_measured").Eval(nav_context)[0]
         lag_s = context.get_time() - p_nav / RAMP_MPS
-        np.testing.assert_allclose(lag_s, config.delay_s, atol=1e-6)
+        # To within one plant step: the plant's update at t_k is simultaneous with the sample.
+        np.testing.assert_allclose(lag_s, config.delay_s, atol=PLANT_STEP_S + 1e-9)
         error = nav.GetOutputPort("pose_error_V").Eval(nav_context)
         np.testing.assert_allclose(error[3], p_nav, atol=1e-12)
         np.testing.assert_allclose(nav.GetOutputPort("V_V_measured").Eval(nav_context)[3],

@@ -10,7 +10,6 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from uuv_drake.errors import InputDataError, ScenarioError
 from uuv_drake.geometry import TriangleSurface
-from uuv_drake.plant.objects import Dent, Fouling, barrel_mesh
 from uuv_drake.planning.paths import (
     PathConfig,
     SmoothPath,
@@ -22,12 +21,13 @@ from uuv_drake.planning.paths import (
     save_path_csv,
     transfer_path,
 )
+from uuv_drake.plant.objects import Dent, Fouling, barrel_mesh
 
 R_MODEL = 0.29
-DENT = Dent(center_axial_m=0.08, center_angle_rad=0.0, depth_m=0.020, radius_m=0.06)
-FOULING = Fouling(thickness_m=0.010, center_axial_m=-0.11, extent_axial_m=0.16,
+DENT = Dent(center_axial_m=0.11, center_angle_rad=0.0, depth_m=0.020, radius_m=0.06)
+FOULING = Fouling(thickness_m=0.010, center_axial_m=-0.11, extent_axial_m=0.32,
                   center_angle_rad=0.0, extent_angle_rad=2 * np.pi)  # a band all around
-HOLE_X = -0.11  # a hole in the scan on the top generatrix, in the fouled band
+HOLE_X = -0.15  # a hole in the scan on the top generatrix, in the fouled band
 HOLE_RADIUS = 0.02
 X_WO = RigidTransform(RollPitchYaw(0.1, -0.05, 0.7), [1.2, -0.4, -1.3])
 
@@ -65,7 +65,7 @@ def distance_to(surface: TriangleSurface, points: np.ndarray) -> np.ndarray:
 
 LONGITUDINAL = PathConfig(name="longitudinal")
 TRANSVERSE = PathConfig(name="transverse", kind="barrel_transverse", segment_forces_N=[60.0, 90.0],
-                        axial_position_m=FOULING.center_axial_m)
+                        axial_position_m=-0.07)
 
 
 # --- model paths -----------------------------------------------------------------------
@@ -176,14 +176,15 @@ def test_projection_puts_the_path_on_the_real_surface(barrel):
     _, n_real = real.cast(projected.points - 0.05 * projected.approach, projected.approach)
     cos = np.abs(np.sum(projected.approach * n_real, axis=1))
     angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    # Where the surface bends (dent walls tilt up to 28°, the fouling's edges ~20°) the
+    # Where the surface bends (dent walls tilt up to 28°, the fouling's edge 21°) the
     # normal smoothing blurs a little; on the plain parts a_j is the exact normal.
     flank = FOULING.extent_axial_m / 8
     fouling_edges = FOULING.center_axial_m + np.array([-1, 1]) * (FOULING.extent_axial_m / 2 - flank)
     bent = (np.abs(x_O - DENT.center_axial_m) < DENT.radius_m + 0.01) | (
         np.min(np.abs(x_O[:, None] - fouling_edges), axis=1) < flank + 0.01)
-    assert angle[on].max() < 4.0
-    assert angle[on & ~bent].max() < 0.5
+    # (The reference, a facet of 4 mm rings, itself turns by up to κ·4 mm ≈ 6° there.)
+    assert angle[on].max() < 6.0
+    assert angle[on & ~bent].max() < 1.0  # facets of the two meshes span 0.8° and 1.4°
     np.testing.assert_allclose(np.sum(projected.approach * projected.along, 1), 0.0, atol=1e-12)
 
 
@@ -198,7 +199,7 @@ def test_projection_along_camera_direction_and_transverse_arc(barrel):
     # The seed's ±o projection (camera straight above): fine near the top, the same hits.
     o_W = X_WO.rotation().matrix() @ np.array([0.0, 0.0, -1.0])
     config_o = PathConfig(name="o", kind="barrel_transverse", projection_direction="camera",
-                          axial_position_m=FOULING.center_axial_m)
+                          axial_position_m=-0.07)
     along_o = project_path(path_W, scan, config_o, o_W=o_W)
     top = np.abs(np.arange(len(path_W)) - len(path_W) // 2) < 20
     assert along_o.projected[top].all()
@@ -229,10 +230,14 @@ def test_bspline_passes_through_projected_points_with_bounded_curvature(smooth):
     tool_tip_radius = 0.025
     assert kappa.max() < 1.0 / tool_tip_radius  # a 25 mm tip sphere can follow every bend
     assert kappa.max() > 10.0  # ... and the dent is really there
-    # Orientation: unit, z_G = a, x_G along the tangent.
-    R = path.pose(0.31).rotation().matrix()
-    np.testing.assert_allclose(R[:, 2], path.approach(0.31), atol=1e-9)
-    assert R[:, 0] @ path.tangent(0.31) > 0.9999
+    # Orientation: z_G = a, x_G = the tangent made perpendicular to a.
+    for s_k in np.linspace(0.0, path.length_m, 7):
+        R = path.pose(s_k).rotation().matrix()
+        a = path.approach(s_k)
+        np.testing.assert_allclose(R[:, 2], a, atol=1e-9)
+        t = path.tangent(s_k)
+        b = t - (t @ a) * a
+        np.testing.assert_allclose(R[:, 0], b / np.linalg.norm(b), atol=2e-3)
 
 
 def test_speed_is_the_set_speed_between_smooth_start_and_stop(smooth):

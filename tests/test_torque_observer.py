@@ -6,18 +6,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import PidController
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
-from uuv_drake.control.drives import ARM_JOINT_NAMES, JointDrives, JointDrivesConfig
-from uuv_drake.control.drives import configure_joint_actuators
+from uuv_drake.control.drives import (
+    ARM_JOINT_NAMES,
+    JointDrives,
+    JointDrivesConfig,
+    configure_joint_actuators,
+)
 from uuv_drake.control.torque_observer import TorqueObserver, TorqueObserverConfig
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -82,7 +86,7 @@ def test_observer_step_response_time_constant_and_final_value():
     """Arm held exactly in balance: M_dz steps by Jᵀ F_imp with a lag of 1/K_O."""
     drives = JointDrivesConfig()
     config = TorqueObserverConfig(bandwidth_radps=50.0)
-    plant, arm, tool = _arm_in_air(drives)
+    plant, arm, _tool = _arm_in_air(drives)
     tau_g, J = _gravity_and_jacobian(plant, arm, Q0)
     JtF = J.T @ F_TOOL_W  # generalised force of the tool force on the joints
     u_before, u_after = -tau_g, -tau_g - JtF  # what holds the arm still
@@ -134,7 +138,7 @@ def test_observer_converges_to_JtF_with_arm_held_by_pd_and_friction():
     observed load minus gravity is Jᵀ F_imp at the new pose within 1 %."""
     drives = JointDrivesConfig()
     config = TorqueObserverConfig(bandwidth_radps=50.0)
-    plant, arm, tool = _arm_in_air(drives)
+    plant, arm, _tool = _arm_in_air(drives)
     tau_g0, _ = _gravity_and_jacobian(plant, arm, Q0)
 
     builder = DiagramBuilder()

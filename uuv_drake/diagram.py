@@ -36,7 +36,6 @@ def make_diagram(
             f"unknown stage '{unknown[0]}' in stages; known: {', '.join(KNOWN_STAGES)}"
         )
     builder = DiagramBuilder()
-    builder.set_name(f"uuv_drake_{scenario.name}")
 
     # Add the scene: vehicle, arm, tool, objects, seabed.
     scene = add_scene(builder, scenario, mesh_dir)
@@ -45,31 +44,51 @@ def make_diagram(
 
     # Add the hydrodynamic forces on the vehicle and the arm links.
     hydro = builder.AddSystem(
-        HydrodynamicForces(plant, scenario.hydrodynamics, scenario.current, scene.hydro_bodies,
-                           seed=scenario.seed)
+        HydrodynamicForces(plant, scene.hydro_model, scenario.current, seed=scenario.seed)
     )
     hydro.set_name("hydrodynamics")
     _connect_plant_kinematics(builder, plant, hydro)
 
     # Add the thrusters.
-    thruster_frames = [f"thruster_{i}" for i in range(1, 7)]
-    thrusters = builder.AddSystem(Thrusters(plant, scenario.thrusters, thruster_frames,
-                                            scene.vehicle))
+    thruster_frames = scenario.thrusters.frame_names
+    thrusters = builder.AddSystem(Thrusters(plant, scenario.thrusters))
     thrusters.set_name("thrusters")
-    force_mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(2))
+    _connect_plant_kinematics(builder, plant, thrusters)
+    applied_forces = [hydro.GetOutputPort("spatial_forces"),
+                      thrusters.GetOutputPort("spatial_forces")]
+
+    # Add the known disturbance at the arm mount (hover_disturbed).
+    disturbance = None
+    if "disturbance" in scenario.stages:
+        from uuv_drake.plant.disturbance import ArmMountDisturbance
+
+        disturbance = builder.AddSystem(
+            ArmMountDisturbance(plant, scene.vehicle, scenario.disturbance))
+        disturbance.set_name("disturbance")
+        _connect_plant_kinematics(builder, plant, disturbance)
+        applied_forces.append(disturbance.GetOutputPort("spatial_forces"))
+        log = LogVectorOutput(disturbance.GetOutputPort("wrench_on_vehicle_C"), builder,
+                              scenario.output.log_period_s)
+        log.set_name("log_disturbance_wrench_C")
+
+    force_mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(len(applied_forces)))
     force_mux.set_name("applied_force_mux")
-    builder.Connect(hydro.GetOutputPort("spatial_forces"), force_mux.get_input_port(0))
-    builder.Connect(thrusters.GetOutputPort("spatial_forces"), force_mux.get_input_port(1))
+    for i, port in enumerate(applied_forces):
+        builder.Connect(port, force_mux.get_input_port(i))
     builder.Connect(force_mux.get_output_port(), plant.get_applied_spatial_force_input_port())
 
-    # Add the vehicle's thrust command: the stabiliser, or a constant trim.
+    # Add the vehicle's navigation and stabiliser, or a constant trim.
+    navigation = stabiliser = None
     if "stabiliser" in scenario.stages:
-        raise ScenarioError("stage 'stabiliser' is not built yet (issue: vehicle stabiliser)")
+        navigation, stabiliser = _add_stabiliser(builder, scene, scenario, hydro, thrusters)
+        if disturbance is not None and scenario.stabiliser.feedforward:
+            builder.Connect(disturbance.GetOutputPort("wrench_on_vehicle_C"),
+                            stabiliser.GetInputPort("wrench_arm_on_vehicle_C"))
     else:
         from uuv_drake.plant.thrusters import rotor_speed_for_thrust
 
         B = thruster_allocation_matrix(plant, scene.vehicle, thruster_frames)
-        trim_wrench = _trim_wrench_V(scene, scenario)
+        trim_wrench = -restoring_wrench_V(scene, hydro)
         thrust = np.linalg.pinv(B) @ trim_wrench
         trim = builder.AddSystem(
             ConstantVectorSource(rotor_speed_for_thrust(thrust, scenario.thrusters))
@@ -109,6 +128,63 @@ def make_diagram(
     return diagram
 
 
+def effective_vehicle_inertia_V(scene: Scene) -> np.ndarray:
+    """Per-DOF inertia of the vehicle + arm + tool about the CB in V, added mass included:
+    [Ixx Iyy Izz [kg m²], mx my mz [kg]] (Drake order), at the default configuration."""
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    bodies = []
+    for instance in (scene.vehicle, scene.arm, scene.tool):
+        if instance is not None:
+            bodies += list(plant.GetBodyIndices(instance))
+    M = plant.CalcSpatialInertia(context, scene.hull.body_frame(), bodies).CopyToFullMatrix6()
+    diagonal = np.diag(M).copy()  # includes the fold-in added-mass bodies
+    vehicle = scene.hydro_model.bodies[0]
+    residual_fossen = np.diag(vehicle.added_mass) - np.concatenate(
+        [np.full(3, vehicle.fold_mass_kg), np.diag(vehicle.fold_inertia_kgm2)])
+    diagonal += np.concatenate([residual_fossen[3:], residual_fossen[:3]])
+    return diagonal
+
+
+def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thrusters):
+    """Navigation (delayed, noisy pose) + VehicleStabiliser (pose PID, feed-forward,
+    saturation-aware allocation) driving the thrusters."""
+    from uuv_drake.control.allocation import (
+        ThrustAllocator,
+        allocation_matrix_from_plant,
+        thrust_limits_N,
+    )
+    from uuv_drake.control.navigation import Navigation
+    from uuv_drake.control.stabiliser import VehicleStabiliser
+    from uuv_drake.plant.thrusters import rotor_speed_for_thrust
+
+    plant = scene.plant
+    config = scenario.stabiliser
+    navigation = builder.AddSystem(Navigation(plant, scene.hull, scenario.vehicle.X_WV_station(),
+                                              scenario.navigation, seed=scenario.seed))
+    navigation.set_name("navigation")
+    _connect_plant_kinematics(builder, plant, navigation)
+    frames = scenario.thrusters.frame_names
+    B = allocation_matrix_from_plant(plant, scene.vehicle, frames, config.geometry)
+    allocator = ThrustAllocator(B, *thrust_limits_N(scenario.thrusters, len(frames)),
+                                config.allocation)
+    stabiliser = builder.AddSystem(VehicleStabiliser(
+        config, allocator, effective_vehicle_inertia_V(scene),
+        trim_wrench_V=-restoring_wrench_V(scene, hydro),
+        rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T, scenario.thrusters)))
+    stabiliser.set_name("stabiliser")
+    builder.Connect(navigation.GetOutputPort("pose_error_V"),
+                    stabiliser.GetInputPort("pose_error_V"))
+    builder.Connect(navigation.GetOutputPort("V_V_measured"),
+                    stabiliser.GetInputPort("V_V_measured"))
+    builder.Connect(stabiliser.GetOutputPort("thrust_commands"),
+                    thrusters.GetInputPort("rotor_speed_commands"))
+    log = LogVectorOutput(stabiliser.GetOutputPort("wrench_command_V"), builder,
+                          scenario.output.log_period_s)
+    log.set_name("log_wrench_command_V")
+    return navigation, stabiliser
+
+
 def _connect_plant_kinematics(builder: DiagramBuilder, plant, system) -> None:
     """Connect whichever of the plant's kinematic outputs ``system`` declares as inputs."""
     for name in ("body_poses", "body_spatial_velocities", "body_spatial_accelerations"):
@@ -118,10 +194,43 @@ def _connect_plant_kinematics(builder: DiagramBuilder, plant, system) -> None:
         builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
 
 
-def _trim_wrench_V(scene: Scene, scenario) -> np.ndarray:
-    """Constant thrust wrench (Drake order, about the CB, in V) that cancels the net
-    weight/buoyancy wrench of the whole vehicle + arm at its initial pose."""
-    from uuv_drake.plant.hydrodynamics import net_restoring_wrench_V
+def restoring_wrench_V(scene: Scene, hydro, plant_context=None) -> np.ndarray:
+    """Net weight + buoyancy wrench on the whole vehicle + arm (Drake order [m; f], about
+    the CB, in V) at the plant's default (or the given) configuration, zero velocity.
 
-    return -net_restoring_wrench_V(scene.plant, scenario.hydrodynamics, scene.hydro_bodies,
-                                   scenario)
+    Gravity acts on every body of the vehicle, arm and tool (the fold-in added-mass bodies
+    included); the hydrodynamics system supplies buoyancy and cancels the fold-in weight.
+    """
+    from pydrake.common.value import AbstractValue
+
+    plant = scene.plant
+    if plant_context is None:
+        plant_context = plant.CreateDefaultContext()
+    else:
+        plant_context = plant_context.Clone()
+    plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
+    hydro_context = hydro.CreateDefaultContext()
+    hydro.GetInputPort("body_poses").FixValue(
+        hydro_context, AbstractValue.Make(plant.get_body_poses_output_port().Eval(plant_context)))
+    hydro.GetInputPort("body_spatial_velocities").FixValue(
+        hydro_context, AbstractValue.Make(
+            plant.get_body_spatial_velocities_output_port().Eval(plant_context)))
+    X_WV = plant.EvalBodyPoseInWorld(plant_context, scene.hull)
+    p_WV, R_VW = X_WV.translation(), X_WV.rotation().inverse().matrix()
+    moment_W, force_W = np.zeros(3), np.zeros(3)
+    g_W = plant.gravity_field().gravity_vector()
+    instances = {scene.vehicle, scene.arm} | ({scene.tool} if scene.tool is not None else set())
+    for instance in instances:
+        for index in plant.GetBodyIndices(instance):
+            body = plant.get_body(index)
+            X_WB = plant.EvalBodyPoseInWorld(plant_context, body)
+            p_WBcm = X_WB @ body.default_com()
+            f = body.default_mass() * g_W
+            force_W += f
+            moment_W += np.cross(p_WBcm - p_WV, f)
+    for F in hydro.GetOutputPort("spatial_forces").Eval(hydro_context):
+        body = plant.get_body(F.body_index)
+        p_WQ = plant.EvalBodyPoseInWorld(plant_context, body) @ F.p_BoBq_B
+        force_W += F.F_Bq_W.translational()
+        moment_W += F.F_Bq_W.rotational() + np.cross(p_WQ - p_WV, F.F_Bq_W.translational())
+    return np.concatenate([R_VW @ moment_W, R_VW @ force_W])

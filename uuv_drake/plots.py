@@ -55,10 +55,37 @@ def plot_thrusters(scenario, logs, path: Path) -> None:
     plt.close(fig)
 
 
-def write_plots(diagram, scenario, logs, folder: Path) -> list[Path]:
+def plot_vehicle_comparison(diagram, scenario, logs, comparison_logs, path: Path) -> None:
+    """|Δp| and attitude deviation of the main run against each comparison run."""
+    from uuv_drake.metrics import vehicle_deviation
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    runs = [("this run", diagram, scenario, logs)] + [
+        (name, d, s, lg) for name, (d, s, lg) in comparison_logs.items()]
+    for label, d, s, lg in runs:
+        t, dp, dtheta = vehicle_deviation(d, s, lg)
+        ax1.plot(t, 1e3 * dp, label=label)
+        ax2.plot(t, np.degrees(dtheta), label=label)
+    ax1.set_ylabel("|Δp| [mm]")
+    ax2.set_ylabel("attitude deviation [deg]")
+    ax2.set_xlabel("t [s]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right")
+    fig.suptitle(f"{scenario.name}: vehicle deviation, comparisons")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_plots(diagram, scenario, logs, folder: Path, comparison_logs=None) -> list[Path]:
     """Write every plot this run has data for; returns their paths."""
     folder.mkdir(parents=True, exist_ok=True)
     written = []
+    if comparison_logs:
+        path = folder / "vehicle_comparison.png"
+        plot_vehicle_comparison(diagram, scenario, logs, comparison_logs, path)
+        written.append(path)
     path = folder / "vehicle_displacement.png"
     plot_vehicle(diagram, scenario, logs, path)
     written.append(path)

@@ -15,11 +15,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 
 from uuv_drake.diagram import make_diagram
+from uuv_drake.scenarios import with_overrides
 
 
 @dataclasses.dataclass
@@ -48,6 +48,11 @@ class RunResult:
                              for s in p["segments"])
             lines.append(f"  path {p['name']}: {segs}; deviation rms "
                          f"{p['rms_path_deviation_mm']:.2f} mm, max {p['max_path_deviation_mm']:.2f} mm")
+        for name, c in m.get("comparisons", {}).items():
+            v = c["vehicle"]
+            lines.append(f"  comparison {name}: vehicle max |Δp| "
+                         f"{v['max_position_deviation_mm']:.2f} mm, max attitude "
+                         f"{v['max_attitude_deviation_deg']:.3f} deg")
         lines.append(f"  outputs in {self.out}/")
         return "\n".join(lines)
 
@@ -105,9 +110,24 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
         simulator, wall_s = simulate(diagram, scenario, progress=progress, meshcat=viewer)
         logs = metrics_module.collect_logs(diagram, simulator.get_context())
         metrics = metrics_module.compute_metrics(diagram, scenario, logs, wall_s)
+        comparison_logs = {}
+        for comparison in scenario.comparisons:
+            variant = with_overrides(scenario, comparison.set)
+            variant.comparisons = []
+            if progress:
+                print(f"comparison '{comparison.name}': {' '.join(comparison.set)}")
+            variant_diagram = make_diagram(variant, mesh_dir=staging / "meshes")
+            variant_sim, variant_wall = simulate(variant_diagram, variant, progress=progress)
+            variant_logs = metrics_module.collect_logs(variant_diagram,
+                                                       variant_sim.get_context())
+            comparison_logs[comparison.name] = (variant_diagram, variant, variant_logs)
+            variant_metrics = metrics_module.compute_metrics(variant_diagram, variant,
+                                                             variant_logs, variant_wall)
+            variant_metrics["overrides"] = list(comparison.set)
+            metrics.setdefault("comparisons", {})[comparison.name] = variant_metrics
         (staging / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         if scenario.output.plots:
-            plots.write_plots(diagram, scenario, logs, staging / "plots")
+            plots.write_plots(diagram, scenario, logs, staging / "plots", comparison_logs)
         if scenario.output.recording and viewer is not None:
             (staging / "recording.html").write_text(viewer.StaticHtml())
         if scenario.output.diagram_svg:
@@ -135,5 +155,3 @@ def write_diagram_svg(diagram, path: Path, max_depth: int = 1) -> None:
         svg = graph.create_svg()
     path.write_bytes(svg)
 
-
-__all__ = ["RunResult", "run_scenario", "simulate", "write_diagram_svg", "np"]

@@ -30,6 +30,7 @@ from uuv_drake.perception.camera import StereoCameraConfig
 from uuv_drake.perception.identifier import IdentificationConfig
 from uuv_drake.planning.paths import PathConfig
 from uuv_drake.planning.trajectory import TrajectoryConfig
+from uuv_drake.plant.disturbance import DisturbanceConfig
 from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicsConfig
 from uuv_drake.plant.scene import ArmConfig, ObjectConfig, PlantConfig, VehicleConfig
 from uuv_drake.plant.thrusters import ThrusterConfig
@@ -51,6 +52,15 @@ class OutputConfig:
     """Period of the signal logs used for plots and metrics [s]."""
     transient_s: float = 0.0
     """Vehicle metrics are taken over t >= transient_s (after start-up transients) [s]."""
+
+
+@dataclasses.dataclass
+class Comparison:
+    """A variant of the scenario run after it, e.g. ``{name: no_feedforward,
+    set: ["stabiliser.feedforward=false"]}``."""
+
+    name: str = ""
+    set: list[str] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -88,7 +98,11 @@ class Scenario:
     )
     force_pid: ForcePidConfig = dataclasses.field(default_factory=ForcePidConfig)
     arm_controller: ArmControllerConfig = dataclasses.field(default_factory=ArmControllerConfig)
+    disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
     output: OutputConfig = dataclasses.field(default_factory=OutputConfig)
+    comparisons: list[Comparison] = dataclasses.field(default_factory=list)
+    """Extra runs of the same scenario with overrides (e.g. feed-forward off); their
+    metrics go under ``comparisons.<name>`` in metrics.json."""
 
 
 def list_scenarios() -> list[str]:
@@ -217,3 +231,14 @@ def scenario_from_yaml(text: str, name: str = "inline") -> Scenario:
         )
     except RuntimeError as e:
         raise ScenarioError(f"{name}: {str(e).splitlines()[0]}")
+
+
+def with_overrides(scenario: Scenario, overrides: typing.Sequence[str]) -> Scenario:
+    """A copy of ``scenario`` with ``--set``-style overrides applied."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    tree = yaml.safe_load(yaml_dump_typed(scenario)) or {}
+    for assignment in overrides:
+        _apply_override(tree, assignment)
+    _check_keys(tree, Scenario, "", scenario.name)
+    return yaml_load_typed(schema=Scenario, data=yaml.safe_dump(tree), retain_map_defaults=True)

@@ -45,6 +45,7 @@ __all__ = [
     "allocation_matrix_from_plant",
     "check_allocation_matrix",
     "clip_allocation",
+    "thrust_limits_N",
     "thruster_layout",
 ]
 
@@ -210,3 +211,12 @@ class ThrustAllocator:
     def wrench(self, thrusts: np.ndarray) -> np.ndarray:
         """Wrench B T (6,) that the thrusts put on the vehicle."""
         return self.B @ thrusts
+
+
+def thrust_limits_N(thruster_config, num_thrusters: int) -> tuple[np.ndarray, np.ndarray]:
+    """(T_min, T_max) per thruster [N] from ThrusterConfig: the thrust limit or what the
+    rotor-speed limit can give on the forward and the reverse curve, whichever is less."""
+    n_max = thruster_config.max_rotor_speed_rps
+    forward = min(thruster_config.max_thrust_N, thruster_config.k_forward_N_per_rps2 * n_max**2)
+    reverse = min(thruster_config.max_thrust_N, thruster_config.k_reverse_N_per_rps2 * n_max**2)
+    return np.full(num_thrusters, -reverse), np.full(num_thrusters, forward)

@@ -29,8 +29,6 @@ Pure numerical pieces (:func:`rotation_error`, :func:`damped_least_squares_with_
 on their own.
 """
 
-from __future__ import annotations
-
 import dataclasses
 from collections.abc import Callable
 from pathlib import Path
@@ -115,8 +113,9 @@ class ArmControllerConfig:
     # Friction compensation (the seed's "adaptive correcting devices").
     friction_compensation_fraction: float = 1.0
     """Fraction of the drives' nominal friction that is compensated [-]."""
-    friction_smoothing_speed_rad_per_s: float = 0.02
-    """Coulomb term uses tanh(v / this): smooth through zero speed [rad/s]."""
+    friction_smoothing_speed_rad_per_s: float = 0.05
+    """Coulomb term uses tanh(v / this): smooth through zero speed [rad/s] (set it to
+    the drives' ``coulomb_velocity_scale_radps``)."""
     friction_adaptation_gain: float = 0.0
     """Adaptation rate of the friction estimates [N·m/(rad·s) per (rad/s)]; 0 = fixed."""
     friction_adaptation_error_weight_per_s: float = 20.0

@@ -32,8 +32,9 @@ J_P, is what the arm does to the vehicle. The vehicle's acceleration is taken
 from ``vehicle_acceleration`` (zero, i.e. hover, when unconnected). With the
 arm's base welded to the world (test rigs) that output is zero.
 
-Per step: one ``SetPositionsAndVelocities``, one force-element pass, the
-hydrodynamic callable, one inverse dynamics, one Jacobian, a 3x3 or 6x6 solve.
+Per step: one ``SetPositionsAndVelocities``, one force-element pass, one
+inverse dynamics, one Jacobian, a 3x3 or 6x6 solve; the hydrodynamic callable
+(the expensive part) every ``hydro_period_s``, its generalized forces held between.
 """
 
 from __future__ import annotations
@@ -73,11 +74,18 @@ class ForceEstimatorConfig:
     moment at P, square 6x6)."""
     singular_value_threshold: float = 0.05
     """Damping fades in when the smallest singular value of J_Pᵀ falls below this
-    [m for 'force'; mixed m, - for 'wrench']."""
+    [m for 'force'; mixed m, - for 'wrench']. For 'wrench' use about 0.01 (with
+    max_damping 0.005): the Puma's 6x6 Jacobian has singular values of a few 0.01 over
+    much of its workspace, where 0.05 would damp and so bias the estimate."""
     max_damping: float = 0.02
     """Damping factor lambda at a singular value of zero (same units)."""
     period_s: float = 1e-3
     """Update period [s]."""
+    hydro_period_s: float = 0.01
+    """Period at which the links' hydrodynamic generalized forces are recomputed and then
+    held [s] (a multiple of period_s). The force law costs several hundred us per call;
+    buoyancy moves with the configuration and drag / added mass with the slow cleaning
+    motion, so a 10 ms hold is well below the 2 % budget at cleaning speeds."""
     p_VC_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     """Centre of buoyancy C in the vehicle body frame V [m] (V's origin is at C by
     the conventions; nonzero only for a hull whose frame is elsewhere)."""
@@ -98,6 +106,44 @@ def damped_pseudo_inverse_solve(
     if sigma_min_sq < eps_sq:
         AtA = AtA + (1.0 - sigma_min_sq / eps_sq) * max_damping**2 * np.eye(AtA.shape[0])
     return np.linalg.solve(AtA, A.T @ b)
+
+
+def link_hydrodynamics_from(
+    hydro, plant: MultibodyPlant, model_instances: list[str]
+) -> LinkHydrodynamics:
+    """The arm links' share of ``plant/hydrodynamics.py``'s force law as a LinkHydrodynamics.
+
+    Uses ``HydrodynamicForces.CalcHydroWrenches`` (buoyancy, drag, added mass with the
+    given accelerations; the fold-in form that goes with the welded ``*_added_mass``
+    bodies already in the plant, so ``CalcInverseDynamics`` of this plant plus these
+    forces is the underwater inverse dynamics), keeping only the bodies of
+    ``model_instances`` (the arm and the tool: the vehicle's own hydrodynamics is not
+    the arm's business). The current is the configured mean current.
+
+    Args:
+      hydro: the scene's ``HydrodynamicForces`` system (only its model and force law are used).
+      plant: the plant it was built for.
+      model_instances: names of the model instances whose bodies count as the arm.
+    """
+    from pydrake.multibody.math import SpatialForce
+
+    keep = {plant.GetModelInstanceByName(name) for name in model_instances}
+    rows, bodies, p_BC = [], [], []
+    for row, params in enumerate(hydro.model.bodies):
+        instance = plant.GetModelInstanceByName(params.model_name)
+        if instance in keep:
+            rows.append(row)
+            bodies.append(plant.GetBodyByName(params.body_name, instance))
+            p_BC.append(np.asarray(params.p_BC_m, dtype=float))
+    world = plant.world_frame()
+
+    def add_link_hydrodynamics(context: Context, vdot: np.ndarray, forces: MultibodyForces):
+        F_W = hydro.CalcHydroWrenches(context, vdot)
+        for row, body, p in zip(rows, bodies, p_BC, strict=True):
+            R_WB = plant.EvalBodyPoseInWorld(context, body).rotation()
+            body.AddInForce(context, R_WB @ p, SpatialForce(F_W[row]), world, forces)
+
+    return add_link_hydrodynamics
 
 
 class ForceEstimator(LeafSystem):
@@ -133,7 +179,9 @@ class ForceEstimator(LeafSystem):
         self._hydro = link_hydrodynamics
         self._context = plant.CreateDefaultContext()
         self._forces = MultibodyForces(plant)
+        self._hydro_forces = MultibodyForces(plant)
         nv = plant.num_velocities()
+        self._hydro_every = max(1, round(config.hydro_period_s / config.period_s))
         self._vdot = np.zeros(nv)
         arm = plant.GetModelInstanceByName(config.arm_model_instance)
         tool = plant.GetModelInstanceByName(config.tool_model_instance)
@@ -163,6 +211,7 @@ class ForceEstimator(LeafSystem):
         self._F_G = self.DeclareDiscreteState(3)
         self._F_W = self.DeclareDiscreteState(3)
         self._wrench = self.DeclareDiscreteState(6)
+        self._tau_hydro = self.DeclareDiscreteState(nv)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=config.period_s, offset_sec=0.0, update=self._update
         )
@@ -201,17 +250,28 @@ class ForceEstimator(LeafSystem):
         tau_load: np.ndarray,
         vdot_arm: np.ndarray,
         vehicle_acceleration: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One estimate: (F_G, F_W, wrench_arm_on_vehicle_C, M_ez); see the class docstring."""
+        tau_hydro: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One estimate: (F_G, F_W, wrench_arm_on_vehicle_C, M_ez, tau_hydro).
+
+        ``tau_hydro`` (nv,): the links' hydrodynamic generalized forces to use; None:
+        compute them now (and return them, for holding). See the class docstring.
+        """
         plant, context, forces = self._plant, self._context, self._forces
         plant.SetPositionsAndVelocities(context, state)
         vdot = self._vdot
         vdot[self._arm_v] = vdot_arm
         if self._vehicle is not None:
             vdot[self._vehicle_v] = 0.0 if vehicle_acceleration is None else vehicle_acceleration
+        if tau_hydro is None:
+            if self._hydro is None:
+                tau_hydro = np.zeros(plant.num_velocities())
+            else:
+                self._hydro_forces.SetZero()
+                self._hydro(context, vdot, self._hydro_forces)
+                tau_hydro = plant.CalcGeneralizedForces(context, self._hydro_forces)
         plant.CalcForceElementsContribution(context, forces)
-        if self._hydro is not None:
-            self._hydro(context, vdot, forces)
+        forces.mutable_generalized_forces()[:] += tau_hydro
         tau_id = plant.CalcInverseDynamics(context, vdot, forces)
         M_ez = np.asarray(tau_load) - tau_id[self._arm_v]
 
@@ -244,9 +304,13 @@ class ForceEstimator(LeafSystem):
             R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
             m_V = R_WV.T @ w_W[:3]
             f_V = R_WV.T @ w_W[3:]
-            wrench_C[:3] = m_V - np.cross(self._p_VC, f_V)
+            p = self._p_VC
+            # p x f by hand: np.cross costs ~20 us per call.
+            wrench_C[0] = m_V[0] - (p[1] * f_V[2] - p[2] * f_V[1])
+            wrench_C[1] = m_V[1] - (p[2] * f_V[0] - p[0] * f_V[2])
+            wrench_C[2] = m_V[2] - (p[0] * f_V[1] - p[1] * f_V[0])
             wrench_C[3:] = f_V
-        return F_G, F_W, wrench_C, M_ez
+        return F_G, F_W, wrench_C, M_ez, tau_hydro
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         if not self._config.enabled:
@@ -261,9 +325,14 @@ class ForceEstimator(LeafSystem):
             if self._vehicle_acceleration.HasValue(context)
             else None
         )
-        F_G, F_W, wrench_C, _ = self.estimate(
-            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc
+        step = round(context.get_time() / self._config.period_s)
+        held = None
+        if step % self._hydro_every != 0:
+            held = context.get_discrete_state(self._tau_hydro).get_value()
+        F_G, F_W, wrench_C, _, tau_hydro = self.estimate(
+            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc, held
         )
+        state.set_value(self._tau_hydro, tau_hydro)
         state.set_value(self._F_G, F_G)
         state.set_value(self._F_W, F_W)
         state.set_value(self._wrench, wrench_C)

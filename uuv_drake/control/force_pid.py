@@ -10,8 +10,9 @@ adds k a_j to the tool's path point.
 Details a real loop needs:
 
 * derivative on the measurement (no kick at setpoint steps), first-order filtered;
-* anti-windup by clamping: the integrator holds whenever k is at its range
-  limit or at the rate limit and the error would push it further;
+* anti-windup by clamping: whenever k is held at its range limit or at the
+  rate limit and the error would push it further, the integrator stops and
+  tracks the limited output (so it never holds more than k itself);
 * a rate limit on k (the arm is asked for no faster correction than this);
 * below ``min_active_setpoint_N`` (approach, retract) the loop is idle: the
   integrator resets and k returns to zero at the rate limit;
@@ -90,48 +91,42 @@ def force_pid_step(
       force_N: estimated F_imp along a_j [N] (force of the tool on the object).
       config: gains and limits.
     """
+    # Plain floats: namedview access costs more than the arithmetic here.
     h = config.period_s
-    s = ForcePidState(np.array(x, dtype=float))
-    k_previous = s.k
+    k_previous, integral, force_previous, derivative, time_in_band, reached, setpoint = (
+        float(value) for value in x
+    )
     max_step = config.k_rate_limit_mps * h
     if setpoint_N < config.min_active_setpoint_N:
-        s.k = k_previous - np.clip(k_previous, -max_step, max_step)
-        s.integral = s.k
-        s.derivative = 0.0
-        s.time_in_band = 0.0
-        s.reached = 0.0
-        s.setpoint = setpoint_N
-        s.force_previous = force_N
-        return s[:]
-    if setpoint_N != s.setpoint:
-        s.time_in_band = 0.0
-        s.reached = 0.0
-        s.setpoint = setpoint_N
+        k = k_previous - min(max(k_previous, -max_step), max_step)
+        return np.array([k, k, force_N, 0.0, 0.0, 0.0, setpoint_N])
+    if setpoint_N != setpoint:
+        time_in_band, reached, setpoint = 0.0, 0.0, setpoint_N
 
     error = setpoint_N - force_N
     # Filtered derivative of the measured force (no derivative kick on setpoint steps).
     a = h / (config.derivative_filter_s + h)
-    s.derivative = s.derivative + a * ((force_N - s.force_previous) / h - s.derivative)
-    s.force_previous = force_N
+    derivative += a * ((force_N - force_previous) / h - derivative)
 
-    integral = s.integral + config.ki_m_per_Ns * error * h
-    k_wanted = config.kp_m_per_N * error + integral - config.kd_m_s_per_N * s.derivative
-    k_new = np.clip(k_wanted, k_previous - max_step, k_previous + max_step)
-    k_new = np.clip(k_new, config.k_min_m, config.k_max_m)
-    # Clamping anti-windup: don't integrate while the limit holds k back in the
-    # direction the error pushes.
-    if k_new != k_wanted and (k_wanted - k_new) * error > 0.0:
-        integral = s.integral
-    s.integral = integral
-    s.k = k_new
+    integral_new = integral + config.ki_m_per_Ns * error * h
+    proportional_derivative = config.kp_m_per_N * error - config.kd_m_s_per_N * derivative
+    k_wanted = proportional_derivative + integral_new
+    k = min(max(k_wanted, k_previous - max_step), k_previous + max_step)
+    k = min(max(k, config.k_min_m), config.k_max_m)
+    # Clamping anti-windup: while a limit holds k back in the direction the error
+    # pushes, the integrator tracks the limited output instead of running on.
+    if k != k_wanted and (k_wanted - k) * error > 0.0:
+        integral_new = k - proportional_derivative
 
     if abs(error) < config.reached_band_fraction * setpoint_N:
-        s.time_in_band = s.time_in_band + h
+        time_in_band += h
     else:
-        s.time_in_band = 0.0
-    if s.time_in_band >= config.reached_hold_s - 0.5 * h:
-        s.reached = 1.0
-    return s[:]
+        time_in_band = 0.0
+    if time_in_band >= config.reached_hold_s - 0.5 * h:
+        reached = 1.0
+    return np.array(
+        [k, integral_new, force_N, derivative, time_in_band, reached, setpoint]
+    )
 
 
 class ForcePid(LeafSystem):

@@ -396,19 +396,24 @@ def prealign_centroid(
 ) -> np.ndarray:
     """X_SM (4×4) rotating the model by R and putting its centroid on the scene's (seed step 1).
 
-    With normals and a camera position the centroid of the camera-facing model points is used
-    instead of the whole model's: a partial scan's centroid lies on the visible side, about a
-    radius in front of the object's centre, and matching like with like removes that offset.
+    With normals and a camera position the model's centroid is that of its camera-facing
+    points weighted by projected area: a partial scan's centroid lies on the visible side,
+    about a radius in front of the object's centre, and matching like with like removes that
+    offset.
     """
     R = np.eye(3) if R is None else np.asarray(R)
     M = np.asarray(model_points) @ R.T
+    scene_centroid = np.mean(scene_points, axis=0)
+    model_centroid = np.mean(M, axis=0)
     if model_normals is not None and camera_position is not None:
-        # Back-face cull with the model placed at the scene centroid (exact for convex shapes).
-        toward = np.asarray(camera_position) - np.mean(scene_points, axis=0)
-        facing = (np.asarray(model_normals) @ R.T) @ toward > 0.0
-        if np.any(facing):
-            M = M[facing]
-    return _homogeneous(R, np.mean(scene_points, axis=0) - np.mean(M, axis=0))
+        # A camera samples a surface in proportion to its projected area: weight each model
+        # point by cos(normal, view), zero for back faces (exact visibility for convex shapes).
+        toward = np.asarray(camera_position) - scene_centroid
+        toward /= np.linalg.norm(toward)
+        w = np.clip((np.asarray(model_normals) @ R.T) @ toward, 0.0, None)
+        if w.sum() > 0:
+            model_centroid = (w @ M) / w.sum()
+    return _homogeneous(R, scene_centroid - model_centroid)
 
 
 def icp(

@@ -49,10 +49,10 @@ class VerificationParams:
     occlusion_gap_fraction: float = 0.1
     """… and at least this fraction of the model's diameter in front: a nearer surface is not
     an occluder but a wrong shape (a box face in front of a barrel's curve)."""
-    min_hit_fraction: float = 0.3
+    min_hit_fraction: float = 0.25
     """Of the rays that hit the model, at least this fraction must hit both surfaces."""
     min_hits: int = 12
-    min_support_fraction: float = 0.7
+    min_support_fraction: float = 0.8
     """Of the rays that hit the model, at least this fraction must agree with the scan within
     the threshold: an occluder may hide up to ~half the object, a wrong shape or pose leaves
     few rays in agreement even where it lies in front of the model."""
@@ -76,8 +76,7 @@ class VerificationResult:
     hit_fraction: float
     """Counted rays over rays that hit the model."""
     support_fraction: float
-    """Rays with |E_i| ≤ threshold over rays that see the model unoccluded or unexplained
-    foreground."""
+    """Rays with |E_i| ≤ threshold over the counted rays plus unexplained foreground."""
     n_occluded: int
     reason: str
 
@@ -290,7 +289,7 @@ def verify(
     n_counted = int(counted.sum())
     hit_fraction = n_counted / n_model if n_model else 0.0
     n_unexplained = int(unexplained.sum())
-    n_visible = n_model - int(occluded.sum()) + n_unexplained
+    n_visible = n_counted + n_unexplained
     support = int(supported.sum()) / n_visible if n_visible else 0.0
     Q = float(np.sqrt(np.mean(error[counted] ** 2))) if n_counted else np.inf
     C = origins[counted] + t_scan[counted, None] * o

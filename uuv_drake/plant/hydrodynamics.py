@@ -63,6 +63,18 @@ the first few steps after an acceleration jump (contact impact, thrust step),
 where the response lags geometrically; along axes where M_A equals M_fold (the
 largest translational added mass) there is no lag at all.
 
+The plain lag has one more, subtler, error: −R a_{n−1} = −R a_n + R h ȧ + O(h²),
+and since R ⪯ 0 the term R h ȧ is an anti-damping (for an oscillation at ω it is
+|R| h ω² ν): energy creeps up (≈ 0.04 %/s in the 60 s free-rotation test with
+M_A up to 2 M_RB). So the default (``added_mass_extrapolation`` β = 1) applies
+−R(a₁ + β(a₁ − a₂)), a linear extrapolation of the last two steps, which makes
+the error O(h²). The lag error then obeys e_n = G((1+β)e_{n−1} − βe_{n−2}); per
+eigenvalue g ∈ [0, 1) of G the characteristic z² − (1+β)g z + βg has both roots
+inside the unit circle for every β ∈ [0, 1] (at z = 1 it is 1 − g > 0, the root
+product is βg < 1), so stability for any M_A is kept; the transient is no longer
+monotone (|z| = √(βg) when the roots are complex, ≈ 0.7 for the default surge)
+but still decays geometrically. β = 0 restores the strictly monotone scheme.
+
 Drake applies gravity to the fold-in body; it is cancelled exactly by an upward
 force m_f g at C. Drake's Newton–Euler on the fold-in body (a mass at C) adds
 M_fold ν̇ + C_fold(ν)ν with C_fold(ν)ν = [m_f ω×v; ω×I_f ω] (absolute velocity
@@ -176,6 +188,10 @@ class HydrodynamicsConfig:
     """Morison drag coefficient C_d on the projected areas of the links [-]."""
     bodies: list[BodyHydroConfig] = dataclasses.field(default_factory=list)
     """Per-body overrides (and extra bodies outside link_model_names)."""
+    added_mass_extrapolation: float = 1.0
+    """β ∈ [0, 1] of the residual added-mass acceleration estimate a₁ + β(a₁ − a₂)
+    (a₁, a₂ the last two steps' accelerations). 0: plain lag, monotone convergence
+    but an O(h) anti-damping; 1: linear extrapolation, O(h²) [-]."""
 
 
 @dataclasses.dataclass
@@ -200,6 +216,8 @@ class HydrodynamicModel:
     water_density_kgpm3: float
     bodies: list[HydroBodyParameters]
     """The vehicle first, then the links in plant order."""
+    added_mass_extrapolation: float = 1.0
+    """β of the acceleration estimate a_prev + β(a_prev − a_prev2) (see HydrodynamicsConfig)."""
 
 
 # ----------------------------------------------------------------------------------------
@@ -504,7 +522,10 @@ def add_hydrodynamics(
             SpatialInertia.MakeFromCentralInertia(m_f, np.zeros(3), I))
         plant.WeldFrames(body.body_frame(), fold_body.body_frame(),
                          RigidTransform(params.p_BC_m))
-    return HydrodynamicModel(water_density_kgpm3=rho, bodies=bodies)
+    if not 0.0 <= config.added_mass_extrapolation <= 1.0:
+        raise ScenarioError("hydrodynamics.added_mass_extrapolation must lie in [0, 1]")
+    return HydrodynamicModel(water_density_kgpm3=rho, bodies=bodies,
+                             added_mass_extrapolation=float(config.added_mass_extrapolation))
 
 
 # ----------------------------------------------------------------------------------------
@@ -513,9 +534,11 @@ def add_hydrodynamics(
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (n, 3) arrays (cheaper than np.cross for small n)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+    return a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
+
+
+_I1 = np.array([1, 2, 0])
+_I2 = np.array([2, 0, 1])
 
 
 class _Stacked:
@@ -550,11 +573,14 @@ class _Stacked:
 
 def _relative_velocities(S: _Stacked, R_WB, w_W, v_WBo_W, v_current_W):
     """Body-frame ν at C, ν_r, the current in B, and R_WB (all (n, ·))."""
-    RT = R_WB.transpose(0, 2, 1)
-    wv_B = RT @ np.stack([w_W, v_WBo_W, np.broadcast_to(v_current_W, w_W.shape)], axis=2)
-    w_B = wv_B[:, :, 0]
-    v_C_B = wv_B[:, :, 1] + _cross(w_B, S.p_BC)
-    vc_B = wv_B[:, :, 2]
+    rows = np.empty((S.n, 3, 3))
+    rows[:, 0] = w_W
+    rows[:, 1] = v_WBo_W
+    rows[:, 2] = v_current_W
+    rows = rows @ R_WB  # row vectors times R_WB = Rᵀ x for each
+    w_B = rows[:, 0]
+    v_C_B = rows[:, 1] + _cross(w_B, S.p_BC)
+    vc_B = rows[:, 2]
     nu = np.concatenate([v_C_B, w_B], axis=1)
     nu_r = np.concatenate([v_C_B - vc_B, w_B], axis=1)
     return nu, nu_r, vc_B
@@ -655,12 +681,14 @@ class HydrodynamicForces(LeafSystem):
         self._seed = int(seed)
         self._noise_block = (-1, None)
         n = self._S.n
-        self._i_current = 6 * n
-        self._i_init = 6 * n + 3
-        x0 = np.zeros(6 * n + 4)
+        # State: [ν_{n−1} (6n), ν_{n−2} (6n), current_W (3), steps seen (1)].
+        self._i_current = 12 * n
+        self._i_init = 12 * n + 3
+        self._beta = float(model.added_mass_extrapolation)
+        x0 = np.zeros(12 * n + 4)
         x0[self._i_current:self._i_init] = self._current_mean
         self._state = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._h, offset_sec=0.0,
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=self._h, offset_sec=0.0,
                                                 update=self._update)
 
         self._poses = self.DeclareAbstractInputPort(
@@ -721,8 +749,13 @@ class HydrodynamicForces(LeafSystem):
         x = context.get_discrete_state_vector().get_value()
         current = x[self._i_current:self._i_init]
         nu, nu_r, vc_B = _relative_velocities(S, R, w_W, v_W, current)
-        if x[self._i_init] > 0.0:
-            a_prev = (nu - x[:self._i_current].reshape(S.n, 6)) / self._h
+        seen = x[self._i_init]
+        if seen > 0.0:
+            nu_1 = x[:6 * S.n].reshape(S.n, 6)
+            a_prev = (nu - nu_1) / self._h
+            if seen > 1.0 and self._beta > 0.0:
+                a_2 = (nu_1 - x[6 * S.n:self._i_current].reshape(S.n, 6)) / self._h
+                a_prev = a_prev + self._beta * (a_prev - a_2)
         else:
             a_prev = np.zeros_like(nu)
         tau = _body_frame_wrenches(S, nu, nu_r, vc_B, a_prev, fold_in=True)
@@ -759,13 +792,18 @@ class HydrodynamicForces(LeafSystem):
             self._noise_block = (block, rng.standard_normal((block_size, 3)))
         return self._noise_block[1][offset]
 
-    def _update(self, context, discrete_state):
-        R, w_W, v_W = self._kinematics.Eval(context)
+    def _update(self, context, state):
+        # An unrestricted update: a discrete plant with sampled output ports steps in
+        # an unrestricted update too, and only updates of the same kind see the same
+        # pre-step state (a discrete update would run after the plant had stepped).
+        # ν_n as the force calculation saw it (same context, so a cache hit).
+        nu = self._wrenches.Eval(context)[3]
         x = context.get_discrete_state_vector().get_value()
         current = x[self._i_current:self._i_init]
-        nu, _, _ = _relative_velocities(self._S, R, w_W, v_W, current)
         x_next = np.empty_like(x)
-        x_next[:self._i_current] = nu.ravel()
+        n6 = 6 * self._S.n
+        x_next[:n6] = nu.ravel()
+        x_next[n6:self._i_current] = x[:n6]
         if self._gm_active:
             step = round(context.get_time() / self._h)
             deviation = current - self._current_mean
@@ -773,8 +811,8 @@ class HydrodynamicForces(LeafSystem):
                 self._current_mean + self._gm_a * deviation + self._gm_b * self._noise(step))
         else:
             x_next[self._i_current:self._i_init] = current
-        x_next[self._i_init] = 1.0
-        discrete_state.set_value(x_next)
+        x_next[self._i_init] = min(x[self._i_init] + 1.0, 2.0)
+        state.get_mutable_discrete_state().set_value(x_next)
 
     # -- for estimators -------------------------------------------------------------------
 
@@ -826,7 +864,8 @@ def generalized_hydro_forces(hydro: HydrodynamicForces, plant_context, v_dot: np
     these are the applied forces that, together with the welded added-mass bodies
     already in the plant's mass matrix, make up the hydrodynamics: underwater inverse
     dynamics is ``plant.CalcInverseDynamics(ctx, v̇, hydro.CalcHydroMultibodyForces(ctx,
-    v̇))``, or equivalently ID(v̇) in the plant minus this vector.
+    v̇)) − plant.CalcGravityGeneralizedForces(ctx)`` (Drake's inverse dynamics leaves
+    gravity out; the fold-in bodies' weight there is cancelled by these forces).
     """
     plant = hydro._plant
     forces = hydro.CalcHydroMultibodyForces(plant_context, v_dot, current_velocity_W, fold_in)

@@ -108,7 +108,12 @@ class Scene:
     objects: dict[str, ModelInstanceIndex]
     object_configs: dict[str, ObjectConfig]
     mesh_dir: Path
-    hydro_bodies: list[str]
+    hydro_model: object
+    """The resolved hydrodynamic parameters (plant/hydrodynamics.py HydrodynamicModel)."""
+
+    @property
+    def hull(self):
+        return self.plant.GetBodyByName("hull", self.vehicle)
 
 
 def make_parser(plant: MultibodyPlant) -> Parser:
@@ -120,7 +125,7 @@ def make_parser(plant: MultibodyPlant) -> Parser:
 
 def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -> Scene:
     """Add the plant and scene graph of ``scenario`` to ``builder``; returns the finalised Scene."""
-    from uuv_drake.plant.hydrodynamics import add_added_mass_bodies
+    from uuv_drake.plant.hydrodynamics import add_hydrodynamics
 
     plant, scene_graph = AddMultibodyPlant(scenario.plant.multibody, builder)
     plant.set_name("plant")
@@ -153,12 +158,7 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -
         add_seabed(plant, scenario.plant.seabed_z_W_m)
 
     # Add the hydrodynamic added-mass bodies (see plant/hydrodynamics.py), then finalise.
-    hydro_bodies = [plant.GetBodyByName("hull", vehicle).name()]
-    hydro_bodies += [plant.get_body(b).name() for b in plant.GetBodyIndices(arm)
-                     if plant.get_body(b).name() != "puma_link_0"]
-    if tool is not None:
-        hydro_bodies += [plant.get_body(b).name() for b in plant.GetBodyIndices(tool)]
-    add_added_mass_bodies(plant, scene_graph, scenario.hydrodynamics, hydro_bodies)
+    hydro_model = add_hydrodynamics(plant, scene_graph, scenario.hydrodynamics)
 
     if "arm_control" not in scenario.stages:
         _hold_arm_with_joint_pd(plant, arm, scenario.arm)
@@ -166,7 +166,7 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -
     _filter_hull_arm_collisions(plant, scene_graph, vehicle, arm)
     _set_default_state(plant, vehicle, arm, scenario)
     return Scene(plant, scene_graph, vehicle, arm, tool, objects, object_configs, mesh_dir,
-                 hydro_bodies)
+                 hydro_model)
 
 
 def _hold_arm_with_joint_pd(plant: MultibodyPlant, arm: ModelInstanceIndex, config: ArmConfig):
@@ -196,7 +196,7 @@ def _filter_hull_arm_collisions(plant, scene_graph, vehicle, arm) -> None:
 
 def _set_default_state(plant: MultibodyPlant, vehicle, arm, scenario) -> None:
     hull = plant.GetBodyByName("hull", vehicle)
-    plant.SetDefaultFreeBodyPose(hull, scenario.vehicle.X_WV_initial())
+    plant.SetDefaultFloatingBaseBodyPose(hull, scenario.vehicle.X_WV_initial())
     for name, q in zip(ARM_JOINTS, scenario.arm.initial_q_rad):
         plant.GetJointByName(name, arm).set_default_angle(q)
 
@@ -209,5 +209,5 @@ def set_initial_velocity(plant: MultibodyPlant, plant_context, scene: Scene, sce
     R_WV = scenario.vehicle.X_WV_initial().rotation()
     V = np.asarray(scenario.vehicle.initial_velocity_V, dtype=float)
     plant.SetFreeBodySpatialVelocity(
-        hull, SpatialVelocity(R_WV @ V[:3], R_WV @ V[3:]), plant_context
+        plant_context, hull, SpatialVelocity(R_WV @ V[:3], R_WV @ V[3:])
     )

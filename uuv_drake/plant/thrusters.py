@@ -144,7 +144,7 @@ class Thrusters(LeafSystem):
         self._d_B = np.array([x.rotation().matrix()[:, 0] for x in X])  # (n, 3)
         self._a = float(np.exp(-h / config.time_constant_s))
         self._state = self.DeclareDiscreteState(n)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=h, offset_sec=0.0,
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=h, offset_sec=0.0,
                                                 update=self._update)
         self._commands = self.DeclareVectorInputPort("rotor_speed_commands", n)
         self._poses = self.DeclareAbstractInputPort(
@@ -165,11 +165,15 @@ class Thrusters(LeafSystem):
         self.DeclareVectorOutputPort("rotor_speed", BasicVector(n), self._calc_rotor_speed,
                                      prerequisites_of_calc={self.xd_ticket()})
 
-    def _update(self, context, discrete_state):
+    def _update(self, context, state):
+        # An unrestricted update: a discrete plant with sampled output ports steps in
+        # an unrestricted update too, and only updates of the same kind see the same
+        # pre-step state (a discrete update would run after the plant had stepped).
         limit = self._config.max_rotor_speed_rps
         command = np.clip(self._commands.Eval(context), -limit, limit)
         speed = context.get_discrete_state_vector().get_value()
-        discrete_state.set_value(self._a * speed + (1.0 - self._a) * command)
+        state.get_mutable_discrete_state().set_value(
+            self._a * speed + (1.0 - self._a) * command)
 
     def _calc_thrust(self, context, output):
         output.SetFromVector(thrust_from_rotor_speed(

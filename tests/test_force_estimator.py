@@ -1,0 +1,215 @@
+"""ForceEstimator: tool force from shaft load torques, underwater, arm and vehicle moving.
+
+Ground truth is independent of the estimator's recursive Newton-Euler: the
+plant's forward dynamics (articulated-body) with the contact force applied as an
+ExternallyAppliedSpatialForce and the hydrodynamic forces (buoyancy, drag,
+added mass of plant/hydrodynamics.py; their acceleration dependence solved by
+fixed-point iteration) gives v̇; the true shaft torque is u - N²I v̇; the plant's
+reaction-force output gives the arm's wrench on the vehicle at the weld.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.geometry import CollisionFilterDeclaration
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ExternallyAppliedSpatialForce
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from uuv_drake.control.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
+from uuv_drake.control.force_estimator import (
+    ForceEstimator,
+    ForceEstimatorConfig,
+    damped_pseudo_inverse_solve,
+    link_hydrodynamics_from,
+)
+from uuv_drake.control.puma_force import (
+    puma_first_four_torque_map,
+    seed_tool_force_first_four_joints,
+)
+from uuv_drake.plant.hydrodynamics import (
+    CurrentConfig,
+    HydrodynamicForces,
+    HydrodynamicsConfig,
+    add_hydrodynamics,
+)
+from uuv_drake.plant.puma import PUMA560_QLIM_rad
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+P_6G_m = np.array([0.0, 0.0, 0.175])  # tool_tip in the flange frame (models/tool.sdf)
+N_CASES = 20
+
+
+def _underwater_rig():
+    """uuv (floating) + Puma under arm_mount + tool, hydrodynamics on everything, no contact."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    parser = Parser(plant)
+    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
+    (vehicle,) = parser.AddModels(str(MODELS_DIR / "uuv.sdf"))
+    (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
+    (tool,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
+    weld = plant.WeldFrames(
+        plant.GetFrameByName("arm_mount", vehicle), plant.GetFrameByName("puma_base", arm)
+    )
+    plant.WeldFrames(plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body"))
+    drives = JointDrivesConfig()
+    configure_joint_actuators(plant, drives)
+    model = add_hydrodynamics(plant, scene_graph, HydrodynamicsConfig())
+    plant.Finalize()
+    everything = (plant.CollectRegisteredGeometries(
+        [plant.get_body(b) for i in (vehicle, arm, tool) for b in plant.GetBodyIndices(i)]))
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeWithin(everything))
+    hydro = HydrodynamicForces(plant, model, CurrentConfig(velocity_W_mps=[0.1, 0.05, 0.0]),
+                               time_step=1e-3)
+    diagram = builder.Build()
+    return diagram, plant, vehicle, arm, tool, weld, hydro, drives
+
+
+def _forward(plant, context, arm, tool, hydro, u, F_e_W, p_tool_P):
+    """v̇ of the plant for actuation u, contact force F_e_W on the tool at P, hydro forces."""
+    plant.get_actuation_input_port(arm).FixValue(context, u)
+    contact = ExternallyAppliedSpatialForce()
+    contact.body_index = plant.GetBodyByName("tool_body", tool).index()
+    contact.p_BoBq_B = p_tool_P
+    contact.F_Bq_W = SpatialForce(np.zeros(3), F_e_W)
+    bodies = [plant.GetBodyByName(p.body_name, plant.GetModelInstanceByName(p.model_name))
+              for p in hydro.model.bodies]
+    vdot = np.zeros(plant.num_velocities())
+    for _ in range(200):
+        F = hydro.CalcHydroWrenches(context, vdot)
+        forces = [contact]
+        for body, params, F_b in zip(bodies, hydro.model.bodies, F):
+            f = ExternallyAppliedSpatialForce()
+            f.body_index = body.index()
+            f.p_BoBq_B = params.p_BC_m
+            f.F_Bq_W = SpatialForce(F_b)
+            forces.append(f)
+        plant.get_applied_spatial_force_input_port().FixValue(context, forces)
+        vdot_new = plant.EvalTimeDerivatives(context).get_generalized_velocity().CopyToVector()
+        if np.max(np.abs(vdot_new - vdot)) < 1e-11:
+            return vdot_new
+        vdot = vdot_new
+    raise AssertionError("added-mass fixed point did not converge")
+
+
+def test_recovers_tool_force_underwater_20_random_configurations():
+    diagram, plant, vehicle, arm, tool, weld, hydro, drives = _underwater_rig()
+    root = diagram.CreateDefaultContext()
+    context = plant.GetMyMutableContextFromRoot(root)
+    config = ForceEstimatorConfig()
+    estimator = ForceEstimator(
+        plant, config, link_hydrodynamics_from(hydro, plant, ["puma560", "tool"])
+    )
+    hull = plant.GetBodyByName("hull", vehicle)
+    arm_v = [plant.GetJointByName(n, arm).velocity_start() for n in ARM_JOINT_NAMES]
+    reflected = drives.reflected_inertia_kgm2()
+    p_tool_P = P_6G_m + np.asarray(config.p_GP_contact_m)
+    X_V0 = plant.GetFrameByName("arm_mount", vehicle).GetFixedPoseInBodyFrame()
+    rng = np.random.default_rng(20240601)
+    worst_force, worst_wrench, worst_seed = 0.0, 0.0, 0.0
+    for _ in range(N_CASES):
+        lo, hi = PUMA560_QLIM_rad[:, 0], PUMA560_QLIM_rad[:, 1]
+        q = lo + (hi - lo) * (0.15 + 0.7 * rng.random(6))
+        q[4] = np.sign(rng.standard_normal()) * rng.uniform(0.3, 1.5)  # off the wrist singularity
+        plant.SetFreeBodyPose(context, hull, RigidTransform(
+            RollPitchYaw(rng.uniform(-0.1, 0.1, 3)), rng.uniform(-1, 1, 3)))
+        plant.SetPositions(context, arm, q)
+        v = np.zeros(plant.num_velocities())
+        v[:6] = np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.1, 0.1, 3)])
+        v[arm_v] = rng.uniform(-0.5, 0.5, 6)
+        plant.SetVelocities(context, v)
+        u = rng.uniform(-0.5, 0.5, 6) * np.asarray(drives.torque_limit_Nm)
+        F_imp_W = rng.standard_normal(3)
+        F_imp_W *= rng.uniform(20.0, 120.0) / np.linalg.norm(F_imp_W)
+        vdot = _forward(plant, context, arm, tool, hydro, u, -F_imp_W, p_tool_P)
+
+        shaft = u - reflected * vdot[arm_v]
+        F_G, F_W, wrench_C, M_ez, _ = estimator.estimate(
+            plant.GetPositionsAndVelocities(context), shaft, vdot[arm_v], vdot[:6])
+        assert np.linalg.norm(F_W - F_imp_W) < 0.02 * np.linalg.norm(F_imp_W)
+        R_WG = plant.GetFrameByName("tool_tip").CalcPoseInWorld(context).rotation()
+        np.testing.assert_allclose(F_G, R_WG.inverse() @ F_imp_W,
+                                   atol=0.02 * np.linalg.norm(F_imp_W))
+        worst_force = max(worst_force, np.linalg.norm(F_W - F_imp_W) / np.linalg.norm(F_imp_W))
+
+        # The seed's closed form (joints 1-4) agrees with the pseudo-inverse over all six.
+        F_seed_G = seed_tool_force_first_four_joints(q, M_ez, p_tool_P)
+        if np.linalg.cond(puma_first_four_torque_map(q, p_tool_P)) < 50.0:
+            assert np.linalg.norm(F_seed_G - F_G) < 0.02 * np.linalg.norm(F_G)
+            worst_seed = max(worst_seed, np.linalg.norm(F_seed_G - F_G) / np.linalg.norm(F_G))
+
+        # Arm on vehicle = minus the weld's reaction on the arm, carried to the CB, in V.
+        reaction = plant.get_reaction_forces_output_port().Eval(context)[int(weld.index())]
+        m_0, f_0 = -reaction.rotational(), -reaction.translational()
+        R_V0 = X_V0.rotation().matrix()
+        f_V = R_V0 @ f_0
+        m_V = R_V0 @ m_0 + np.cross(X_V0.translation(), f_V)
+        truth = np.concatenate([m_V, f_V])
+        err = np.abs(wrench_C - truth)
+        assert np.max(err[3:]) < 0.01 * np.linalg.norm(f_V) + 1e-6
+        assert np.max(err[:3]) < 0.01 * np.linalg.norm(m_V) + 1e-6
+        worst_wrench = max(worst_wrench, np.max(err[3:]) / np.linalg.norm(f_V))
+    print(f"worst force error {100 * worst_force:.3g} %, seed-form {100 * worst_seed:.3g} %, "
+          f"vehicle wrench {100 * worst_wrench:.3g} %")
+
+
+def test_system_ports_and_per_step_cost():
+    _diagram, plant, _vehicle, arm, _tool, _weld, hydro, _drives = _underwater_rig()
+    estimator = ForceEstimator(
+        plant, ForceEstimatorConfig(), link_hydrodynamics_from(hydro, plant, ["puma560", "tool"])
+    )
+    plant_context = plant.CreateDefaultContext()
+    q = np.array([0.2, -0.6, 0.5, 0.4, 0.9, 0.1])
+    plant.SetPositions(plant_context, arm, q)
+    context = estimator.CreateDefaultContext()
+    estimator.GetInputPort("state").FixValue(
+        context, plant.GetPositionsAndVelocities(plant_context))
+    estimator.GetInputPort("tau_load_observed").FixValue(context, np.zeros(6))
+    simulator = Simulator(estimator, context)
+    simulator.AdvanceTo(0.01)
+    n = 200
+    start = time.perf_counter()
+    simulator.AdvanceTo(0.01 + n * ForceEstimatorConfig().period_s)
+    per_step_us = (time.perf_counter() - start) / n * 1e6
+    print(f"ForceEstimator: {per_step_us:.0f} us/step (simulator, update event + dispatch)")
+    # Zero load torque on a still arm: M_ez = -M_wz, a finite force; ports have sizes.
+    assert estimator.GetOutputPort("F_G_estimated").Eval(context).shape == (3,)
+    assert estimator.GetOutputPort("wrench_arm_on_vehicle_C").Eval(context).shape == (6,)
+    assert np.all(np.isfinite(estimator.GetOutputPort("F_W_estimated").Eval(context)))
+
+
+def test_damped_pseudo_inverse_exact_when_well_conditioned_and_bounded_when_singular():
+    A = np.array([[1.0, 0.0], [0.0, 0.5], [0.0, 0.0]])
+    x = damped_pseudo_inverse_solve(A, np.array([2.0, 1.0, 0.0]), 0.05, 0.02)
+    np.testing.assert_allclose(x, [2.0, 2.0], rtol=1e-12)
+    singular = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    x = damped_pseudo_inverse_solve(singular, np.array([1.0, 0.0, 0.0]), 0.05, 0.02)
+    assert x[0] == pytest.approx(1.0 / (1.0 + 0.02**2), rel=1e-12)
+    assert x[1] == 0.0
+
+
+def test_seed_closed_form_known_force():
+    """Joint torques of a known force, computed by hand from the DH frames, give it back."""
+    q = np.array([0.4, -0.3, 0.8, 0.5, 0.7, -0.2])
+    F_G = np.array([12.0, -7.0, 55.0])
+    B = puma_first_four_torque_map(q, P_6G_m)
+    F_back = seed_tool_force_first_four_joints(q, B @ F_G, P_6G_m)
+    np.testing.assert_allclose(F_back, F_G, rtol=1e-9)
+    # q = 0, force along world z (= frame-0 z) at the tool: joint 1's axis is z, so
+    # no torque on it; joint 2 carries the lever a2 (+ a3) in the horizontal plane.
+    B0 = puma_first_four_torque_map(np.zeros(6), P_6G_m)
+    from uuv_drake.plant.puma import puma_fk
+
+    R_0G = puma_fk(np.zeros(6))[:3, :3]
+    tau = B0 @ (R_0G.T @ np.array([0.0, 0.0, 10.0]))
+    assert tau[0] == pytest.approx(0.0, abs=1e-12)
+    assert abs(tau[1]) == pytest.approx(10.0 * (0.4318 + 0.0203), rel=1e-9)

@@ -1,0 +1,139 @@
+"""ForcePid against a spring contact F = k_env max(0, k - gap), with a lagging estimate."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+
+from uuv_drake.control.force_pid import (
+    ForcePid,
+    ForcePidConfig,
+    ForcePidState,
+    force_pid_initial_state,
+    force_pid_step,
+)
+
+K_ENV_N_per_m = 2.0e4
+GAP_m = 0.004
+ESTIMATE_LAG_s = 0.02  # the torque observer's 1/K_O
+
+
+def _run_pure(config, setpoints, duration_s):
+    """Closed loop with the pure step; setpoints: list of (t_start, F*)."""
+    h = config.period_s
+    x = force_pid_initial_state()
+    estimate, log = 0.0, []
+    a = 1.0 - np.exp(-h / ESTIMATE_LAG_s)
+    for k in range(round(duration_s / h)):
+        t = k * h
+        setpoint = [f for t0, f in setpoints if t >= t0 - 1e-12][-1]
+        x = force_pid_step(x, setpoint, estimate, config)
+        s = ForcePidState(x)
+        force = K_ENV_N_per_m * max(0.0, s.k - GAP_m)
+        estimate += a * (force - estimate)
+        log.append((t + h, setpoint, force, s.k, s.reached))
+    return np.array(log)
+
+
+def test_converges_without_overshoot_and_reached_after_hold():
+    config = ForcePidConfig()
+    log = _run_pure(config, [(0.0, 60.0), (4.0, 90.0)], 8.0)
+    t, setpoint, force, _k, reached = log.T
+    first = t <= 4.0
+    # No overshoot above 10 % (in fact none at all with these gains), both segments.
+    assert force[first].max() < 1.10 * 60.0
+    assert force[~first].max() < 1.10 * 90.0
+    # Converges: final errors well under 1 %.
+    assert force[t <= 4.0][-1] == pytest.approx(60.0, rel=0.01)
+    assert force[-1] == pytest.approx(90.0, rel=0.01)
+    # force_reached rises reached_hold_s after the force (as the loop sees it, within a
+    # step of its lagged estimate, so use the band on the true force +- lag) enters the band.
+    in_band = np.abs(force - setpoint) < config.reached_band_fraction * setpoint
+    t_band = t[first][np.argmax(in_band[first])]
+    t_reached = t[first][np.argmax(reached[first] > 0.5)]
+    assert t_reached - t_band == pytest.approx(config.reached_hold_s, abs=3 * ESTIMATE_LAG_s)
+    assert reached[first][-1] == 1.0
+    # A new setpoint re-qualifies: reached drops at 4 s and comes back later.
+    after = t > 4.0 + config.period_s
+    assert reached[after][0] == 0.0
+    assert reached[-1] == 1.0
+
+
+def test_reached_hold_time_exact_in_steps_and_latched():
+    config = ForcePidConfig()
+    x = force_pid_initial_state()
+    n_hold = round(config.reached_hold_s / config.period_s)
+    for i in range(n_hold - 1):
+        x = force_pid_step(x, 60.0, 59.0, config)  # 1.7 % error: in band
+        assert ForcePidState(x).reached == 0.0, i
+    x = force_pid_step(x, 60.0, 59.0, config)
+    assert ForcePidState(x).reached == 1.0
+    x = force_pid_step(x, 60.0, 40.0, config)  # transient dip: stays latched
+    assert ForcePidState(x).reached == 1.0
+    x = force_pid_step(x, 90.0, 59.0, config)  # new segment
+    assert ForcePidState(x).reached == 0.0
+
+
+def test_direction_rate_limit_and_antiwindup():
+    config = ForcePidConfig(ki_m_per_Ns=1.0, kp_m_per_N=0.0)  # huge gain: always rate-limited
+    x = force_pid_initial_state()
+    for _ in range(100):
+        x = force_pid_step(x, 60.0, 0.0, config)  # too light -> k toward the surface
+    s = ForcePidState(x)
+    assert s.k == pytest.approx(100 * config.k_rate_limit_mps * config.period_s, rel=1e-9)
+    assert s.integral == pytest.approx(s.k, rel=1e-9)  # clamped: no windup beyond k
+    for _ in range(20000):
+        x = force_pid_step(x, 60.0, 0.0, config)
+    assert ForcePidState(x).k == pytest.approx(config.k_max_m)
+    assert ForcePidState(x).integral <= config.k_max_m + 1e-12
+    # Too hard: k leaves the limit at once (no wound-up integrator to unwind).
+    x = force_pid_step(x, 60.0, 120.0, config)
+    assert ForcePidState(x).k < config.k_max_m
+    # Idle setpoint: k returns to zero at the rate limit.
+    x = force_pid_step(x, 0.0, 0.0, config)
+    assert ForcePidState(x).k == pytest.approx(
+        config.k_max_m - 2 * config.k_rate_limit_mps * config.period_s, rel=1e-9)
+
+
+class _SpringContact(LeafSystem):
+    """F_W = k_env max(0, k - gap) a: the object's reaction projected on the approach."""
+
+    def __init__(self, approach_W):
+        super().__init__()
+        self._a = np.asarray(approach_W)
+        self._k = self.DeclareVectorInputPort("k", 1)
+        self.DeclareVectorOutputPort("F_W", 3, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        k = self._k.Eval(context)[0]
+        output.SetFromVector(K_ENV_N_per_m * max(0.0, k - GAP_m) * self._a)
+
+
+def test_system_in_a_diagram_and_per_step_cost():
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    approach = np.array([0.0, -0.6, 0.8])
+    builder = DiagramBuilder()
+    pid = builder.AddSystem(ForcePid(ForcePidConfig()))
+    contact = builder.AddSystem(_SpringContact(approach))
+    setpoint = builder.AddSystem(ConstantVectorSource([60.0]))
+    a = builder.AddSystem(ConstantVectorSource(approach))
+    builder.Connect(setpoint.get_output_port(), pid.GetInputPort("force_setpoint_N"))
+    builder.Connect(a.get_output_port(), pid.GetInputPort("approach_W"))
+    builder.Connect(pid.GetOutputPort("k_displacement_m"), contact.get_input_port())
+    builder.Connect(contact.get_output_port(), pid.GetInputPort("F_W_estimated"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.1)
+    start = time.perf_counter()
+    simulator.AdvanceTo(3.1)
+    per_step_us = (time.perf_counter() - start) / 3000 * 1e6
+    print(f"ForcePid: {per_step_us:.0f} us/step (diagram with a spring, simulator)")
+    context = pid.GetMyContextFromRoot(simulator.get_context())
+    k = pid.GetOutputPort("k_displacement_m").Eval(context)[0]
+    assert K_ENV_N_per_m * (k - GAP_m) == pytest.approx(60.0, rel=0.01)
+    assert pid.GetOutputPort("force_reached").Eval(context)[0] == 1.0

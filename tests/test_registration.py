@@ -1,0 +1,101 @@
+"""Registration (seed eq. (1)): recovery of random rigid transforms from partial scans."""
+
+import time
+
+import numpy as np
+import pytest
+
+from _synthetic import barrel_mesh, finite, in_view_scan, merge, plane_mesh, scan
+from uuv_drake.perception import registration as reg
+from uuv_drake.perception.api import identify
+from uuv_drake.perception.io import load_model
+
+N_TRANSFORMS = 30
+MAX_POSITION_ERROR_M = 1e-3
+MAX_ROTATION_ERROR_DEG = 0.2
+
+
+@pytest.fixture(scope="module")
+def barrel():
+    surface = barrel_mesh()
+    model = load_model(surface)
+    prepared = reg.prepare_model(model.points, model.normals, symmetry=reg.BARREL_SYMMETRY)
+    return surface, model, prepared
+
+
+def test_random_rigid_transforms_recovered(barrel):
+    """30 random poses (any rotation, ≤ 0.5 m shift), noisy partial scans → ≤ 1 mm, ≤ 0.2°."""
+    surface, _, prepared = barrel
+    rng = np.random.default_rng(4)
+    errors = []
+    for _ in range(N_TRANSFORMS):
+        X_CO, grid = in_view_scan(surface, rng, width=480, height=270)
+        result = reg.register(prepared, finite(grid))
+        errors.append((
+            np.linalg.norm(result.X_SM[:3, 3] - X_CO[:3, 3]),
+            reg.rotation_error_deg(result.X_SM[:3, :3], X_CO[:3, :3], reg.BARREL_SYMMETRY),
+        ))  # fmt: skip
+    errors = np.array(errors)
+    assert errors[:, 0].max() <= MAX_POSITION_ERROR_M, errors[:, 0]
+    assert errors[:, 1].max() <= MAX_ROTATION_ERROR_DEG, errors[:, 1]
+
+
+def test_rotation_error_modulo_symmetry():
+    R = reg._axis_angle(np.array([1.0, 0, 0]), 1.0)  # about the barrel axis: no error
+    assert reg.rotation_error_deg(R, np.eye(3), reg.BARREL_SYMMETRY) == pytest.approx(0, abs=1e-6)
+    F = reg._axis_angle(np.array([0, 0, 1.0]), np.pi)  # end-for-end flip: no error
+    assert reg.rotation_error_deg(F, np.eye(3), reg.BARREL_SYMMETRY) == pytest.approx(0, abs=1e-6)
+    T = reg._axis_angle(np.array([0, 1.0, 0]), np.radians(10))
+    assert reg.rotation_error_deg(T, np.eye(3), reg.BARREL_SYMMETRY) == pytest.approx(10)
+    S = reg._axis_angle(np.array([0, 0, 1.0]), np.radians(72 + 3))
+    assert reg.rotation_error_deg(S, np.eye(3), reg.STARFISH_SYMMETRY) == pytest.approx(3)
+    assert reg.rotation_error_deg(S, np.eye(3)) == pytest.approx(75)
+
+
+def test_start_rotations_pruned_by_symmetry():
+    full = reg.start_rotations(72, 40.0)
+    barrel = reg.start_rotations(72, 40.0, reg.BARREL_SYMMETRY)
+    starfish = reg.start_rotations(72, 40.0, reg.STARFISH_SYMMETRY)
+    assert len(barrel) < len(starfish) < len(full)
+    for R in full:
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-9)
+
+
+def test_hidden_point_removal_sphere_keeps_camera_facing_points():
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(4000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    center, radius, camera = np.array([0.0, 0.0, 2.0]), 0.3, np.zeros(3)
+    points = center + radius * normals
+    visible = reg.remove_hidden_points(points, camera)
+    view = camera - points[visible]
+    assert np.all(np.einsum("ij,ij->i", normals[visible], view) > 0.0)
+    # And it keeps most of the visible cap (cap seen from 2 m: cos θ > r/d).
+    facing = np.einsum("ij,ij->i", normals, camera - points) > 0
+    assert visible.sum() > 0.8 * facing.sum() * (1 - radius / 2.0)
+
+
+def test_segment_object_on_seabed_and_timing(barrel):
+    """Barrel lying on a seabed plane: the plane is removed, the barrel cluster chosen."""
+    surface, model, prepared = barrel
+    X = np.eye(4)
+    X[:3, 3] = [0.0, 0.1, 1.0]
+    seabed = plane_mesh([0.0, 0.1 + 0.3, 1.0], [0.0, -1.0, -0.3])
+    grid = scan(merge([surface.transformed(X, "C"), seabed]), np.random.default_rng(1),
+                width=640, height=360)  # fmt: skip
+    seg = reg.segment_object(finite(grid), reg.principal_extents(model.points))
+    assert seg.plane is not None
+    assert np.linalg.norm(seg.points.mean(axis=0) - X[:3, 3]) < 0.25
+    t0 = time.perf_counter()
+    result = identify(surface, grid, symmetry=reg.BARREL_SYMMETRY)
+    elapsed = time.perf_counter() - t0
+    assert result.accepted, result.reason
+    assert np.linalg.norm(result.pose[:3, 3] - X[:3, 3]) < 2e-3
+    print(f"identify on {grid.shape[1]}x{grid.shape[0]}: {elapsed * 1e3:.0f} ms")
+
+
+def test_open3d_baseline_runs(barrel):
+    surface, model, _ = barrel
+    X_CO, grid = in_view_scan(surface, np.random.default_rng(2), width=320, height=180)
+    X, fitness, rmse, ms = reg.open3d_baseline_register(model.points, finite(grid))
+    assert X.shape == (4, 4) and 0.0 <= fitness <= 1.0 and ms > 0

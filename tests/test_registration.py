@@ -4,8 +4,8 @@ import time
 
 import numpy as np
 import pytest
-
 from _synthetic import barrel_mesh, finite, in_view_scan, merge, plane_mesh, scan
+
 from uuv_drake.perception import registration as reg
 from uuv_drake.perception.api import identify
 from uuv_drake.perception.io import load_model
@@ -29,7 +29,7 @@ def test_random_rigid_transforms_recovered(barrel):
     rng = np.random.default_rng(4)
     errors = []
     for _ in range(N_TRANSFORMS):
-        X_CO, grid = in_view_scan(surface, rng, width=480, height=270)
+        X_CO, grid = in_view_scan(surface, rng, width=640, height=360)
         result = reg.register(prepared, finite(grid))
         errors.append((
             np.linalg.norm(result.X_SM[:3, 3] - X_CO[:3, 3]),
@@ -67,17 +67,21 @@ def test_hidden_point_removal_sphere_keeps_camera_facing_points():
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     center, radius, camera = np.array([0.0, 0.0, 2.0]), 0.3, np.zeros(3)
     points = center + radius * normals
-    visible = reg.remove_hidden_points(points, camera)
+    visible = reg.remove_hidden_points(points, camera, normals=normals)
     view = camera - points[visible]
     assert np.all(np.einsum("ij,ij->i", normals[visible], view) > 0.0)
-    # And it keeps most of the visible cap (cap seen from 2 m: cos θ > r/d).
     facing = np.einsum("ij,ij->i", normals, camera - points) > 0
-    assert visible.sum() > 0.8 * facing.sum() * (1 - radius / 2.0)
+    assert visible.sum() > 0.95 * facing.sum()
+    # HPR alone (no normals) is approximate only at the silhouette: within 95° of the view.
+    alone = reg.remove_hidden_points(points, camera)
+    view = camera - points[alone]
+    cos = np.einsum("ij,ij->i", normals[alone], view) / np.linalg.norm(view, axis=1)
+    assert np.all(cos > np.cos(np.radians(95.0)))
 
 
 def test_segment_object_on_seabed_and_timing(barrel):
     """Barrel lying on a seabed plane: the plane is removed, the barrel cluster chosen."""
-    surface, model, prepared = barrel
+    surface, model, _ = barrel
     X = np.eye(4)
     X[:3, 3] = [0.0, 0.1, 1.0]
     seabed = plane_mesh([0.0, 0.1 + 0.3, 1.0], [0.0, -1.0, -0.3])
@@ -96,6 +100,6 @@ def test_segment_object_on_seabed_and_timing(barrel):
 
 def test_open3d_baseline_runs(barrel):
     surface, model, _ = barrel
-    X_CO, grid = in_view_scan(surface, np.random.default_rng(2), width=320, height=180)
-    X, fitness, rmse, ms = reg.open3d_baseline_register(model.points, finite(grid))
+    _, grid = in_view_scan(surface, np.random.default_rng(2), width=320, height=180)
+    X, fitness, _, ms = reg.open3d_baseline_register(model.points, finite(grid))
     assert X.shape == (4, 4) and 0.0 <= fitness <= 1.0 and ms > 0

@@ -40,7 +40,6 @@ def make_diagram(
     # Add the scene: vehicle, arm, tool, objects, seabed.
     scene = add_scene(builder, scenario, mesh_dir)
     plant = scene.plant
-    time_step = plant.time_step()
 
     # Add the hydrodynamic forces on the vehicle and the arm links.
     hydro = builder.AddSystem(
@@ -88,7 +87,7 @@ def make_diagram(
         from uuv_drake.plant.thrusters import rotor_speed_for_thrust
 
         B = thruster_allocation_matrix(plant, scene.vehicle, thruster_frames)
-        trim_wrench = -restoring_wrench_V(scene, hydro)
+        trim_wrench = -restoring_wrench_V(scene, hydro, scenario.vehicle.X_WV_station())
         thrust = np.linalg.pinv(B) @ trim_wrench
         trim = builder.AddSystem(
             ConstantVectorSource(rotor_speed_for_thrust(thrust, scenario.thrusters))
@@ -96,8 +95,16 @@ def make_diagram(
         trim.set_name("thrust_trim")
         builder.Connect(trim.get_output_port(), thrusters.GetInputPort("rotor_speed_commands"))
 
-    # Add the arm's drive: hold still with the plant's joint PD (no arm controller yet).
-    if "arm_control" not in scenario.stages:
+    # Add perception, path planning and the arm's position-force control.
+    perception = {}
+    if "camera" in scenario.stages or "identifier" in scenario.stages:
+        from uuv_drake.perception.camera import add_identification_stages
+
+        perception = add_identification_stages(builder, scene, scenario)
+    if "arm_control" in scenario.stages:
+        _add_arm_control(builder, scene, scenario, hydro, navigation, stabiliser, perception)
+    else:
+        # The arm is held still by the plant's joint PD.
         q_hold = np.asarray(scenario.arm.initial_q_rad, dtype=float)
         hold = builder.AddSystem(ConstantVectorSource(np.concatenate([q_hold, np.zeros(6)])))
         hold.set_name("arm_hold")
@@ -170,7 +177,7 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
                                 config.allocation)
     stabiliser = builder.AddSystem(VehicleStabiliser(
         config, allocator, effective_vehicle_inertia_V(scene),
-        trim_wrench_V=-restoring_wrench_V(scene, hydro),
+        trim_wrench_V=-restoring_wrench_V(scene, hydro, scenario.vehicle.X_WV_station()),
         rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T, scenario.thrusters)))
     stabiliser.set_name("stabiliser")
     builder.Connect(navigation.GetOutputPort("pose_error_V"),
@@ -185,6 +192,176 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
     return navigation, stabiliser
 
 
+def make_net_weight_gravity(arm_model, hydro_model, gravity_W: np.ndarray):
+    """τ_g(q, R_WV): weight minus buoyancy of the arm + tool on the joints (Drake's sign),
+    from the hydrodynamics module's volumes and centres of buoyancy, for the arm
+    controller's feed-forward. The net mass of each link (m − ρV) sits at its net centre
+    (m·r_g − ρV·r_b)/(m − ρV), set as parameters of a private context."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant = arm_model.plant
+    context = plant.CreateDefaultContext()
+    rho = hydro_model.water_density_kgpm3
+    for params in hydro_model.bodies[1:]:
+        if not plant.HasBodyNamed(params.body_name):
+            continue
+        body = plant.GetBodyByName(params.body_name)
+        m, b = body.default_mass(), rho * params.volume_m3
+        if m - b <= 1e-6:
+            continue  # a neutrally or positively buoyant link: left at its weight
+        com = body.default_com()
+        body.SetMass(context, m - b)
+        body.SetCenterOfMassInBodyFrame(context, (m * com - b * params.p_BC_m) / (m - b))
+    net_mass = plant.CalcTotalMass(context, arm_model.model_instances)
+    world = plant.world_frame()
+    g_W = np.asarray(gravity_W, dtype=float)
+
+    def generalized_gravity(q: np.ndarray, R_WV: np.ndarray) -> np.ndarray:
+        plant.SetPositions(context, q)
+        J_cm = plant.CalcJacobianCenterOfMassTranslationalVelocity(
+            context, arm_model.model_instances, JacobianWrtVariable.kV, world, world)
+        return net_mass * (J_cm.T @ (np.asarray(R_WV).reshape(3, 3).T @ g_W))
+
+    return generalized_gravity
+
+
+def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, navigation,
+                     stabiliser, perception) -> dict:
+    """The seed's position-force control: path → force PID → double correction + IK + servo
+    → drives → plant; torque observer → underwater inverse dynamics → force estimate and
+    the arm's wrench on the vehicle (fed forward to the stabiliser)."""
+    from uuv_drake.control.arm_controller import ArmController, make_arm_model
+    from uuv_drake.control.drives import JointDrives
+    from uuv_drake.control.force_estimator import ForceEstimator, link_hydrodynamics_from
+    from uuv_drake.control.force_pid import ForcePid
+    from uuv_drake.control.torque_observer import TorqueObserver
+    from uuv_drake.errors import ScenarioError
+    from uuv_drake.planning.planner import PathPlanner
+    from uuv_drake.planning.trajectory import ToolTrajectorySource
+    from uuv_drake.plant.contact_truth import ToolContactTruth
+
+    if navigation is None:
+        raise ScenarioError("stage 'arm_control' needs the 'stabiliser' stage (navigation)")
+    if "identifier" not in perception:
+        raise ScenarioError("stage 'arm_control' needs the 'camera' and 'identifier' stages")
+    plant = scene.plant
+    log_period = scenario.output.log_period_s
+    systems = {}
+
+    # The tool's start pose (held while the object is identified and the paths planned).
+    context = plant.CreateDefaultContext()
+    tool_frame = plant.GetFrameByName("tool_tip", scene.tool)
+    X_WG_initial = plant.CalcRelativeTransform(context, plant.world_frame(), tool_frame)
+
+    planner = builder.AddSystem(PathPlanner(scenario.paths, scenario.trajectory,
+                                            period_s=scenario.trajectory.update_period_s * 10,
+                                            reachability=_reachability_check(scene, scenario)))
+    planner.set_name("path_planner")
+    identifier = perception["identifier"]
+    for name in ("X_WO_identified", "accepted", "scanned_surface_W"):
+        builder.Connect(identifier.GetOutputPort(name), planner.GetInputPort(name))
+    if "X_WC" in perception:
+        builder.Connect(perception["X_WC"], planner.GetInputPort("X_WC"))
+    trajectory = builder.AddSystem(ToolTrajectorySource(None, scenario.trajectory, X_WG_initial))
+    trajectory.set_name("trajectory")
+    builder.Connect(planner.GetOutputPort("planned_paths"), trajectory.GetInputPort("planned_paths"))
+
+    drives = builder.AddSystem(JointDrives(scenario.drives))
+    drives.set_name("joint_drives")
+    observer = builder.AddSystem(TorqueObserver(scenario.observer, scenario.drives))
+    observer.set_name("torque_observer")
+    estimator = builder.AddSystem(ForceEstimator(
+        plant, scenario.force_estimator,
+        link_hydrodynamics_from(hydro, plant, scenario.hydrodynamics.link_model_names)))
+    estimator.set_name("force_estimator")
+    force_pid = builder.AddSystem(ForcePid(scenario.force_pid))
+    force_pid.set_name("force_pid")
+    arm_model = make_arm_model()
+    controller = builder.AddSystem(ArmController(
+        scenario.arm_controller, scenario.vehicle.X_WV_station(),
+        viscous_friction_Nms_per_rad=np.asarray(scenario.drives.viscous_friction_Nms),
+        coulomb_friction_Nm=np.asarray(scenario.drives.coulomb_friction_Nm),
+        reflected_inertia_kgm2=scenario.drives.reflected_inertia_kgm2(),
+        generalized_gravity=make_net_weight_gravity(
+            arm_model, scene.hydro_model, plant.gravity_field().gravity_vector()),
+        arm_model=arm_model))
+    controller.set_name("arm_controller")
+
+    arm_state = plant.get_state_output_port(scene.arm)
+    # Path → controller.
+    builder.Connect(trajectory.GetOutputPort("X_WG_desired"), controller.GetInputPort("X_WG_desired"))
+    builder.Connect(trajectory.GetOutputPort("V_WG_desired"), controller.GetInputPort("V_WG_desired"))
+    builder.Connect(navigation.GetOutputPort("p_WV_measured"), controller.GetInputPort("p_WV_measured"))
+    builder.Connect(navigation.GetOutputPort("R_WV_measured"), controller.GetInputPort("R_WV_measured"))
+    builder.Connect(arm_state, controller.GetInputPort("arm_state"))
+    # Controller → drives → plant.
+    builder.Connect(controller.GetOutputPort("motor_torque_command"),
+                    drives.GetInputPort("motor_torque_command"))
+    builder.Connect(arm_state, drives.GetInputPort("arm_state"))
+    builder.Connect(plant.get_generalized_acceleration_output_port(scene.arm),
+                    drives.GetInputPort("arm_acceleration"))
+    builder.Connect(drives.GetOutputPort("joint_actuation"), plant.get_actuation_input_port(scene.arm))
+    # Torque observer → force estimator.
+    if scenario.observer.kind == "sensor":
+        builder.Connect(drives.GetOutputPort("shaft_torque"), observer.GetInputPort("shaft_torque"))
+    else:
+        builder.Connect(controller.GetOutputPort("motor_torque_command"),
+                        observer.GetInputPort("motor_torque_command"))
+        builder.Connect(arm_state, observer.GetInputPort("arm_state"))
+    builder.Connect(observer.GetOutputPort("tau_load_observed"),
+                    estimator.GetInputPort("tau_load_observed"))
+    builder.Connect(plant.get_state_output_port(), estimator.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("vdot_commanded"), estimator.GetInputPort("vdot_commanded"))
+    # Force estimate → force PID → controller; force reached → path.
+    builder.Connect(trajectory.GetOutputPort("force_setpoint_N"), force_pid.GetInputPort("force_setpoint_N"))
+    builder.Connect(trajectory.GetOutputPort("approach_W"), force_pid.GetInputPort("approach_W"))
+    builder.Connect(estimator.GetOutputPort("F_W_estimated"), force_pid.GetInputPort("F_W_estimated"))
+    builder.Connect(force_pid.GetOutputPort("k_displacement_m"), controller.GetInputPort("k_displacement_m"))
+    builder.Connect(force_pid.GetOutputPort("force_reached"), trajectory.GetInputPort("force_reached"))
+    # Stage 3: the arm's wrench on the vehicle, fed forward to the thrusters.
+    if scenario.stabiliser.feedforward:
+        builder.Connect(estimator.GetOutputPort("wrench_arm_on_vehicle_C"),
+                        stabiliser.GetInputPort("wrench_arm_on_vehicle_C"))
+
+    # Ground truth and logs.
+    truth = builder.AddSystem(ToolContactTruth(plant, scene.tool))
+    truth.set_name("tool_contact_truth")
+    builder.Connect(plant.get_contact_results_output_port(), truth.GetInputPort("contact_results"))
+    for name, port in [
+        ("tool_contact_W", truth.GetOutputPort("tool_contact_W")),
+        ("F_W_estimated", estimator.GetOutputPort("F_W_estimated")),
+        ("force_setpoint_N", trajectory.GetOutputPort("force_setpoint_N")),
+        ("p_WG_desired", trajectory.GetOutputPort("p_WG_desired")),
+        ("R_WG_desired", trajectory.GetOutputPort("R_WG_desired")),
+        ("phase", trajectory.GetOutputPort("phase")),
+        ("path_index", trajectory.GetOutputPort("path_index")),
+        ("path_s_m", trajectory.GetOutputPort("path_s_m")),
+        ("k_displacement_m", force_pid.GetOutputPort("k_displacement_m")),
+        ("force_reached", force_pid.GetOutputPort("force_reached")),
+        ("wrench_arm_on_vehicle_C", estimator.GetOutputPort("wrench_arm_on_vehicle_C")),
+    ]:
+        LogVectorOutput(port, builder, log_period).set_name(f"log_{name}")
+    systems.update(planner=planner, trajectory=trajectory, drives=drives, observer=observer,
+                   estimator=estimator, force_pid=force_pid, controller=controller)
+    return systems
+
+
+def _reachability_check(scene: Scene, scenario):
+    """A callable(list[SmoothPath]) raising UnreachablePathError from the station pose."""
+    from uuv_drake.planning.reachability import ArmIkModel, check_reachable, path_tool_poses
+
+    arm = ArmIkModel.from_models()
+    X_VB = scene.plant.GetFrameByName("arm_mount", scene.vehicle).GetFixedPoseInBodyFrame()
+    X_WV = scenario.vehicle.X_WV_station()
+
+    def check(paths) -> None:
+        for path in paths:
+            s, poses = path_tool_poses(path, 0.01, scenario.trajectory.tool_tip_radius_m)
+            check_reachable(arm, X_WV, X_VB, poses, s, path_name=path.name)
+
+    return check
+
+
 def _connect_plant_kinematics(builder: DiagramBuilder, plant, system) -> None:
     """Connect whichever of the plant's kinematic outputs ``system`` declares as inputs."""
     for name in ("body_poses", "body_spatial_velocities", "body_spatial_accelerations"):
@@ -194,28 +371,20 @@ def _connect_plant_kinematics(builder: DiagramBuilder, plant, system) -> None:
         builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
 
 
-def restoring_wrench_V(scene: Scene, hydro, plant_context=None) -> np.ndarray:
+def restoring_wrench_V(scene: Scene, hydro, X_WV=None) -> np.ndarray:
     """Net weight + buoyancy wrench on the whole vehicle + arm (Drake order [m; f], about
-    the CB, in V) at the plant's default (or the given) configuration, zero velocity.
+    the CB, in V) with the vehicle at ``X_WV`` (default: its station pose), the arm at
+    its initial configuration, at rest in still water.
 
     Gravity acts on every body of the vehicle, arm and tool (the fold-in added-mass bodies
-    included); the hydrodynamics system supplies buoyancy and cancels the fold-in weight.
+    included); the hydrodynamics module supplies buoyancy and cancels the fold-in weight.
     """
-    from pydrake.common.value import AbstractValue
-
     plant = scene.plant
-    if plant_context is None:
-        plant_context = plant.CreateDefaultContext()
-    else:
-        plant_context = plant_context.Clone()
-    plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
-    hydro_context = hydro.CreateDefaultContext()
-    hydro.GetInputPort("body_poses").FixValue(
-        hydro_context, AbstractValue.Make(plant.get_body_poses_output_port().Eval(plant_context)))
-    hydro.GetInputPort("body_spatial_velocities").FixValue(
-        hydro_context, AbstractValue.Make(
-            plant.get_body_spatial_velocities_output_port().Eval(plant_context)))
-    X_WV = plant.EvalBodyPoseInWorld(plant_context, scene.hull)
+    context = plant.CreateDefaultContext()
+    if X_WV is not None:
+        plant.SetFreeBodyPose(context, scene.hull, X_WV)
+    plant.SetVelocities(context, np.zeros(plant.num_velocities()))
+    X_WV = plant.EvalBodyPoseInWorld(context, scene.hull)
     p_WV, R_VW = X_WV.translation(), X_WV.rotation().inverse().matrix()
     moment_W, force_W = np.zeros(3), np.zeros(3)
     g_W = plant.gravity_field().gravity_vector()
@@ -223,14 +392,15 @@ def restoring_wrench_V(scene: Scene, hydro, plant_context=None) -> np.ndarray:
     for instance in instances:
         for index in plant.GetBodyIndices(instance):
             body = plant.get_body(index)
-            X_WB = plant.EvalBodyPoseInWorld(plant_context, body)
-            p_WBcm = X_WB @ body.default_com()
+            p_WBcm = plant.EvalBodyPoseInWorld(context, body) @ body.default_com()
             f = body.default_mass() * g_W
             force_W += f
             moment_W += np.cross(p_WBcm - p_WV, f)
-    for F in hydro.GetOutputPort("spatial_forces").Eval(hydro_context):
-        body = plant.get_body(F.body_index)
-        p_WQ = plant.EvalBodyPoseInWorld(plant_context, body) @ F.p_BoBq_B
-        force_W += F.F_Bq_W.translational()
-        moment_W += F.F_Bq_W.rotational() + np.cross(p_WQ - p_WV, F.F_Bq_W.translational())
+    wrenches = hydro.CalcHydroWrenches(context, np.zeros(plant.num_velocities()),
+                                       current_velocity_W=np.zeros(3))
+    for params, F in zip(scene.hydro_model.bodies, wrenches):
+        body = plant.GetBodyByName(params.body_name)
+        p_WC = plant.EvalBodyPoseInWorld(context, body) @ params.p_BC_m
+        force_W += F[3:]
+        moment_W += F[:3] + np.cross(p_WC - p_WV, F[3:])
     return np.concatenate([R_VW @ moment_W, R_VW @ force_W])

@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from pydrake.math import RollPitchYaw  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from pydrake.math import RollPitchYaw
 
-from uuv_drake.metrics import vehicle_poses  # noqa: E402
+from uuv_drake.metrics import vehicle_poses
 
 
 def plot_vehicle(diagram, scenario, logs, path: Path) -> None:

@@ -44,6 +44,9 @@ class IdentificationParams:
     scan_crop_margin_fraction: float = 0.5
     """Scan points farther than (1 + this) × model radius from the line S–H_D in the image are
     left out of the triangulated scan (keeps verification cheap on full frames)."""
+    max_scan_grid_cells: int = 40000
+    """The cropped scan grid is strided down to about this many cells before triangulation:
+    check rays need the surface, not every pixel of it."""
 
 
 @dataclasses.dataclass
@@ -67,6 +70,7 @@ class IdentificationResult:
 
     def to_json_dict(self) -> dict:
         """JSON-ready dict; the first keys are pose, fitness, inlier_rmse_m, Q_m, accepted, time_ms."""
+
         def num(x):
             return float(x) if np.isfinite(x) else None
 
@@ -109,8 +113,10 @@ def _scan_surface(scene: SceneCloud, camera, center, radius, object_points, para
         rows, cols = np.where(keep)
         if len(rows) == 0:
             return None
-        sub = G[rows.min() : rows.max() + 1, cols.min() : cols.max() + 1].copy()
-        sub[~keep[rows.min() : rows.max() + 1, cols.min() : cols.max() + 1]] = np.nan
+        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        k = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / params.max_scan_grid_cells))))
+        sub = G[r0:r1:k, c0:c1:k].copy()
+        sub[~keep[r0:r1:k, c0:c1:k]] = np.nan
         return grid_triangulate(sub, params.verification)
     rel = scene.points - center
     off = np.linalg.norm(rel - np.outer(rel @ o, o), axis=1)

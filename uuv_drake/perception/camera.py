@@ -251,7 +251,7 @@ class StereoNoise(LeafSystem):
 
     def _capture(self, context, state) -> None:
         t = context.get_time()
-        index = int(round((t - self._config.offset_s) * self._config.rate_hz))
+        index = round((t - self._config.offset_s) * self._config.rate_hz)
         rng = np.random.default_rng([self._seed, index])
         depth = np.asarray(self._depth.Eval(context).data, dtype=np.float32)[..., 0]
         self.capture_count += 1
@@ -395,7 +395,7 @@ def add_stereo_camera(builder: DiagramBuilder, scene, config: StereoCameraConfig
     ``RegisterVisualGeometry`` gives visuals that role. Systems are named ``<name>_depth``,
     ``<name>_pose`` and ``<name>`` (the noise, whose ``point_cloud_C`` is the camera's output).
     """
-    plant, scene_graph = scene.plant, scene.scene_graph
+    plant = scene.plant
     camera_pose = builder.AddSystem(CameraPose(plant, config.frame_name, scene.vehicle))
     camera_pose.set_name(f"{name}_pose")
     builder.Connect(plant.get_body_poses_output_port(), camera_pose.GetInputPort("body_poses"))

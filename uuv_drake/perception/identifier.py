@@ -1,10 +1,426 @@
-"""perception/identifier.py — placeholder: only its config schema exists so far."""
+"""The identification stage: the known object's pose from a stereo cloud, verified (eq. 1–2).
 
+``identify_cloud`` composes the pure functions of ``registration`` and ``verification`` on
+one organised camera cloud: segment the object (seabed plane removed, clusters of the
+model's size), register the model from any orientation (seed eq. (1): centroid pre-align,
+ICP, hidden-point removal, ICP), triangulate the scan around the object, and verify by
+casting concentric check paths onto both surfaces (eq. (2), criterion Q).
+
+``ObjectIdentifier`` is the thin LeafSystem around it: it identifies when a new cloud
+arrives (the first one at or after ``identify_at_s``, or every one with ``repeat``) and
+holds the result in its state until the next identification.
+"""
+
+# No "from __future__ import annotations": yaml_load_typed needs real field types.
+import copy
 import dataclasses
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from uuv_drake.errors import IdentificationError, InputDataError
+from uuv_drake.geometry import TriangleSurface
+from uuv_drake.perception.io import ModelParams, sample_surface
+from uuv_drake.perception.registration import (
+    BARREL_SYMMETRY,
+    NO_SYMMETRY,
+    STARFISH_SYMMETRY,
+    PreparedModel,
+    RegistrationParams,
+    Symmetry,
+    prepare_model,
+    principal_extents,
+    register,
+    segment_object,
+)
+from uuv_drake.perception.verification import VerificationParams, grid_triangulate, verify
+
+STARFISH_FLIP_SYMMETRY = Symmetry(
+    n_fold=STARFISH_SYMMETRY.n_fold, n_fold_axis=STARFISH_SYMMETRY.n_fold_axis,
+    flip_axis=(1.0, 0.0, 0.0),
+)
+"""``plant.objects.starfish_mesh`` is mirror-symmetric about its z = 0 plane and its arms
+about the x axis, so turning it over about x maps it onto itself as well."""
+SYMMETRY_OF_KIND = {"barrel": BARREL_SYMMETRY, "starfish": STARFISH_FLIP_SYMMETRY}
+"""Declared symmetry of each object kind (others: none)."""
 
 
 @dataclasses.dataclass
 class IdentificationConfig:
-    """Parameters of this stage (schema to be filled in by the issue that builds it)."""
+    """Which object to look for, when, and the parameters of registration and verification."""
 
-    enabled: bool = True
+    object_name: str = "barrel"
+    """Name of the scene object (``objects[].name``) whose MODEL is looked for."""
+    identify_at_s: float = 0.0
+    """Identify on the first cloud captured at or after this time [s]."""
+    repeat: bool = False
+    """Identify again on every later cloud (False: once, then hold the result)."""
+    check_period_s: float = 0.05
+    """How often the identifier looks for a new cloud [s] (its update period)."""
+    edge_filter_jump_fraction: float = 0.02
+    """Pixels whose ``edge_filter_window_px`` neighbourhood spans a depth jump larger than
+    this fraction of their depth are dropped before segmentation (flying pixels between
+    foreground and background would otherwise bridge the object to the seabed); 0 = off."""
+    edge_filter_window_px: int = 3
+    segmentation_spacing_fraction: float = 0.5
+    """The grid is subsampled (every k-th pixel) so that the pixel spacing at the median
+    depth stays under this fraction of the fine voxel: the voxel grid then still sees every
+    voxel, at a fraction of the points (a 1280×720 scan has ~10⁶)."""
+    crop_radius_fraction: float = 0.75
+    """The scan is triangulated within this fraction of the model's diameter around the
+    identified centre (object plus the background around it, for verification)."""
+    triangulation_max_points: int = 40000
+    """The triangulated window is subsampled by a pixel stride to about this many points."""
+    model: ModelParams = dataclasses.field(default_factory=ModelParams)
+    registration: RegistrationParams = dataclasses.field(default_factory=RegistrationParams)
+    verification: VerificationParams = dataclasses.field(default_factory=VerificationParams)
+
+
+@dataclasses.dataclass
+class IdentificationModel:
+    """A model made ready for repeated identification: mesh, cloud K_q, symmetry."""
+
+    surface: TriangleSurface
+    """Model mesh in its object frame O."""
+    prepared: PreparedModel
+    extents_m: np.ndarray
+    """Principal extents of the model, largest first [m]."""
+    symmetry: Symmetry
+
+
+@dataclasses.dataclass
+class IdentificationResult:
+    """One identification: the pose of the object in the camera frame and its verification."""
+
+    X_CO: RigidTransform
+    """Identified pose of the model (object frame O) in the camera frame C (identity when
+    the object was not found)."""
+    found: bool
+    """Segmentation and registration produced a pose."""
+    accepted: bool
+    """The pose passed verification (eq. 2)."""
+    Q_m: float
+    """Verification criterion Q [m] (inf when not found)."""
+    threshold_m: float
+    fitness: float
+    inlier_rmse_m: float
+    range_m: float
+    """Distance from the camera to the identified object centre [m] (NaN when not found)."""
+    time_ms: float
+    """Wall time of the identification (segment + register + verify) [ms]."""
+    reason: str
+    scanned_surface_C: TriangleSurface
+    """Triangulated scan around the object, camera frame."""
+    n_object_points: int = 0
+    C: np.ndarray | None = None
+    """Check-path points on the scanned surface (eq. 2), camera frame."""
+    C_prime: np.ndarray | None = None
+    """Check-path points on the aligned model surface, camera frame."""
+
+
+def empty_surface(frame: str) -> TriangleSurface:
+    """A surface without vertices (before the first identification)."""
+    return TriangleSurface(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int32), frame)
+
+
+def make_identification_model(
+    vertices: np.ndarray, triangles: np.ndarray, symmetry: Symmetry | None,
+    config: IdentificationConfig,
+) -> IdentificationModel:
+    """Sample the model mesh into K_q with face normals and prepare it for registration."""
+    surface = TriangleSurface(vertices, triangles, "O")
+    points, normals = sample_surface(surface, config.model)
+    symmetry = symmetry or NO_SYMMETRY
+    prepared = prepare_model(points, normals, symmetry=symmetry, params=config.registration)
+    return IdentificationModel(surface, prepared, principal_extents(points), symmetry)
+
+
+def identify_cloud(
+    grid_C: np.ndarray, model: IdentificationModel, config: IdentificationConfig
+) -> IdentificationResult:
+    """Identify and verify the model in one organised cloud (H, W, 3) in the camera frame.
+
+    Never raises for "not there": a scene without the object gives ``found = False`` and the
+    reason. Raises InputDataError for a cloud that is empty or all NaN.
+    """
+    t0 = time.perf_counter()
+    grid = np.asarray(grid_C)
+    if grid.ndim != 3 or grid.shape[-1] != 3:
+        raise InputDataError(f"camera cloud must be organised (H, W, 3), got {grid.shape}")
+    stride = segmentation_stride(grid, config)
+    sub = grid[::stride, ::stride]
+    finite = np.isfinite(sub).all(axis=-1)
+    if not finite.any():
+        raise InputDataError("camera cloud has no valid depth; is the object in range/view?")
+    # Range rather than z: the cloud may be in any frame with the camera at its origin.
+    clean = finite & ~depth_edge_mask(np.linalg.norm(sub, axis=-1), config)
+    try:
+        segment = segment_object(
+            sub[clean].astype(np.float64), model.extents_m, config.registration
+        )
+        registration = register(
+            model.prepared, segment.points, np.zeros(3), params=config.registration
+        )
+    except IdentificationError as error:
+        return IdentificationResult(
+            RigidTransform(), False, False, np.inf, np.nan, 0.0, np.nan, np.nan,
+            1e3 * (time.perf_counter() - t0), str(error), empty_surface("C"),
+        )  # fmt: skip
+    X_CO = registration.X_SM
+    center_C = registration.aligned_model_points.mean(axis=0)
+    scan = _triangulate_around(grid, sub, finite, stride, center_C, model, config,
+                               segment.plane)
+    model_C = model.surface.transformed(X_CO, "C")
+    check = verify(scan, model_C, np.zeros(3), center=center_C, params=config.verification)
+    return IdentificationResult(
+        X_CO=RigidTransform(X_CO),
+        found=True,
+        accepted=bool(check.accepted),
+        Q_m=float(check.Q_m),
+        threshold_m=float(check.threshold_m),
+        fitness=registration.fitness,
+        inlier_rmse_m=registration.inlier_rmse_m,
+        range_m=float(np.linalg.norm(center_C)),
+        time_ms=1e3 * (time.perf_counter() - t0),
+        reason=check.reason,
+        scanned_surface_C=scan,
+        n_object_points=len(segment.points),
+        C=check.C,
+        C_prime=check.C_prime,
+    )
+
+
+def depth_edge_mask(z: np.ndarray, config: IdentificationConfig) -> np.ndarray:
+    """Pixels next to a depth discontinuity (relative jump over the edge filter's window).
+
+    z: (H, W) depth or range image, NaN where invalid.
+    """
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    if config.edge_filter_jump_fraction <= 0:
+        return np.zeros(z.shape, bool)
+    z_filled = np.where(np.isfinite(z), z, np.inf)
+    size = config.edge_filter_window_px
+    near = minimum_filter(z_filled, size=size, mode="nearest")
+    far = maximum_filter(z_filled, size=size, mode="nearest")
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(z) & ((far - near) > config.edge_filter_jump_fraction * near)
+
+
+def segmentation_stride(grid: np.ndarray, config: IdentificationConfig) -> int:
+    """Pixel stride keeping the pixel spacing at the median range under the voxel fraction.
+
+    grid: the (H, W, 3) organised cloud, camera at the origin; the median range is taken
+    over a sparse sample of its pixels.
+    """
+    sample = np.linalg.norm(grid[:: _DEPTH_SAMPLE_STRIDE_PX, :: _DEPTH_SAMPLE_STRIDE_PX], axis=-1)
+    sample = sample[np.isfinite(sample)]
+    if len(sample) == 0:
+        return 1
+    pixel_m = float(np.median(sample)) / config.verification.focal_length_px
+    target_m = config.segmentation_spacing_fraction * config.registration.fine_voxel_m
+    return max(1, int(target_m / pixel_m))
+
+
+_DEPTH_SAMPLE_STRIDE_PX = 8
+"""Sparse sample of the depth image for its median: ~10⁴ pixels of a 1280×720 image."""
+
+
+def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, config, plane=None):
+    """Grid-triangulate the pixel box of the scan points near the identified centre.
+
+    The box is found on the subsampled grid ``sub`` (every ``stride``-th pixel), then cut
+    from the full grid at a stride that leaves about ``triangulation_max_points`` points.
+    Points of the seabed/table plane that segmentation removed are left out: a flat object
+    lying on it (a starfish) would otherwise have the plane between its arms counted as
+    unexplained scanned matter by the verification.
+    """
+    radius = config.crop_radius_fraction * model.prepared.diameter_m
+    d = sub - center_C.astype(sub.dtype)
+    with np.errstate(invalid="ignore"):
+        near = finite_sub & (np.einsum("ijk,ijk->ij", d, d) < radius * radius)
+    rows, cols = np.nonzero(near)
+    if len(rows) == 0:
+        return empty_surface("C")
+    r0, r1 = rows.min() * stride, rows.max() * stride + 1
+    c0, c1 = cols.min() * stride, cols.max() * stride + 1
+    step = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / config.triangulation_max_points))))
+    window = np.array(grid[r0:r1:step, c0:c1:step], dtype=np.float64)
+    if plane is not None:
+        with np.errstate(invalid="ignore"):
+            on_plane = np.abs(window @ plane[:3] + plane[3]) <= config.registration.plane_distance_m
+        window[on_plane] = np.nan
+    return grid_triangulate(window, config.verification, frame="C")
+
+
+class ObjectIdentifier(LeafSystem):
+    """Identifies the known object in each new stereo cloud and holds the result.
+
+    Input ports:
+      point_cloud_C (abstract ndarray (H, W, 3))  organised cloud, camera frame C [m], NaN
+                                                  where there is no depth
+      X_WC (abstract RigidTransform)   camera pose in W at the cloud's capture, as the
+                                       vehicle knows it
+      capture_time_s (1,)              capture time of the cloud on point_cloud_C [s]
+    Output ports:
+      X_CO_identified (abstract RigidTransform)  object frame O in C (identity until found)
+      X_WO_identified (abstract RigidTransform)  object frame O in W (= X_WC · X_CO)
+      accepted (1,)                    1 when the held pose passed verification (eq. 2)
+      Q_m (1,)                         verification criterion Q [m] (inf until found)
+      scanned_surface_W (abstract TriangleSurface)  triangulated scan around the object, W
+      identification_result (abstract IdentificationResult or None)  everything, for metrics
+
+    A periodic check (``check_period_s``) compares capture_time_s with the last cloud it
+    used; the identification runs in that unrestricted update, so outputs change only then.
+    """
+
+    def __init__(self, model: IdentificationModel, config: IdentificationConfig):
+        super().__init__()
+        self._model = model
+        self._config = config
+        self.identification_count = 0
+        self._cloud = self.DeclareAbstractInputPort(
+            "point_cloud_C", AbstractValue.Make(np.zeros((0, 0, 3), dtype=np.float32))
+        )
+        self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self._capture_time = self.DeclareVectorInputPort("capture_time_s", 1)
+        self._held = self.DeclareAbstractState(AbstractValue.Make(_Held()))
+        ticket = {self.abstract_state_ticket(self._held)}
+        self.DeclareAbstractOutputPort(
+            "X_CO_identified", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, o: o.set_value(self._held_value(c).X_CO), prerequisites_of_calc=ticket,
+        )  # fmt: skip
+        self.DeclareAbstractOutputPort(
+            "X_WO_identified", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, o: o.set_value(self._held_value(c).X_WO), prerequisites_of_calc=ticket,
+        )  # fmt: skip
+        self.DeclareVectorOutputPort(
+            "accepted", 1,
+            lambda c, o: o.SetFromVector([float(self._held_value(c).accepted)]),
+            prerequisites_of_calc=ticket,
+        )  # fmt: skip
+        self.DeclareVectorOutputPort(
+            "Q_m", 1, lambda c, o: o.SetFromVector([self._held_value(c).Q_m]),
+            prerequisites_of_calc=ticket,
+        )  # fmt: skip
+        self.DeclareAbstractOutputPort(
+            "scanned_surface_W", lambda: AbstractValue.Make(empty_surface("W")),
+            lambda c, o: o.set_value(self._held_value(c).scanned_surface_W),
+            prerequisites_of_calc=ticket,
+        )  # fmt: skip
+        self.DeclareAbstractOutputPort(
+            "identification_result", lambda: AbstractValue.Make(_Held()),
+            lambda c, o: o.set_value(self._held_value(c)), prerequisites_of_calc=ticket,
+        )  # fmt: skip
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=config.check_period_s, offset_sec=0.0, update=self._update
+        )
+
+    @property
+    def model(self) -> IdentificationModel:
+        return self._model
+
+    def _held_value(self, context) -> "_Held":
+        return context.get_abstract_state(int(self._held)).get_value()
+
+    def _update(self, context, state) -> None:
+        held = self._held_value(context)
+        capture_time = float(self._capture_time.Eval(context)[0])
+        due = capture_time >= self._config.identify_at_s and capture_time > held.cloud_time_s
+        if not due or (held.count > 0 and not self._config.repeat):
+            return
+        X_WC = self._X_WC.Eval(context)
+        result = identify_cloud(self._cloud.Eval(context), self._model, self._config)
+        self.identification_count += 1
+        new = _Held(
+            result=result, X_WC=X_WC, cloud_time_s=capture_time, count=held.count + 1,
+            X_CO=result.X_CO, X_WO=X_WC @ result.X_CO, accepted=result.accepted,
+            Q_m=result.Q_m, scanned_surface_W=result.scanned_surface_C.transformed(X_WC, "W"),
+        )  # fmt: skip
+        state.get_mutable_abstract_state(int(self._held)).set_value(new)
+
+
+@dataclasses.dataclass
+class _Held:
+    """The identifier's state: the last result and what the outputs show."""
+
+    result: IdentificationResult | None = None
+    X_WC: RigidTransform = dataclasses.field(default_factory=RigidTransform)
+    cloud_time_s: float = -np.inf
+    count: int = 0
+    X_CO: RigidTransform = dataclasses.field(default_factory=RigidTransform)
+    X_WO: RigidTransform = dataclasses.field(default_factory=RigidTransform)
+    accepted: bool = False
+    Q_m: float = np.inf
+    scanned_surface_W: TriangleSurface = dataclasses.field(
+        default_factory=lambda: empty_surface("W")
+    )
+
+    def __deepcopy__(self, memo) -> "_Held":
+        # Drake clones abstract state by deepcopy; a held value is never mutated, only
+        # replaced, so sharing is safe — and the surfaces' Open3D ray-casting scenes
+        # cannot be copied.
+        return copy.copy(self)
+
+
+def add_identification_stages(builder, scene, scenario) -> dict:
+    """Add the camera (stage ``camera``) and the identifier (stage ``identifier``).
+
+    Call after ``add_scene`` and before ``builder.Build()``. Returns the added systems by
+    name: ``camera`` (StereoNoise), ``camera_depth``, ``camera_pose`` and, with the
+    identifier stage, ``identifier``. The identifier looks for the MODEL of
+    ``scenario.identification.object_name`` (nominal mesh, no dents or fouling) and its
+    verification uses the camera's f, b and σ_d.
+    """
+    from uuv_drake.errors import ScenarioError
+    from uuv_drake.perception.camera import add_stereo_camera
+
+    systems: dict = {}
+    if "camera" not in scenario.stages and "identifier" not in scenario.stages:
+        return systems
+    # Add the stereo camera.
+    camera = add_stereo_camera(builder, scene, scenario.camera, seed=scenario.seed)
+    systems.update({"camera": camera.noise, "camera_depth": camera.depth_source,
+                    "camera_pose": camera.camera_pose})
+    if "identifier" not in scenario.stages:
+        return systems
+    # Add the object identifier.
+    config = identification_config_for_camera(scenario.identification, scenario.camera)
+    name = config.object_name
+    if name not in scene.object_configs:
+        known = ", ".join(scene.object_configs) or "none"
+        raise ScenarioError(
+            f"identification.object_name '{name}' is not a scene object; objects: {known}"
+        )
+    model = model_for_object(scene.object_configs[name], config)
+    identifier = builder.AddSystem(ObjectIdentifier(model, config))
+    identifier.set_name("identifier")
+    builder.Connect(camera.noise.GetOutputPort("point_cloud_C"),
+                    identifier.GetInputPort("point_cloud_C"))
+    builder.Connect(camera.noise.GetOutputPort("X_WC_at_capture"), identifier.GetInputPort("X_WC"))
+    builder.Connect(camera.noise.GetOutputPort("capture_time_s"),
+                    identifier.GetInputPort("capture_time_s"))
+    systems["identifier"] = identifier
+    return systems
+
+
+def identification_config_for_camera(config: IdentificationConfig, camera) -> IdentificationConfig:
+    """``config`` with the verification's camera model (f, b, σ_d) taken from the camera."""
+    verification = dataclasses.replace(
+        config.verification, focal_length_px=camera.focal_length_px,
+        baseline_m=camera.baseline_m, sigma_disparity_px=camera.sigma_disparity_px,
+    )  # fmt: skip
+    return dataclasses.replace(config, verification=verification)
+
+
+def model_for_object(object_config, config: IdentificationConfig) -> IdentificationModel:
+    """The identification model of a scene object: its nominal mesh and declared symmetry."""
+    from uuv_drake.plant.objects import model_mesh
+
+    vertices, triangles = model_mesh(object_config)
+    return make_identification_model(
+        vertices, triangles, SYMMETRY_OF_KIND.get(object_config.kind), config
+    )

@@ -126,7 +126,9 @@ def load_scene(path, *, units: UnitCheckParams | None = None) -> SceneCloud:
         except (ValueError, IndexError) as exc:
             raise InputDataError(f"cannot read {path} as x y z text ({exc}); fix the file") from exc
     elif ext in (".ply", ".pcd", ".xyzn"):
-        pcd = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
+        pcd = o3d.io.read_point_cloud(
+            str(path), remove_nan_points=False, remove_infinite_points=False
+        )
         P = np.asarray(pcd.points)
         if ext == ".pcd":
             h = _pcd_header(path)

@@ -55,8 +55,8 @@ class RegistrationParams:
     same defaults serve a 1 m barrel and a 0.3 m starfish.
     """
 
-    fine_voxel_m: float = 0.01
-    """Voxel of the fine scene cloud [m]; 1 cm keeps ~10⁴ points on a barrel at 1 m."""
+    fine_voxel_m: float = 0.008
+    """Voxel of the fine scene cloud [m]; one point per 8 mm voxel keeps ~10⁴ points on a barrel at 1 m."""
     model_fine_voxel_m: float = 0.015
     """Voxel of the fine model cloud [m]; with exact normals point-to-plane needs no more."""
     coarse_voxel_fraction: float = 0.03
@@ -98,6 +98,11 @@ class RegistrationParams:
     """… and at most this multiple of the model's (noise, flying pixels)."""
     crop_margin_voxels: float = 1.5
     """Fine points within this many coarse voxels of the chosen cluster belong to the object."""
+    segmentation_max_points: int = 150000
+    """Scene points kept (by stride) for segmentation; the object keeps ≥ 10⁴ of them."""
+    max_scene_points: int = 40000
+    """Larger scene clouds are first thinned by a stride (a camera cloud is in scan order, so
+    a stride is an even subsample of the image); keeps a 1280×720 frame within budget."""
     seed: int = 0
 
 
@@ -214,7 +219,9 @@ def _as_points(points, name: str) -> np.ndarray:
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     P = P[np.isfinite(P).all(axis=1)]
     if len(P) == 0:
-        raise InputDataError(f"{name} has no finite points; pass a non-empty (N, 3) cloud in metres")
+        raise InputDataError(
+            f"{name} has no finite points; pass a non-empty (N, 3) cloud in metres"
+        )
     return P
 
 
@@ -235,6 +242,20 @@ def _voxel_down(points: np.ndarray, normals: np.ndarray | None, voxel_m: float):
     keys = np.floor(np.asarray(points) / voxel_m).astype(np.int64)
     _, first = np.unique(keys, axis=0, return_index=True)
     return np.asarray(points)[first], np.asarray(normals)[first]
+
+
+def _stride(points: np.ndarray, max_points: int) -> np.ndarray:
+    """Every k-th point, so that at most max_points remain."""
+    k = max(1, int(np.ceil(len(points) / max_points)))
+    return points[::k]
+
+
+def _thin(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """One measured point per voxel (not the voxel centroid: centroids round off edges and
+    rims, which biases the pose where an edge is what fixes it)."""
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return points[first]
 
 
 def model_diameter(model_points: np.ndarray) -> float:
@@ -299,9 +320,7 @@ def start_rotations(
     candidates = np.concatenate([np.eye(3)[None], _quat_to_matrix(q)])
     kept: list[np.ndarray] = []
     for R in candidates:
-        if not kept or np.all(
-            rotation_error_deg(np.array(kept), R, symmetry) >= min_spacing_deg
-        ):
+        if not kept or np.all(rotation_error_deg(np.array(kept), R, symmetry) >= min_spacing_deg):
             kept.append(R)
     return np.array(kept)
 
@@ -323,7 +342,7 @@ def segment_object(
     import open3d as o3d
 
     params = params or RegistrationParams()
-    P = _as_points(scene_points, "scene cloud")
+    P = _stride(_as_points(scene_points, "scene cloud"), params.segmentation_max_points)
     model_extent = np.sort(np.asarray(model_extent, dtype=float))[::-1]
     diameter = float(np.linalg.norm(model_extent))
     coarse_voxel = params.coarse_voxel_fraction * diameter
@@ -331,7 +350,9 @@ def segment_object(
     coarse = _pcd(fine).voxel_down_sample(coarse_voxel)
     C = np.asarray(coarse.points)
     if len(C) < params.dbscan_min_points:
-        raise IdentificationError("scene cloud too sparse to hold the object; scan closer or denser")
+        raise IdentificationError(
+            "scene cloud too sparse to hold the object; scan closer or denser"
+        )
 
     plane = None
     keep = np.ones(len(C), bool)
@@ -375,7 +396,9 @@ def segment_object(
     # Fine points near the chosen coarse cluster (and off the plane) are the object.
     from scipy.spatial import cKDTree
 
-    dist, _ = cKDTree(best).query(fine, distance_upper_bound=params.crop_margin_voxels * coarse_voxel)
+    dist, _ = cKDTree(best).query(
+        fine, distance_upper_bound=params.crop_margin_voxels * coarse_voxel
+    )
     mask = np.isfinite(dist)
     if plane is not None:
         mask &= np.abs(fine @ plane[:3] + plane[3]) > max(params.plane_distance_m, coarse_voxel / 2)
@@ -455,13 +478,16 @@ def remove_hidden_points(
     model_points_in_scene: np.ndarray,
     camera_position: np.ndarray,
     *,
+    normals: np.ndarray | None = None,
     radius_factor: float = RegistrationParams.hpr_radius_factor,
 ) -> np.ndarray:
     """Boolean mask of the points visible from the camera (Katz et al. hidden-point removal).
 
     Open3D's ``hidden_point_removal`` with spherical-flip radius = radius_factor × the largest
     camera–point distance (Open3D's recommended scale).  Seed step 3: "model points not
-    visible to the camera because scanning is one-directional are removed".
+    visible to the camera because scanning is one-directional are removed".  HPR is
+    approximate at the silhouette (it keeps a few points a few degrees past the horizon);
+    with outward ``normals`` the points facing away from the camera are dropped as well.
     """
     P = np.asarray(model_points_in_scene, dtype=np.float64)
     camera = np.asarray(camera_position, dtype=np.float64).reshape(3)
@@ -469,6 +495,8 @@ def remove_hidden_points(
     _, visible = _pcd(P).hidden_point_removal(camera, radius)
     mask = np.zeros(len(P), bool)
     mask[np.asarray(visible, dtype=int)] = True
+    if normals is not None:
+        mask &= np.einsum("ij,ij->i", np.asarray(normals, dtype=float), camera - P) > 0.0
     return mask
 
 
@@ -540,11 +568,11 @@ def register(
     if not isinstance(model, PreparedModel):
         model = prepare_model(model, model_normals, symmetry=symmetry, params=params)
     camera = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
-    S = _as_points(scene_points, "scene object cloud")
+    S = _stride(_as_points(scene_points, "scene object cloud"), params.max_scene_points)
     diameter = model.diameter_m
     coarse_voxel = params.coarse_voxel_fraction * diameter
     S_c, _ = _voxel_down(S, None, coarse_voxel)
-    S_f, _ = _voxel_down(S, None, params.fine_voxel_m)
+    S_f = _thin(S, params.fine_voxel_m)
     K_c, N_c = model.coarse_points, model.coarse_normals
 
     scored = []
@@ -579,8 +607,9 @@ def register(
     # Seed step 3: drop the model points the camera cannot see, then ICP again (step 4).
     X_SM = _invert(X_MS)
     visible = remove_hidden_points(
-        K_f @ X_SM[:3, :3].T + X_SM[:3, 3], camera, radius_factor=params.hpr_radius_factor
-    )
+        K_f @ X_SM[:3, :3].T + X_SM[:3, 3], camera, normals=N_f @ X_SM[:3, :3].T,
+        radius_factor=params.hpr_radius_factor,
+    )  # fmt: skip
     X_MS, fitness, rmse = icp(
         S_f, K_f[visible], N_f[visible], X_MS, params.final_max_correspondence_m,
         iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,

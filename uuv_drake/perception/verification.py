@@ -29,13 +29,13 @@ from uuv_drake.geometry import TriangleSurface
 class VerificationParams:
     """Check path, acceptance rule and scan triangulation (embedded in the scenario)."""
 
-    ring_radius_fractions: tuple[float, ...] = (0.15, 0.35, 0.55, 0.75, 0.95, 1.15, 1.35)
+    ring_radius_fractions: tuple[float, ...] = tuple(0.1 * k for k in range(1, 15))
     """Check path: concentric circles, radii as fractions of the model's silhouette radius;
     the outer ones probe around the silhouette for scanned matter the model does not explain."""
     foreground_margin_factor: float = 3.0
     """A ray that misses the model but meets the scan within the model's depth range ± this
     many thresholds is unexplained foreground (a box's corner around a barrel's end cap)."""
-    points_per_ring: int = 48
+    points_per_ring: int = 64
     # Threshold rule: k_sigma σ_z(range) + k_pixel · range / f.
     focal_length_px: float = 700.0
     baseline_m: float = 0.12
@@ -52,7 +52,7 @@ class VerificationParams:
     min_hit_fraction: float = 0.25
     """Of the rays that hit the model, at least this fraction must hit both surfaces."""
     min_hits: int = 12
-    min_support_fraction: float = 0.8
+    min_support_fraction: float = 0.6
     """Of the rays that hit the model, at least this fraction must agree with the scan within
     the threshold: an occluder may hide up to ~half the object, a wrong shape or pose leaves
     few rays in agreement even where it lies in front of the model."""
@@ -149,7 +149,9 @@ def grid_triangulate(
                 np.minimum(depth[i], depth[j]), 1e-9
             )
 
-    rel_ab, rel_ac, rel_bd, rel_cd, rel_bc = (edge(*e) for e in ((a, b), (a, c), (b, d), (c, d), (b, c)))
+    rel_ab, rel_ac, rel_bd, rel_cd, rel_bc = (
+        edge(*e) for e in ((a, b), (a, c), (b, d), (c, d), (b, c))
+    )
     both = valid[a] & valid[b]
     pitch = np.nanmedian(rel_ab[both]) if both.any() else np.inf
     limit = params.max_edge_pixels * pitch

@@ -80,6 +80,8 @@ class Phase(enum.IntEnum):
     RELEASE = 5
     RETRACT = 6
     DONE = 7
+    WAIT = 8
+    """No plan yet: the paths come from the identifier (``planned_paths`` input)."""
 
 
 @dataclasses.dataclass
@@ -214,8 +216,15 @@ class ToolTrajectorySource(LeafSystem):
     motion), y_G = a × b; G's origin is the tip-sphere centre,
     ``tool_tip_radius_m`` off the surface point along −a.
 
+    With ``paths=None`` the paths arrive at run time on the abstract input
+    ``planned_paths`` (a list of SmoothPath, empty until the object has been
+    identified and the paths transferred and projected, see
+    ``planning.planner.PathPlanner``); until then the tool holds
+    ``X_WG_initial`` (phase WAIT).
+
     Input ports:
       force_reached (1,)      1 if the contact force has reached its setpoint, else 0
+      planned_paths           (only with paths=None) list[SmoothPath] in W
     Output ports:
       X_WG_desired (abstract RigidTransform)  desired pose of G in W
       p_WG_desired (3,)       desired position of G in W [m]
@@ -225,6 +234,7 @@ class ToolTrajectorySource(LeafSystem):
       F_setpoint_W (3,)       force the tool is to exert on the object, W [N]
                               (= force_setpoint_N · a)
       force_setpoint_N (1,)   its magnitude [N]
+      approach_W (3,)         unit approach direction a (= +z of G desired), W [-]
       path_s_m (1,)           arc length reached along the current path [m]
       phase (1,)              ``Phase`` value (TRANSIT 0 … DONE 7)
       path_index (1,)         index of the current path in ``paths``
@@ -232,20 +242,33 @@ class ToolTrajectorySource(LeafSystem):
 
     def __init__(
         self,
-        paths: Sequence[SmoothPath],
+        paths: Sequence[SmoothPath] | None,
         config: TrajectoryConfig | None = None,
         X_WG_initial: RigidTransform | None = None,
     ) -> None:
         super().__init__()
         self._config = config or TrajectoryConfig()
-        self._paths = list(paths)
-        self._plan = plan_phases(self._paths, self._config, X_WG_initial)
+        self._X_WG_initial = X_WG_initial
+        self._dynamic = paths is None
+        if self._dynamic:
+            if X_WG_initial is None:
+                raise ScenarioError("ToolTrajectorySource without paths needs X_WG_initial")
+            self._paths, self._plan = [], []
+        else:
+            self._paths = list(paths)
+            self._plan = plan_phases(self._paths, self._config, X_WG_initial)
+        self._plans: dict[int, tuple[list, list[PhaseSegment]]] = {}
         self._period = self._config.update_period_s
-        self._cache_key: tuple[float, float] | None = None
+        self._cache_key: tuple | None = None
         self._cache: _Sample | None = None
 
         self._force_reached = self.DeclareVectorInputPort(name="force_reached", size=1)
-        self._state_index = self.DeclareDiscreteState(2)  # [phase number, τ]
+        self._planned_paths = None
+        if self._dynamic:
+            self._planned_paths = self.DeclareAbstractInputPort(
+                "planned_paths", AbstractValue.Make([]))
+        # [phase number (−1: WAIT, no plan yet), τ]
+        self._state_index = self.DeclareDiscreteState([-1.0 if self._dynamic else 0.0, 0.0])
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=self._period, update=self._advance
         )
@@ -260,6 +283,7 @@ class ToolTrajectorySource(LeafSystem):
                              lambda s: s.X_WG.rotation().matrix().flatten(), deps)
         self._declare_vector("V_WG_desired", 6, lambda s: s.V_WG, deps)
         self._declare_vector("F_setpoint_W", 3, lambda s: s.force_N * s.a_W, deps)
+        self._declare_vector("approach_W", 3, lambda s: s.a_W, deps)
         self._declare_vector("force_setpoint_N", 1, lambda s: [s.force_N], deps)
         self._declare_vector("path_s_m", 1, lambda s: [s.s_m], deps)
         self._declare_vector("phase", 1, lambda s: [float(s.phase)], deps)
@@ -273,8 +297,22 @@ class ToolTrajectorySource(LeafSystem):
 
     @property
     def plan(self) -> list[PhaseSegment]:
-        """The phase sequence (read-only use)."""
+        """The phase sequence (read-only use); with run-time paths, the latest plan made."""
+        if self._dynamic and self._plans:
+            return list(self._plans.values())[-1][1]
         return self._plan
+
+    def _paths_and_plan(self, context: Context):
+        """(paths, plan) in force in ``context``; ([], []) while no paths have arrived."""
+        if not self._dynamic:
+            return self._paths, self._plan
+        paths = self._planned_paths.Eval(context)
+        if not paths:
+            return [], []
+        key = id(paths)
+        if key not in self._plans:
+            self._plans[key] = (paths, plan_phases(paths, self._config, self._X_WG_initial))
+        return self._plans[key]
 
     def nominal_duration_s(self) -> float:
         """Time to DONE if ``force_reached`` comes true as soon as each press ramp ends [s]."""
@@ -285,7 +323,12 @@ class ToolTrajectorySource(LeafSystem):
     def _advance(self, context: Context, discrete_state: DiscreteValues) -> None:
         k_float, tau = context.get_discrete_state(self._state_index).get_value()
         k = int(k_float)
-        segment = self._plan[k]
+        paths, plan = self._paths_and_plan(context)
+        if k < 0:
+            if plan:
+                discrete_state.set_value(self._state_index, [0.0, 0.0])
+            return
+        segment = plan[k]
         dt = self._period
         if segment.phase == Phase.PRESS:
             tau = min(tau + dt, segment.duration_s)
@@ -298,29 +341,35 @@ class ToolTrajectorySource(LeafSystem):
         elif segment.phase != Phase.DONE:
             tau += dt
             # Carry the remainder over finished timed phases (never past a PRESS).
-            while self._plan[k].phase not in (Phase.PRESS, Phase.DONE) and (
-                tau >= self._plan[k].duration_s
+            while plan[k].phase not in (Phase.PRESS, Phase.DONE) and (
+                tau >= plan[k].duration_s
             ):
-                tau -= self._plan[k].duration_s
+                tau -= plan[k].duration_s
                 k += 1
-            if self._plan[k].phase == Phase.PRESS:
-                tau = min(tau, self._plan[k].duration_s)
+            if plan[k].phase == Phase.PRESS:
+                tau = min(tau, plan[k].duration_s)
         discrete_state.set_value(self._state_index, [float(k), tau])
 
     # -- outputs --
 
     def _sample(self, context: Context) -> _Sample:
         k_float, tau = context.get_discrete_state(self._state_index).get_value()
-        key = (k_float, tau)
+        paths, plan = self._paths_and_plan(context)
+        key = (k_float, tau, id(plan))
         if key != self._cache_key:
-            self._cache = self.evaluate(int(k_float), tau)
+            self._cache = self.evaluate(int(k_float), tau, paths, plan)
             self._cache_key = key
         return self._cache
 
-    def evaluate(self, k: int, tau: float) -> _Sample:
+    def evaluate(self, k: int, tau: float, paths=None, plan=None) -> _Sample:
         """Outputs in phase number k after τ seconds in it (pure; used by the ports)."""
-        seg = self._plan[k]
         zero6 = np.zeros(6)
+        if paths is None:
+            paths, plan = self._paths, self._plan
+        if k < 0:
+            X = self._X_WG_initial
+            return _Sample(X, zero6, 0.0, X.rotation().matrix()[:, 2], 0.0, int(Phase.WAIT), 0)
+        seg = plan[k]
         if seg.phase == Phase.RUN:
             path = seg.path
             s, sdot = path.timing.at(tau)
@@ -344,8 +393,8 @@ class ToolTrajectorySource(LeafSystem):
                 AngleAxis(lam * angle, seg.X_start.rotation().inverse() @ axis_W))
             X = RigidTransform(R, p0 + lam * (p1 - p0))
             V = np.concatenate([axis_W * angle * lam_dot, (p1 - p0) * lam_dot])
-            return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2], self._s_outside(seg),
-                           int(seg.phase), seg.path_index)
+            return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2],
+                           self._s_outside(seg, paths), int(seg.phase), seg.path_index)
         # Holds: PRESS, DWELL, RELEASE, DONE.
         if seg.duration_s > 0 and math.isfinite(seg.duration_s):
             x = min(max(tau / seg.duration_s, 0.0), 1.0)
@@ -354,10 +403,10 @@ class ToolTrajectorySource(LeafSystem):
             blend = 1.0
         force = seg.force_start_N + (seg.force_end_N - seg.force_start_N) * blend
         X = seg.X_start
-        return _Sample(X, zero6, force, X.rotation().matrix()[:, 2], self._s_outside(seg),
-                       int(seg.phase), seg.path_index)
+        return _Sample(X, zero6, force, X.rotation().matrix()[:, 2],
+                       self._s_outside(seg, paths), int(seg.phase), seg.path_index)
 
-    def _s_outside(self, seg: PhaseSegment) -> float:
+    def _s_outside(self, seg: PhaseSegment, paths) -> float:
         """Arc length reported outside RUN: 0 before the path, its length after."""
         before = seg.phase in (Phase.TRANSIT, Phase.APPROACH, Phase.PRESS)
-        return 0.0 if before else self._paths[seg.path_index].length_m
+        return 0.0 if before else paths[seg.path_index].length_m

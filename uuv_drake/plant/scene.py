@@ -31,8 +31,8 @@ ARM_JOINTS = tuple(f"puma_joint_{i}" for i in range(1, 7))
 
 __all__ = [
     "ARM_JOINTS",
-    "ArmConfig",
     "MODELS_DIR",
+    "ArmConfig",
     "ObjectConfig",
     "PlantConfig",
     "Scene",
@@ -160,7 +160,11 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -
     # Add the hydrodynamic added-mass bodies (see plant/hydrodynamics.py), then finalise.
     hydro_model = add_hydrodynamics(plant, scene_graph, scenario.hydrodynamics)
 
-    if "arm_control" not in scenario.stages:
+    if "arm_control" in scenario.stages:
+        from uuv_drake.control.drives import configure_joint_actuators
+
+        configure_joint_actuators(plant, scenario.drives)  # reflected rotor inertia
+    else:
         _hold_arm_with_joint_pd(plant, arm, scenario.arm)
     plant.Finalize()
     _filter_hull_arm_collisions(plant, scene_graph, vehicle, arm)

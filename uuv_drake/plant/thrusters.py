@@ -10,16 +10,20 @@ n_{k+1} = e^{−h/τ} n_k + (1 − e^{−h/τ}) n_cmd, command clipped to ±max_
 Thruster i pushes the hull along the +x axis d_i of frame ``thruster_i`` at its
 origin p_i; the allocation matrix column is [p_i × d_i; d_i] in Drake SpatialForce
 order, about the hull origin (the centre of buoyancy), in hull axes V.
+
+``Thrusters`` is a small diagram of Drake's C++ systems (no Python runs per step);
+``thrust_from_rotor_speed`` is the same curve in numpy, for tests and allocation.
 """
 
 import dataclasses
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake import symbolic
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant, Propeller, PropellerInfo
 from pydrake.multibody.tree import ModelInstanceIndex
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LinearSystem, Saturation, SymbolicVectorSystem
 
 from uuv_drake.errors import ScenarioError
 
@@ -112,8 +116,40 @@ def thruster_allocation_matrix(plant: MultibodyPlant, body_or_model_instance,
     return B
 
 
-class Thrusters(LeafSystem):
+def thrust_curve_expressions(rotor_speed: np.ndarray, config: ThrusterConfig) -> list:
+    """``thrust_from_rotor_speed`` as symbolic expressions of the rotor speeds (for C++)."""
+    limit = config.max_thrust_N
+    thrust = []
+    for n in rotor_speed:
+        k = symbolic.if_then_else(n >= 0.0, config.k_forward_N_per_rps2,
+                                  config.k_reverse_N_per_rps2)
+        magnitude = symbolic.abs(n)
+        outside = symbolic.if_then_else(magnitude > config.dead_band_rps,
+                                        k * n * magnitude, 0.0)
+        thrust.append(symbolic.min(symbolic.max(outside, -limit), limit))
+    return thrust
+
+
+def _X_BP(X_BT: RigidTransform) -> RigidTransform:
+    """Propeller frame P at thruster frame T with z_P = x_T (Propeller pushes along +z)."""
+    R_TP = RotationMatrix(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
+    return RigidTransform(X_BT.rotation() @ R_TP, X_BT.translation())
+
+
+class Thrusters(Diagram):
     """Rotor dynamics and thrust curve of the hull's thrusters, as applied spatial forces.
+
+    All in Drake's C++ systems (no Python per step): a ``Saturation`` on the commands,
+    the rotor lag as a discrete ``LinearSystem`` (x⁺ = e^{−h/τ}x + (1 − e^{−h/τ})u at
+    period h), the thrust curve as a stateless ``SymbolicVectorSystem``
+    (``thrust_curve_expressions``) and a ``Propeller`` per thruster (thrust ratio 1,
+    moment ratio 0) pushing along +x of its frame.
+
+    The rotor state steps in a discrete update, which Drake computes after the plant's
+    unrestricted step: the plant still sees the pre-step rotor speeds, and a command
+    that comes from a state output (stabiliser, constant trim) is read before it is
+    updated, as in an unrestricted update; only a command with direct feedthrough from
+    the plant's state would be read one step later.
 
     Input ports:
       rotor_speed_commands (n,)  commanded rotor speeds [rev/s]
@@ -137,56 +173,28 @@ class Thrusters(LeafSystem):
             raise ScenarioError("thrusters.time_constant_s must be > 0")
         instance = plant.GetModelInstanceByName(config.model_name)
         body, frames = _thruster_frames(plant, instance, config.frame_names)
-        self._body_index = int(body.index())
         n = len(frames)
-        self._n = n
-        X = [f.GetFixedPoseInBodyFrame() for f in frames]
-        self._d_B = np.array([x.rotation().matrix()[:, 0] for x in X])  # (n, 3)
-        self._a = float(np.exp(-h / config.time_constant_s))
-        self._state = self.DeclareDiscreteState(n)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=h, offset_sec=0.0,
-                                                update=self._update)
-        self._commands = self.DeclareVectorInputPort("rotor_speed_commands", n)
-        self._poses = self.DeclareAbstractInputPort(
-            "body_poses", plant.get_body_poses_output_port().Allocate())
-        self._forces = []
-        for x in X:
-            F = ExternallyAppliedSpatialForce()
-            F.body_index = body.index()
-            F.p_BoBq_B = x.translation()
-            self._forces.append(F)
-        self._zero_moment = np.zeros(3)
-        self.DeclareAbstractOutputPort(
-            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc_spatial_forces,
-            prerequisites_of_calc={self.xd_ticket(), self._poses.ticket()})
-        self.DeclareVectorOutputPort("thrust_N", BasicVector(n), self._calc_thrust,
-                                     prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("rotor_speed", BasicVector(n), self._calc_rotor_speed,
-                                     prerequisites_of_calc={self.xd_ticket()})
-
-    def _update(self, context, state):
-        # An unrestricted update: a discrete plant with sampled output ports steps in
-        # an unrestricted update too, and only updates of the same kind see the same
-        # pre-step state (a discrete update would run after the plant had stepped).
-        limit = self._config.max_rotor_speed_rps
-        command = np.clip(self._commands.Eval(context), -limit, limit)
-        speed = context.get_discrete_state_vector().get_value()
-        state.get_mutable_discrete_state().set_value(
-            self._a * speed + (1.0 - self._a) * command)
-
-    def _calc_thrust(self, context, output):
-        output.SetFromVector(thrust_from_rotor_speed(
-            context.get_discrete_state_vector().get_value(), self._config))
-
-    def _calc_rotor_speed(self, context, output):
-        output.SetFromVector(context.get_discrete_state_vector().get_value())
-
-    def _calc_spatial_forces(self, context, output):
-        thrust = thrust_from_rotor_speed(context.get_discrete_state_vector().get_value(),
-                                         self._config)
-        R_WB = self._poses.Eval(context)[self._body_index].rotation().matrix()
-        f_W = (self._d_B * thrust[:, None]) @ R_WB.T
-        for force, f in zip(self._forces, f_W):
-            force.F_Bq_W = SpatialForce(self._zero_moment, f)
-        output.set_value(self._forces)
+        a = float(np.exp(-h / config.time_constant_s))
+        identity = np.eye(n)
+        builder = DiagramBuilder()
+        limit = np.full(n, config.max_rotor_speed_rps)
+        command_limit = builder.AddNamedSystem("command_limit", Saturation(-limit, limit))
+        rotor = builder.AddNamedSystem("rotor", LinearSystem(
+            A=a * identity, B=(1.0 - a) * identity, C=identity, D=np.zeros((n, n)),
+            time_period=h))
+        speed = symbolic.MakeVectorVariable(n, "n")
+        curve = builder.AddNamedSystem("thrust_curve", SymbolicVectorSystem(
+            input=speed, output=thrust_curve_expressions(speed, config)))
+        propellers = builder.AddNamedSystem("propellers", Propeller([
+            PropellerInfo(body.index(), _X_BP(frame.GetFixedPoseInBodyFrame()),
+                          thrust_ratio=1.0, moment_ratio=0.0)
+            for frame in frames]))
+        builder.Connect(command_limit.get_output_port(), rotor.get_input_port())
+        builder.Connect(rotor.get_output_port(), curve.get_input_port())
+        builder.Connect(curve.get_output_port(), propellers.get_command_input_port())
+        builder.ExportInput(command_limit.get_input_port(), "rotor_speed_commands")
+        builder.ExportInput(propellers.get_body_poses_input_port(), "body_poses")
+        builder.ExportOutput(propellers.get_spatial_forces_output_port(), "spatial_forces")
+        builder.ExportOutput(curve.get_output_port(), "thrust_N")
+        builder.ExportOutput(rotor.get_output_port(), "rotor_speed")
+        builder.BuildInto(self)

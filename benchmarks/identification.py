@@ -1,0 +1,239 @@
+"""Identification benchmark: time and accuracy of the barrel's identification vs range.
+
+Prints (asserts nothing) the issue's targets and writes ``identification.csv`` and
+``identification.png`` (accuracy vs range) to ``--out``:
+
+1. one identification of the barrel at 1 m from a 1280×720 scan: time (target ≤ 100 ms);
+2. error at 1 m with noise only (target ≤ 1 mm, ≤ 0.2°) and with the default 0.3 % scale
+   error (target ≤ 0.5 % of range);
+3. ranges × seeds × random orientations: success rate, median / 95th-percentile errors and
+   time, for ours (``identifier.identify_cloud``: segment, multi-start ICP, hidden points,
+   ICP, verify) and for Open3D's FPFH + RANSAC + ICP (``open3d_baseline_register``) on the
+   same segmented clouds.
+
+Clouds: the barrel mesh and the seabed are ray-cast ONCE per range with Open3D from the
+camera pose of ``models/uuv.sdf`` (the same pinhole model as the camera's ``render: false``
+source; VTK agrees with it to 0.2 mm median), then each seed draws new stereo noise with
+``camera.stereo_cloud`` and rotates the whole cloud about the camera centre by a random
+rotation: the registration then starts from a random relative orientation, which is what
+"any initial orientation" means, without re-rendering. Range = distance from the camera to
+the barrel's nearest surface along the optical axis (the stand-off); the centroid range
+is printed as well. A trial succeeds when the pose is accepted by verification and lies
+within 1 % of the centroid range and 2° (modulo the barrel's symmetry).
+
+Usage: python benchmarks/identification.py [--quick] [--out DIR] [--seeds N]
+"""
+
+import argparse
+import csv
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from scipy.spatial.transform import Rotation
+
+from uuv_drake.perception.camera import StereoCameraConfig, pixel_rays, raycast_depth, stereo_cloud
+from uuv_drake.perception.identifier import (
+    SYMMETRY_OF_KIND,
+    IdentificationConfig,
+    identification_config_for_camera,
+    identify_cloud,
+    model_for_object,
+)
+from uuv_drake.perception.registration import (
+    open3d_baseline_register,
+    rotation_error_deg,
+    segment_object,
+)
+from uuv_drake.plant.objects import BARREL_RADIUS_m, ObjectConfig, barrel_mesh
+
+RANGES_M = (0.5, 1.0, 2.0, 3.0, 5.0)
+QUICK_RANGES_M = (1.0, 2.0)
+SEEDS = 20
+QUICK_SEEDS = 3
+TIMING_REPEATS = 5
+SUCCESS_POSITION_FRACTION = 0.01
+"""A trial succeeds within 1 % of range (the seed's figure) …"""
+SUCCESS_ROTATION_DEG = 2.0
+"""… and 2° modulo symmetry."""
+# The camera of models/uuv.sdf with the hull at the origin: 11° aft of straight down.
+X_WC = RigidTransform(RollPitchYaw(np.pi, 0.19198621771937624, 0.0), [0.95, 0.0, -0.43])
+
+
+def true_depth(standoff_m: float, camera: StereoCameraConfig):
+    """Ray-cast z-depth of the barrel (axis ⟂ optical axis) on a seabed; returns (depth, X_CO)."""
+    import open3d as o3d
+
+    axis_W = X_WC.rotation().matrix()[:, 2]
+    p_WO = X_WC.translation() + axis_W * (standoff_m + BARREL_RADIUS_m)
+    X_WO = RigidTransform(p_WO)
+    V, T = barrel_mesh()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor((V + p_WO).astype(np.float32)),
+                        o3d.core.Tensor(T.astype(np.uint32)))
+    z_seabed = p_WO[2] - BARREL_RADIUS_m - 0.005
+    h = 50.0
+    seabed = np.array([[-h, -h, z_seabed], [h, -h, z_seabed], [h, h, z_seabed], [-h, h, z_seabed]])
+    scene.add_triangles(o3d.core.Tensor(seabed.astype(np.float32)),
+                        o3d.core.Tensor(np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)))
+    depth = raycast_depth(scene, X_WC, pixel_rays(camera.camera_info()).reshape(-1, 3), camera)
+    return depth, X_WC.inverse() @ X_WO
+
+
+def errors(X_CO_est: np.ndarray, X_CO_true: RigidTransform, symmetry) -> tuple[float, float]:
+    """(position error [m], rotation error modulo symmetry [deg])."""
+    p = float(np.linalg.norm(X_CO_est[:3, 3] - X_CO_true.translation()))
+    r = float(rotation_error_deg(X_CO_est[:3, :3], X_CO_true.rotation().matrix(), symmetry))
+    return p, r
+
+
+def targets(model, config, camera) -> None:
+    """Items 1 and 2: time and error of one identification at 1 m."""
+    symmetry = SYMMETRY_OF_KIND["barrel"]
+    depth, X_CO = true_depth(1.0, camera)
+    range_m = float(np.linalg.norm(X_CO.translation()))
+    print(f"\n== barrel, stand-off 1.0 m (centroid {range_m:.2f} m), 1280x720 ==")
+    for label, scale in (("noise only", 0.0), ("scale error 0.3 %", camera.scale_error)):
+        cam = dataclasses.replace(camera, scale_error=scale)
+        cloud = stereo_cloud(depth, cam, np.random.default_rng(0))
+        times, result = [], None
+        for _ in range(TIMING_REPEATS):
+            result = identify_cloud(cloud, model, config)
+            times.append(result.time_ms)
+        p, r = errors(result.X_CO.GetAsMatrix4(), X_CO, symmetry)
+        print(f"{label:18s}: accepted={result.accepted}  position {1e3 * p:6.2f} mm "
+              f"({100 * p / range_m:.3f} % of range)  rotation {r:.3f} deg  "
+              f"Q {1e3 * result.Q_m:.2f} mm (threshold {1e3 * result.threshold_m:.2f})  "
+              f"time median {np.median(times):.0f} ms, min {np.min(times):.0f} ms")
+    print("targets: <= 100 ms; noise only <= 1 mm and <= 0.2 deg; with scale error "
+          "<= 0.5 % of range")
+
+
+def sweep(model, config, camera, ranges, n_seeds) -> list[dict]:
+    """Item 3: the table over ranges × seeds × random orientations, ours vs Open3D."""
+    symmetry = SYMMETRY_OF_KIND["barrel"]
+    rows = []
+    for standoff in ranges:
+        depth, X_CO = true_depth(standoff, camera)
+        range_m = float(np.linalg.norm(X_CO.translation()))
+        for seed in range(n_seeds):
+            rng = np.random.default_rng(1000 + seed)
+            R = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
+            cloud = stereo_cloud(depth, camera, rng) @ R.T.astype(np.float32)
+            X_true = RigidTransform(R) @ X_CO
+            ours = identify_cloud(cloud, model, config)
+            p, r = errors(ours.X_CO.GetAsMatrix4(), X_true, symmetry) if ours.found else (
+                np.inf, np.inf)
+            row = {"standoff_m": standoff, "range_m": range_m, "seed": seed, "method": "ours",
+                       "accepted": ours.accepted, "position_error_mm": 1e3 * p, "rotation_error_deg": r,
+                       "time_ms": ours.time_ms}
+            row["success"] = bool(ours.accepted and p <= SUCCESS_POSITION_FRACTION * range_m
+                                  and r <= SUCCESS_ROTATION_DEG)
+            rows.append(row)
+            rows.append(baseline_row(cloud, model, config, X_true, standoff, range_m, seed))
+        summarize([r for r in rows if r["standoff_m"] == standoff])
+    return rows
+
+
+def baseline_row(cloud, model, config, X_true, standoff, range_m, seed) -> dict:
+    """Open3D FPFH + RANSAC + ICP on the same segmented object points."""
+    symmetry = SYMMETRY_OF_KIND["barrel"]
+    points = cloud.reshape(-1, 3).astype(np.float64)
+    points = points[np.isfinite(points).all(axis=1)]
+    row = {"standoff_m": standoff, "range_m": range_m, "seed": seed, "method": "open3d_fpfh_ransac",
+               "accepted": False, "position_error_mm": np.inf, "rotation_error_deg": np.inf,
+               "time_ms": np.nan, "success": False}
+    try:
+        segment = segment_object(points, model.extents_m, config.registration)
+    except Exception:  # noqa: BLE001 — the baseline gets no segment when ours found none
+        return row
+    X, _, _, time_ms = open3d_baseline_register(model.prepared.points, segment.points, seed=seed)
+    p, r = errors(X, X_true, symmetry)
+    row.update(position_error_mm=1e3 * p, rotation_error_deg=r, time_ms=time_ms,
+               success=bool(p <= SUCCESS_POSITION_FRACTION * range_m
+                            and r <= SUCCESS_ROTATION_DEG))
+    return row
+
+
+def summarize(rows: list[dict]) -> None:
+    standoff, range_m = rows[0]["standoff_m"], rows[0]["range_m"]
+    for method in ("ours", "open3d_fpfh_ransac"):
+        m = [r for r in rows if r["method"] == method]
+        ok = [r for r in m if np.isfinite(r["position_error_mm"])]
+        pos = np.array([r["position_error_mm"] for r in ok]) if ok else np.array([np.nan])
+        rot = np.array([r["rotation_error_deg"] for r in ok]) if ok else np.array([np.nan])
+        t = np.array([r["time_ms"] for r in m if np.isfinite(r["time_ms"])] or [np.nan])
+        acc = np.mean([r["accepted"] for r in m])
+        print(f"{standoff:4.1f} m ({range_m:4.2f}) {method:19s} success {np.mean([r['success'] for r in m]):4.0%}"
+              f" accepted {acc:4.0%}  pos median {np.median(pos):7.2f} p95 {np.percentile(pos, 95):8.2f} mm"
+              f"  rot median {np.median(rot):6.3f} p95 {np.percentile(rot, 95):7.3f} deg"
+              f"  time median {np.median(t):6.0f} ms")
+
+
+def write_outputs(rows: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "identification.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    fig, (ax_p, ax_t) = plt.subplots(1, 2, figsize=(11, 4))
+    for method, color in (("ours", "C0"), ("open3d_fpfh_ransac", "C1")):
+        standoffs = sorted({r["standoff_m"] for r in rows})
+        med, p95, t = [], [], []
+        for s in standoffs:
+            m = [r for r in rows if r["method"] == method and r["standoff_m"] == s]
+            pos = np.array([r["position_error_mm"] for r in m])
+            pos = pos[np.isfinite(pos)] if np.isfinite(pos).any() else np.array([np.nan])
+            med.append(np.median(pos))
+            p95.append(np.percentile(pos, 95))
+            t.append(np.nanmedian([r["time_ms"] for r in m]))
+        ax_p.plot(standoffs, med, "o-", color=color, label=f"{method} median")
+        ax_p.plot(standoffs, p95, "s--", color=color, alpha=0.6, label=f"{method} p95")
+        ax_t.plot(standoffs, t, "o-", color=color, label=method)
+    s = np.linspace(min(r["standoff_m"] for r in rows), max(r["standoff_m"] for r in rows), 20)
+    ax_p.plot(s, 10.0 * (s + BARREL_RADIUS_m), "k:", label="1 % of range (seed)")
+    ax_p.set(xlabel="stand-off [m]", ylabel="position error [mm]", yscale="log",
+             title="barrel identification accuracy vs range")
+    ax_t.set(xlabel="stand-off [m]", ylabel="time [ms]", title="time per identification")
+    ax_p.legend(fontsize=7)
+    ax_t.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "identification.png", dpi=120)
+    print(f"\nwrote {out / 'identification.csv'} and {out / 'identification.png'}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2 ranges x 3 seeds")
+    parser.add_argument("--seeds", type=int, default=None)
+    parser.add_argument("--out", type=Path, default=Path("out/benchmarks/identification"))
+    args = parser.parse_args()
+    camera = StereoCameraConfig()
+    config = identification_config_for_camera(IdentificationConfig(), camera)
+    t0 = time.perf_counter()
+    model = model_for_object(ObjectConfig(kind="barrel"), config)
+    print(f"model preparation {1e3 * (time.perf_counter() - t0):.0f} ms "
+          f"({len(model.prepared.points)} points, {len(model.prepared.starts)} starts)")
+    targets(model, config, camera)
+    ranges = QUICK_RANGES_M if args.quick else RANGES_M
+    n_seeds = args.seeds or (QUICK_SEEDS if args.quick else SEEDS)
+    print(f"\n== {len(ranges)} ranges x {n_seeds} seeds x random orientations "
+          f"(scale error {100 * camera.scale_error:.1f} %) ==")
+    rows = sweep(model, config, camera, ranges, n_seeds)
+    ours = [r for r in rows if r["method"] == "ours"]
+    base = [r for r in rows if r["method"] != "ours"]
+    ratio = np.nanmedian([r["time_ms"] for r in base]) / np.nanmedian([r["time_ms"] for r in ours])
+    print(f"\ntime ratio Open3D FPFH+RANSAC+ICP / ours (medians, ours incl. segmentation and "
+          f"verification): {ratio:.1f}x")
+    write_outputs(rows, args.out)
+
+
+if __name__ == "__main__":
+    main()

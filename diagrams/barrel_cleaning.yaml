@@ -1,0 +1,47 @@
+# The reference experiment of the seed (Konoplin et al., Fig. 5), and the default of
+# `uuv-drake run`: the vehicle hovers over a 200 L barrel lying on the seabed in a
+# 0.1 m/s current with 100 ms navigation delay; the stereo camera scans it, the
+# identifier finds and verifies it (eq. 1-2), the two cleaning paths are carried onto
+# it (eq. 3), projected onto the scanned surface (the real barrel has a dent and a
+# fouling patch the model lacks) and smoothed; the arm approaches along the normal,
+# reaches the set force, cleans the longitudinal path (60 / 90 / 60 N) and then the
+# transverse arc (60 / 90 N) at 2 cm/s, and retracts. No force sensor: the force
+# comes from the drives' load-torque observer and underwater inverse dynamics.
+description: Identify a dented, fouled barrel and clean two paths on it with 60/90/60 N and 60/90 N at 2 cm/s.
+seed: 4
+duration_s: 150.0
+stages: [stabiliser, camera, identifier, arm_control]
+plant:
+  seabed_z_W_m: -1.522
+arm:
+  initial_q_rad: [1.45, -0.6, 0.5, 0.0, 0.4, 0.0]
+objects:
+  - kind: barrel
+    name: barrel
+    position_W_m: [0.85, 0.0, -1.22]
+    rpy_W_rad: [0.0, 0.0, 3.141592653589793]
+    dents:
+      - {center_axial_m: 0.07, center_angle_rad: 0.0, depth_m: 0.008, radius_m: 0.07}
+    fouling:
+      - {thickness_m: 0.006, center_axial_m: 0.0, center_angle_rad: 0.5,
+         extent_axial_m: 0.12, extent_angle_rad: 0.6}
+current:
+  velocity_W_mps: [0.1, 0.0, 0.0]
+navigation:
+  delay_s: 0.1
+camera:
+  rate_hz: 2.0
+identification:
+  object_name: barrel
+  identify_at_s: 0.0
+paths:
+  - name: longitudinal
+    kind: barrel_longitudinal
+    segment_forces_N: [60.0, 90.0, 60.0]
+  - name: transverse
+    kind: barrel_transverse
+    segment_forces_N: [60.0, 90.0]
+    axial_position_m: -0.1
+    arc_span_rad: 2.1
+output:
+  transient_s: 0.0

@@ -1,0 +1,114 @@
+"""PathPlanner: turns the identified object into the tool paths, once, in the loop.
+
+When the identifier first reports an accepted pose, this system carries the
+model paths onto the object (seed eq. 3), projects them onto the scanned
+surface (dents, fouling), smooths them (cubic B-spline, arc-length timing),
+checks every point against the arm's workspace from the vehicle's pose, and
+holds the result in its state. ``ToolTrajectorySource(paths=None)`` reads it.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from uuv_drake.planning.paths import (
+    PathConfig,
+    SmoothPath,
+    load_path,
+    make_model_path,
+    project_path,
+    transfer_path,
+)
+from uuv_drake.planning.trajectory import TrajectoryConfig
+
+
+@dataclasses.dataclass
+class PlannedPath:
+    """One path through every stage of planning (all in W except ``model``)."""
+
+    name: str
+    model: object  # ToolPath in the object frame
+    transferred: object  # ToolPath in W, eq. (3)
+    projected: object  # ToolPath in W, on the scanned surface
+    smooth: SmoothPath
+
+
+def plan_paths(
+    path_configs: list[PathConfig],
+    trajectory: TrajectoryConfig,
+    X_WO: RigidTransform,
+    scan_W,
+    p_WCamera: np.ndarray | None = None,
+    reachability=None,
+) -> list[PlannedPath]:
+    """Model paths → eq. (3) transfer → projection onto ``scan_W`` → B-spline.
+
+    reachability: optional callable(list[SmoothPath]) that raises UnreachablePathError.
+    """
+    planned = []
+    o_W = None
+    if p_WCamera is not None:
+        o = X_WO.translation() - np.asarray(p_WCamera, dtype=float)
+        o_W = o / np.linalg.norm(o)
+    for config in path_configs:
+        model = load_path(config.file, config.name) if config.kind == "file" else (
+            make_model_path(config))
+        transferred = transfer_path(model, X_WO)
+        projected = project_path(transferred, scan_W, config, o_W=o_W) if scan_W is not None \
+            else transferred
+        smooth = SmoothPath(projected, config, trajectory.speed_mps, trajectory.start_stop_ramp_s)
+        planned.append(PlannedPath(config.name, model, transferred, projected, smooth))
+    if reachability is not None:
+        reachability([p.smooth for p in planned])
+    return planned
+
+
+class PathPlanner(LeafSystem):
+    """Plans the tool paths when the identification is first accepted; holds them.
+
+    Input ports:
+      X_WO_identified    abstract RigidTransform, object pose in W (identifier)
+      accepted (1,)      1 once the identification is verified
+      scanned_surface_W  abstract TriangleSurface, the scan in W (identifier)
+      X_WC               abstract RigidTransform, camera pose in W at the scan (optional;
+                         for projection along o)
+    Output ports:
+      planned_paths      list[SmoothPath] in W; empty until planned
+    """
+
+    def __init__(self, path_configs: list[PathConfig], trajectory: TrajectoryConfig,
+                 period_s: float, reachability=None):
+        super().__init__()
+        self._configs = list(path_configs)
+        self._trajectory = trajectory
+        self._reachability = reachability
+        self._X_WO = self.DeclareAbstractInputPort("X_WO_identified",
+                                                   AbstractValue.Make(RigidTransform()))
+        self._accepted = self.DeclareVectorInputPort("accepted", 1)
+        self._scan = self.DeclareAbstractInputPort("scanned_surface_W", AbstractValue.Make(None))
+        self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self._planned = self.DeclareAbstractState(AbstractValue.Make([]))
+        self._smooth = self.DeclareAbstractState(AbstractValue.Make([]))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=period_s, offset_sec=0.0,
+                                                    update=self._update)
+        self.DeclareStateOutputPort("planned_paths", self._smooth)
+
+    def _update(self, context, state) -> None:
+        if context.get_abstract_state(self._planned).get_value():
+            return
+        if self._accepted.Eval(context)[0] < 0.5:
+            return
+        X_WC = self._X_WC.Eval(context) if self._X_WC.HasValue(context) else None
+        planned = plan_paths(self._configs, self._trajectory, self._X_WO.Eval(context),
+                             self._scan.Eval(context),
+                             None if X_WC is None else X_WC.translation(),
+                             self._reachability)
+        state.get_mutable_abstract_state(self._planned).set_value(planned)
+        state.get_mutable_abstract_state(self._smooth).set_value([p.smooth for p in planned])
+
+    def planned(self, context) -> list[PlannedPath]:
+        """The planned paths held in this system's state in ``context`` (after a run)."""
+        return context.get_abstract_state(self._planned).get_value()

@@ -1,0 +1,67 @@
+"""Ground truth of the tool's contact, from the plant's contact results (for metrics only).
+
+The controllers never see this: it is what ``metrics.json`` measures the force
+loop and the force estimate against.
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class ToolContactTruth(LeafSystem):
+    """Total contact force of the tool on everything else, and where it acts.
+
+    Input ports:
+      contact_results    the plant's ContactResults
+    Output ports:
+      tool_contact_W (7,)  [f (3) force of the tool ON the object, W [N];
+                            p (3) contact point (area-weighted centroid) in W [m];
+                            in_contact (1) 1 if any contact, else 0]
+    """
+
+    def __init__(self, plant, tool_instance):
+        super().__init__()
+        inspector_ids = set()
+        for index in plant.GetBodyIndices(tool_instance):
+            inspector_ids.update(plant.GetCollisionGeometriesForBody(plant.get_body(index)))
+        self._tool_geometries = inspector_ids
+        self._tool_bodies = {int(i) for i in plant.GetBodyIndices(tool_instance)}
+        self._results = self.DeclareAbstractInputPort("contact_results",
+                                                      AbstractValue.Make(ContactResults()))
+        self.DeclareVectorOutputPort("tool_contact_W", BasicVector(7), self._calc)
+
+    def _calc(self, context, output) -> None:
+        results = self._results.Eval(context)
+        force = np.zeros(3)
+        weighted_point = np.zeros(3)
+        weight = 0.0
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            if surface.id_M() in self._tool_geometries:
+                sign = -1.0  # F_Ac_W acts on M's body (the tool); the object gets −F
+            elif surface.id_N() in self._tool_geometries:
+                sign = 1.0
+            else:
+                continue
+            f = sign * info.F_Ac_W().translational()
+            force += f
+            area = surface.total_area()
+            weighted_point += area * surface.centroid()
+            weight += area
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            # contact_force() is the force on body B, in W.
+            if int(info.bodyA_index()) in self._tool_bodies:
+                f = info.contact_force()
+            elif int(info.bodyB_index()) in self._tool_bodies:
+                f = -info.contact_force()
+            else:
+                continue
+            force += f
+            weighted_point += info.contact_point()
+            weight += 1.0
+        point = weighted_point / weight if weight > 0 else np.full(3, np.nan)
+        output.SetFromVector(np.concatenate([force, point, [1.0 if weight > 0 else 0.0]]))

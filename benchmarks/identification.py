@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from scipy.spatial.transform import Rotation
 
 from uuv_drake.perception.camera import StereoCameraConfig, pixel_rays, raycast_depth, stereo_cloud
@@ -54,6 +54,7 @@ QUICK_RANGES_M = (1.0, 2.0)
 SEEDS = 20
 QUICK_SEEDS = 3
 TIMING_REPEATS = 5
+TARGET_CENTROID_RANGE_M = 1.0
 SUCCESS_POSITION_FRACTION = 0.01
 """A trial succeeds within 1 % of range (the seed's figure) …"""
 SUCCESS_ROTATION_DEG = 2.0
@@ -92,9 +93,11 @@ def errors(X_CO_est: np.ndarray, X_CO_true: RigidTransform, symmetry) -> tuple[f
 def targets(model, config, camera) -> None:
     """Items 1 and 2: time and error of one identification at 1 m."""
     symmetry = SYMMETRY_OF_KIND["barrel"]
-    depth, X_CO = true_depth(1.0, camera)
+    # "At 1 m" as in the scenario: the camera–centroid distance (stand-off 1 m − r).
+    depth, X_CO = true_depth(TARGET_CENTROID_RANGE_M - BARREL_RADIUS_m, camera)
     range_m = float(np.linalg.norm(X_CO.translation()))
-    print(f"\n== barrel, stand-off 1.0 m (centroid {range_m:.2f} m), 1280x720 ==")
+    print(f"\n== barrel, centroid range {range_m:.2f} m "
+          f"(stand-off {range_m - BARREL_RADIUS_m:.2f} m), 1280x720 ==")
     for label, scale in (("noise only", 0.0), ("scale error 0.3 %", camera.scale_error)):
         cam = dataclasses.replace(camera, scale_error=scale)
         cloud = stereo_cloud(depth, cam, np.random.default_rng(0))
@@ -122,7 +125,7 @@ def sweep(model, config, camera, ranges, n_seeds) -> list[dict]:
             rng = np.random.default_rng(1000 + seed)
             R = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
             cloud = stereo_cloud(depth, camera, rng) @ R.T.astype(np.float32)
-            X_true = RigidTransform(R) @ X_CO
+            X_true = RigidTransform(RotationMatrix(R), np.zeros(3)) @ X_CO
             ours = identify_cloud(cloud, model, config)
             p, r = errors(ours.X_CO.GetAsMatrix4(), X_true, symmetry) if ours.found else (
                 np.inf, np.inf)

@@ -14,7 +14,7 @@ stages: [stabiliser, camera, identifier, arm_control]
 plant:
   seabed_z_W_m: -1.522
 arm:
-  initial_q_rad: [1.45, -0.6, 0.5, 0.0, 0.4, 0.0]
+  initial_q_rad: [0.34, -0.689, 0.524, 0.0, 0.165, 2.80]
 objects:
   - kind: barrel
     name: barrel
@@ -41,7 +41,7 @@ paths:
   - name: transverse
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
-    axial_position_m: -0.1
+    axial_position_m: 0.0
     arc_span_rad: 2.1
 output:
   transient_s: 0.0

@@ -22,3 +22,14 @@ identification:
   identify_at_s: 0.0
 output:
   recording: false
+# The two cleaning paths are planned from the identified pose and the scan and
+# exported as paths/<name>.csv (world frame).
+paths:
+  - name: longitudinal
+    kind: barrel_longitudinal
+    segment_forces_N: [60.0, 90.0, 60.0]
+  - name: transverse
+    kind: barrel_transverse
+    segment_forces_N: [60.0, 90.0]
+    axial_position_m: 0.0
+    arc_span_rad: 2.1

@@ -287,7 +287,9 @@ def test_double_correction_holds_the_tool_on_a_still_object():
 
 def test_double_correction_holds_the_tool_while_the_vehicle_drifts():
     X_WG_target = _X_VG_nominal()
-    config = ArmControllerConfig(double_correction=True)
+    # The correction itself, with exact navigation: no smoothing filter (its lag, the
+    # price of noisy 10 Hz navigation, would add drift speed × time constant).
+    config = ArmControllerConfig(double_correction=True, vehicle_pose_filter_time_constant_s=0.0)
     diagram, context, plant, plant_context, G, _ = _build(config, None, X_WG_target)
     hull = plant.GetBodyByName("hull")
     simulator = Simulator(diagram, context)

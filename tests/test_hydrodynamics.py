@@ -456,3 +456,160 @@ def test_generalized_hydro_forces_close_underwater_inverse_dynamics():
     residual = np.abs(tau_id[arm]).max() / np.abs(tau_hydro[arm]).max()
     print("joint hydro torques", tau_hydro[arm], "ID residual", tau_id[arm])
     assert residual < 0.02
+
+
+# --- the vectorised force law against a plain per-body reference ------------------------
+
+
+def _reference_body_wrench(params, R, w_W, v_W, c_W, nu_dot, g_W, fold_in):
+    """Straightforward transcription of the module docstring's force law for one body.
+
+    Returns ([m_W; f_W] about C, the fold-in or physical form with buoyancy, ν at C).
+    """
+    r = params.p_BC_m
+    w, v_Bo, c = R.T @ w_W, R.T @ v_W, R.T @ c_W
+    v = v_Bo + np.cross(w, r)
+    nu = np.concatenate([v, w])
+    nu_r = np.concatenate([v - c, w])
+    M_A = params.added_mass
+    M_fold = np.zeros((6, 6))
+    M_fold[:3, :3] = params.fold_mass_kg * np.eye(3)
+    M_fold[3:, 3:] = params.fold_inertia_kgm2
+    p = M_A @ nu_r
+    C_A = np.concatenate([np.cross(w, p[:3]), np.cross(nu_r[:3], p[:3]) + np.cross(w, p[3:])])
+    M = M_A - M_fold if fold_in else M_A
+    damping = (params.linear_damping + params.quadratic_damping * np.abs(nu_r)) * nu_r
+    tau = -M @ nu_dot - M_A[:, :3] @ np.cross(w, c) - C_A - damping
+    lifted = RHO * params.volume_m3
+    if fold_in:
+        tau += np.concatenate([params.fold_mass_kg * np.cross(w, v),
+                               np.cross(w, params.fold_inertia_kgm2 @ w)])
+        lifted += params.fold_mass_kg
+    return np.concatenate([R @ tau[3:], R @ tau[:3] - lifted * g_W]), nu
+
+
+def _coupled_config():
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(6, 6))
+    M_A = A @ A.T * 40.0 + np.diag(M_A_DIAG)
+    return _config(vehicle_added_mass_matrix=list(M_A.ravel()),
+                   vehicle_center_of_buoyancy_V_m=[0.05, -0.02, 0.1],
+                   bodies=[yaml_load_typed(schema=HydrodynamicsConfig, data="""
+bodies: [{body_name: puma_link_2, linear_damping_diagonal: [5, 6, 7, 0.5, 0.6, 0.7]}]
+""").bodies[0]])
+
+
+def _random_state(sim, rng, hydro_context, seen):
+    plant, ctx, hull = sim["plant"], sim["plant_context"], sim["hull"]
+    plant.SetFreeBodyPose(ctx, hull, RigidTransform(RollPitchYaw(*rng.uniform(-3, 3, 3)),
+                                                    rng.normal(size=3)))
+    puma = plant.GetModelInstanceByName("puma560")
+    plant.SetPositions(ctx, puma, rng.uniform(-1.5, 1.5, 2))
+    plant.SetVelocities(ctx, rng.normal(size=plant.num_velocities()))
+    n = len(sim["model"].bodies)
+    x = np.concatenate([0.5 * rng.normal(size=12 * n), rng.normal(size=3), [seen]])
+    hydro_context.SetDiscreteState(x)
+    return x
+
+
+@pytest.mark.parametrize("seen", [0, 1, 2])
+def test_vectorised_force_law_equals_reference(seen):
+    sim = _make(_coupled_config(), arm=True)
+    plant, ctx, hydro, model = sim["plant"], sim["plant_context"], sim["hydro"], sim["model"]
+    hydro_context = hydro.GetMyMutableContextFromRoot(sim["context"])
+    law_context = hydro.force_law.GetMyMutableContextFromRoot(sim["context"])
+    g_W = plant.gravity_field().gravity_vector()
+    beta = model.added_mass_extrapolation
+    rng = np.random.default_rng(seen)
+    for _ in range(5):
+        x = _random_state(sim, rng, law_context, seen)
+        n = len(model.bodies)
+        history = x[:12 * n].reshape(n, 12)
+        current = x[12 * n:12 * n + 3]
+        forces = hydro.GetOutputPort("spatial_forces").Eval(hydro_context)
+        vehicle = hydro.GetOutputPort("vehicle_hydro_wrench_V").Eval(hydro_context)
+        nus = []
+        for k, params in enumerate(model.bodies):
+            body = plant.GetBodyByName(params.body_name)
+            # Six forces per body, all at C: they sum to its wrench about C.
+            on_body = [F for F in forces if F.body_index == body.index()]
+            assert len(on_body) == 6
+            for F in on_body:
+                np.testing.assert_array_equal(F.p_BoBq_B, params.p_BC_m)
+            total = np.sum([F.F_Bq_W.get_coeffs() for F in on_body], axis=0)
+            R = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+            V = plant.EvalBodySpatialVelocityInWorld(ctx, body)
+            _, nu = _reference_body_wrench(params, R, V.rotational(), V.translational(),
+                                           current, np.zeros(6), g_W, True)
+            a_prev = np.zeros(6)
+            if seen >= 1:
+                a_prev = (nu - history[k, :6]) / H
+            if seen >= 2:
+                a_prev += beta * (a_prev - (history[k, :6] - history[k, 6:]) / H)
+            expected, _ = _reference_body_wrench(params, R, V.rotational(), V.translational(),
+                                                 current, a_prev, g_W, True)
+            scale = np.abs(expected).max()
+            np.testing.assert_allclose(total, expected, rtol=0, atol=1e-12 * scale)
+            if k == 0:
+                physical, _ = _reference_body_wrench(params, R, V.rotational(),
+                                                     V.translational(), current, a_prev, g_W,
+                                                     False)
+                physical_V = np.concatenate([R.T @ physical[:3], R.T @ physical[3:]])
+                np.testing.assert_allclose(vehicle, physical_V, rtol=0,
+                                           atol=1e-12 * np.abs(physical_V).max())
+            nus.append(nu)
+        # The update shifts the history to [ν_n, ν_{n−1}] per body; the count saturates.
+        sim["simulator"].AdvanceTo(sim["context"].get_time() + H)
+        x_next = law_context.get_discrete_state_vector().get_value()
+        expected_history = np.hstack([np.array(nus), history[:, :6]])
+        np.testing.assert_allclose(x_next[:12 * n].reshape(n, 12), expected_history,
+                                   rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(x_next[12 * n:], np.concatenate([current,
+                                                                       [min(seen + 1, 2)]]))
+
+
+@pytest.mark.parametrize("fold_in", [True, False])
+def test_estimator_wrenches_equal_reference(fold_in):
+    sim = _make(_coupled_config(), arm=True)
+    plant, ctx, hydro, model = sim["plant"], sim["plant_context"], sim["hydro"], sim["model"]
+    law_context = hydro.force_law.GetMyMutableContextFromRoot(sim["context"])
+    g_W = plant.gravity_field().gravity_vector()
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        _random_state(sim, rng, law_context, 2)
+        v_dot = rng.normal(size=plant.num_velocities())
+        current = rng.normal(size=3)
+        F_W = hydro.CalcHydroWrenches(ctx, v_dot, current, fold_in=fold_in)
+        A_all = plant.CalcSpatialAccelerationsFromVdot(ctx, v_dot)
+        for params, F in zip(model.bodies, F_W, strict=True):
+            body = plant.GetBodyByName(params.body_name)
+            R = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+            V = plant.EvalBodySpatialVelocityInWorld(ctx, body)
+            A = A_all[int(body.index())]
+            w_W, v_W = V.rotational(), V.translational()
+            p_W = R @ params.p_BC_m
+            a_C_W = (A.translational() + np.cross(A.rotational(), p_W)
+                     + np.cross(w_W, np.cross(w_W, p_W)))
+            w_B, v_C_B = R.T @ w_W, R.T @ (v_W + np.cross(w_W, p_W))
+            nu_dot = np.concatenate([R.T @ a_C_W - np.cross(w_B, v_C_B),
+                                     R.T @ A.rotational()])
+            expected, _ = _reference_body_wrench(params, R, w_W, v_W, current, nu_dot, g_W,
+                                                 fold_in)
+            np.testing.assert_allclose(F, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+
+
+def test_cloned_context_has_its_own_force_law_buffers():
+    sim = _make(_coupled_config(), arm=True)
+    hydro, root = sim["hydro"], sim["context"]
+    law_context = hydro.force_law.GetMyMutableContextFromRoot(root)
+    rng = np.random.default_rng(5)
+    _random_state(sim, rng, law_context, 2)
+    hydro.GetOutputPort("spatial_forces").Eval(hydro.GetMyContextFromRoot(root))
+    clone = root.Clone()  # its cache (valid) holds a copy of the force-law buffers
+    expected = hydro.GetOutputPort("vehicle_hydro_wrench_V").Eval(
+        hydro.GetMyContextFromRoot(root.Clone())).copy()
+    _random_state(sim, rng, law_context, 1)  # the original moves on and re-evaluates
+    hydro.GetOutputPort("spatial_forces").Eval(hydro.GetMyContextFromRoot(root))
+    np.testing.assert_array_equal(
+        hydro.GetOutputPort("vehicle_hydro_wrench_V").Eval(hydro.GetMyContextFromRoot(clone)),
+        expected)

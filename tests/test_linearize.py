@@ -1,38 +1,93 @@
-"""Linearised hover loop: stable with margins at default gains, unstable when overdriven."""
+"""Linearised hover loop: stable with margins at default gains, unstable when overdriven.
+
+On the real scene (vehicle + PUMA arm + tool + hydrodynamics, what ``uuv-drake analyze
+hover`` reports) and on the minimal stand-in vehicle (controller arithmetic alone).
+"""
 
 import dataclasses
 
 import numpy as np
+import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
 from uuv_drake.analysis.linearize import (
+    DOF_NAMES,
     PlantSide,
     build_minimal_plant_side,
+    build_scene_plant_side,
     format_report,
+    linearize_hover,
     linearize_loop,
 )
 from uuv_drake.control.navigation import NavigationConfig
 from uuv_drake.control.stabiliser import StabiliserConfig
+from uuv_drake.scenarios import load_scenario
 
 ACTUATOR_TIME_CONSTANT_S = 0.1
 REQUIRED_PHASE_MARGIN_DEG = 45.0
+REQUIRED_GAIN_MARGIN_DB = 6.0
+DESTABILISING_NATURAL_FREQUENCY_RADPS = 4.0
 
 
-def test_default_gains_are_stable_with_45_degrees_phase_margin():
+@pytest.fixture(scope="module")
+def hover():
+    scenario = load_scenario("hover")
+    return scenario, build_scene_plant_side(scenario)
+
+
+def test_real_scene_default_gains_are_stable_with_45_degrees_phase_margin(hover):
+    scenario, side = hover
+    report = linearize_hover(scenario, side)
+    assert "real scene" in report.plant_description
+    assert report.stable, format_report(report)
+    assert np.all(report.continuous_eigenvalues().real < 0)
+    assert np.all(report.phase_margin_deg >= REQUIRED_PHASE_MARGIN_DEG), format_report(report)
+    assert np.all(report.gain_margin_dB > REQUIRED_GAIN_MARGIN_DB), format_report(report)
+    # Every DOF's loop crosses over (none is trivially "infinite margin").
+    assert np.all(np.isfinite(report.crossover_radps)), format_report(report)
+    assert all(name in format_report(report) for name in DOF_NAMES)
+
+
+def test_real_scene_destabilising_gain_gives_an_unstable_eigenvalue(hover):
+    scenario, side = hover
+    fast = dataclasses.replace(scenario, stabiliser=dataclasses.replace(
+        scenario.stabiliser,
+        natural_frequency_radps=[DESTABILISING_NATURAL_FREQUENCY_RADPS] * 6))
+    report = linearize_hover(fast, side)
+    assert not report.stable
+    assert np.any(report.continuous_eigenvalues().real > 0)
+    assert np.any(report.phase_margin_deg < 0)
+
+
+def test_real_scene_plant_side_holds_its_equilibrium(hover):
+    """The trim wrench keeps the vehicle + arm at the station: the state barely moves."""
+    from pydrake.systems.analysis import Simulator
+
+    _, side = hover
+    context = side.system.CreateDefaultContext()
+    side.wrench_port.FixValue(context, side.trim_wrench_V)
+    Simulator(side.system, context).AdvanceTo(1.0)
+    plant_context = side.plant.GetMyContextFromRoot(context)
+    X_WV = side.plant.EvalBodyPoseInWorld(plant_context, side.body)
+    assert np.linalg.norm(X_WV.translation() - side.X_WS.translation()) < 1e-3
+
+
+def test_stand_in_default_gains_are_stable_with_45_degrees_phase_margin():
     report = linearize_loop(build_minimal_plant_side(), NavigationConfig(), StabiliserConfig(),
                             ACTUATOR_TIME_CONSTANT_S)
     assert report.stable
     assert np.all(report.continuous_eigenvalues().real < 0)
     assert np.all(report.phase_margin_deg >= REQUIRED_PHASE_MARGIN_DEG), format_report(report)
-    assert np.all(report.gain_margin_dB > 6.0)
+    assert np.all(report.gain_margin_dB > REQUIRED_GAIN_MARGIN_DB)
     assert "phase margin" in format_report(report)
 
 
-def test_destabilising_gain_gives_an_unstable_eigenvalue():
-    fast = dataclasses.replace(StabiliserConfig(), natural_frequency_radps=[4.0] * 6)
+def test_stand_in_destabilising_gain_gives_an_unstable_eigenvalue():
+    fast = dataclasses.replace(StabiliserConfig(),
+                               natural_frequency_radps=[DESTABILISING_NATURAL_FREQUENCY_RADPS] * 6)
     report = linearize_loop(build_minimal_plant_side(), NavigationConfig(), fast,
                             ACTUATOR_TIME_CONSTANT_S)
     assert not report.stable

@@ -88,3 +88,93 @@ def test_anti_windup_freezes_the_integral_when_saturated():
     np.testing.assert_array_equal(update.get_vector(0).CopyToVector(), np.zeros(6))
     thrust = update.get_vector(2).CopyToVector()
     assert np.all(np.abs(thrust) <= 10.0)
+
+
+# ----------------------------------------------------------------------------------------
+# On the real diagram (make_diagram: vehicle + arm + hydrodynamics + thrusters).
+
+REAL_PUSH = """
+duration_s: 6.0
+stages: [stabiliser, disturbance]
+navigation: {position_noise_m: 0.0, attitude_noise_rad: 0.0, linear_velocity_noise_mps: 0.0,
+             angular_velocity_noise_radps: 0.0}
+stabiliser: {feedforward: %s}
+disturbance: {frame_name: arm_mount, force_V_N: [30.0, -20.0, 90.0], start_s: 1.0,
+              duration_s: 100.0, ramp_s: 0.5}
+output: {recording: false, plots: false, diagram_svg: false}
+"""
+PUSH_START_S = 1.0
+STEADY_FROM_S = 5.5
+FEEDFORWARD_TOLERANCE = 0.01
+REQUIRED_RATIO = 5.0
+
+
+def _run_real_push(feedforward: bool):
+    """Simulate the push on the real diagram; the rotors start at the stabiliser's first
+    command, so the run starts in equilibrium (no spin-up transient before the push)."""
+    from pydrake.systems.analysis import Simulator
+
+    from uuv_drake.diagram import make_diagram
+    from uuv_drake.metrics import collect_logs, vehicle_deviation
+    from uuv_drake.plant.thrusters import thruster_allocation_matrix
+    from uuv_drake.scenarios import scenario_from_yaml
+
+    scenario = scenario_from_yaml(REAL_PUSH % str(feedforward).lower())
+    diagram = make_diagram(scenario)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    stabiliser = diagram.GetSubsystemByName("stabiliser")
+    rotor = diagram.GetSubsystemByName("thrusters").GetSubsystemByName("rotor")
+    rotor.GetMyMutableContextFromRoot(context).SetDiscreteState(
+        stabiliser.GetOutputPort("thrust_commands").Eval(stabiliser.GetMyContextFromRoot(context)))
+    simulator.AdvanceTo(scenario.duration_s)
+    logs = collect_logs(diagram, simulator.get_context())
+    t, thrust = logs["thrust_N"]
+    B = thruster_allocation_matrix(diagram.scene.plant, diagram.scene.vehicle,
+                                   scenario.thrusters.frame_names)
+    thrust_wrench = B @ thrust
+    _, arm_wrench = logs["disturbance_wrench_C"]
+    _, dp, dtheta = vehicle_deviation(diagram, scenario, logs)
+    return t, thrust_wrench, arm_wrench, dp, dtheta
+
+
+def test_feedforward_cancels_the_arm_mount_wrench_on_the_real_diagram():
+    t, thrust_wrench, arm_wrench, dp, dtheta = _run_real_push(feedforward=True)
+    before = (t > PUSH_START_S - 0.5) & (t < PUSH_START_S)
+    steady = t > STEADY_FROM_S
+    change = thrust_wrench[:, steady].mean(axis=1) - thrust_wrench[:, before].mean(axis=1)
+    w_arm = arm_wrench[:, -1]
+    # Sign and frame: the thrusters take over exactly minus the arm's wrench about the CB.
+    np.testing.assert_allclose(change, -w_arm, rtol=0.0,
+                               atol=FEEDFORWARD_TOLERANCE * np.abs(w_arm).max())
+    _, _, _, dp_off, dtheta_off = _run_real_push(feedforward=False)
+    assert dp_off.max() > REQUIRED_RATIO * dp.max()
+    assert dtheta_off.max() > REQUIRED_RATIO * dtheta.max()
+
+
+def test_feedforward_lead_inverts_the_rotor_lag_for_the_feedforward_only():
+    """n_cmd = n + (τ/T_s)(n − n_before) on a change of w_arm; nothing on feedback."""
+    B = allocation_matrix_from_geometry(StabiliserConfig().geometry)
+    config = StabiliserConfig(feedforward_lead_s=0.1)
+    ctrl = VehicleStabiliser(config, ThrustAllocator(B, -300.0, 300.0), np.full(6, 100.0))
+    context = ctrl.CreateDefaultContext()
+    ctrl.GetInputPort("pose_error_V").FixValue(context, np.array([0, 0, 0, 0.01, 0, 0]))
+    ctrl.GetInputPort("V_V_measured").FixValue(context, np.zeros(6))
+    ctrl.GetInputPort("wrench_arm_on_vehicle_C").FixValue(context, np.zeros(6))
+    state = ctrl.EvalUniquePeriodicDiscreteUpdate(context)
+    # No change of w_arm: command = allocated thrust (no lead on the feedback).
+    np.testing.assert_allclose(state.get_vector(3).CopyToVector(),
+                               state.get_vector(2).CopyToVector())
+    context.SetDiscreteState(state)
+    w_arm = np.array([0, 0, 0, 0, 0, 50.0])
+    ctrl.GetInputPort("wrench_arm_on_vehicle_C").FixValue(context, w_arm)
+    before = state.get_vector(2).CopyToVector()
+    state = ctrl.EvalUniquePeriodicDiscreteUpdate(context)
+    thrust = state.get_vector(2).CopyToVector()
+    lead = config.feedforward_lead_s * config.update_rate_hz
+    # Same feedback (the integral moved by one period: take it out of "before").
+    integral_step = np.linalg.solve(B, -ctrl.gains[1] * np.array([0, 0, 0, 0.01, 0, 0])
+                                    / config.update_rate_hz)
+    expected = thrust + lead * (thrust - (before + integral_step))
+    np.testing.assert_allclose(state.get_vector(3).CopyToVector(), expected, atol=1e-9)
+    np.testing.assert_allclose(B @ thrust - B @ (before + integral_step), -w_arm, atol=1e-9)

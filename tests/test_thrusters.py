@@ -116,3 +116,19 @@ def test_rotor_step_response_time_constant_and_wrench_on_hull():
     expected_W = np.concatenate([X_WV.rotation().matrix() @ wrench_V[:3],
                                  X_WV.rotation().matrix() @ wrench_V[3:]])
     np.testing.assert_allclose(total, expected_W, atol=1e-9)
+
+
+def test_thrust_curve_system_equals_numpy_curve():
+    # The C++ thrust curve (symbolic) against thrust_from_rotor_speed, across the dead
+    # band, both directions and the saturation; six speeds at a time (one per thruster).
+    config = ThrusterConfig(max_thrust_N=120.0)
+    _, _, thrusters, _, simulator = _make(config)
+    context = thrusters.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    dead = config.dead_band_rps
+    speeds = np.concatenate([np.linspace(-40.0, 40.0, 168), [-dead, dead, 0.0],
+                             np.nextafter(dead, 2.0) * np.array([1.0, -1.0, 1.0])])
+    for chunk in speeds.reshape(-1, 6):
+        context.SetDiscreteState(chunk)
+        np.testing.assert_array_equal(thrusters.GetOutputPort("rotor_speed").Eval(context), chunk)
+        np.testing.assert_allclose(thrusters.GetOutputPort("thrust_N").Eval(context),
+                                   thrust_from_rotor_speed(chunk, config), rtol=1e-15, atol=0)

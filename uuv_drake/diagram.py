@@ -175,9 +175,13 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
     B = allocation_matrix_from_plant(plant, scene.vehicle, frames, config.geometry)
     allocator = ThrustAllocator(B, *thrust_limits_N(scenario.thrusters, len(frames)),
                                 config.allocation)
+    # With the arm controlled and its wrench fed forward, that wrench carries the arm's
+    # weight and buoyancy; the trim then covers the hull alone.
+    arm_fed_forward = "arm_control" in scenario.stages and config.feedforward
     stabiliser = builder.AddSystem(VehicleStabiliser(
         config, allocator, effective_vehicle_inertia_V(scene),
-        trim_wrench_V=-restoring_wrench_V(scene, hydro, scenario.vehicle.X_WV_station()),
+        trim_wrench_V=-restoring_wrench_V(scene, hydro, scenario.vehicle.X_WV_station(),
+                                          with_arm=not arm_fed_forward),
         rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T, scenario.thrusters)))
     stabiliser.set_name("stabiliser")
     builder.Connect(navigation.GetOutputPort("pose_error_V"),
@@ -238,7 +242,7 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     from uuv_drake.errors import ScenarioError
     from uuv_drake.planning.planner import PathPlanner
     from uuv_drake.planning.trajectory import ToolTrajectorySource
-    from uuv_drake.plant.contact_truth import ToolContactTruth
+    from uuv_drake.plant.contact_truth import ArmBaseWrenchTruth, ToolContactTruth
 
     if navigation is None:
         raise ScenarioError("stage 'arm_control' needs the 'stabiliser' stage (navigation)")
@@ -253,9 +257,14 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     tool_frame = plant.GetFrameByName("tool_tip", scene.tool)
     X_WG_initial = plant.CalcRelativeTransform(context, plant.world_frame(), tool_frame)
 
-    planner = builder.AddSystem(PathPlanner(scenario.paths, scenario.trajectory,
-                                            period_s=scenario.trajectory.update_period_s * 10,
-                                            reachability=_reachability_check(scene, scenario)))
+    from uuv_drake.perception.identifier import SYMMETRY_OF_KIND
+
+    target = scene.object_configs[scenario.identification.object_name]
+    planner = builder.AddSystem(PathPlanner(
+        scenario.paths, scenario.trajectory, period_s=scenario.trajectory.update_period_s * 10,
+        reachability=(_reachability_check(scene, scenario)
+                      if scenario.planner.check_reachability else None),
+        symmetry=SYMMETRY_OF_KIND.get(target.kind), config=scenario.planner))
     planner.set_name("path_planner")
     identifier = perception["identifier"]
     for name in ("X_WO_identified", "accepted", "scanned_surface_W"):
@@ -327,6 +336,10 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     truth = builder.AddSystem(ToolContactTruth(plant, scene.tool))
     truth.set_name("tool_contact_truth")
     builder.Connect(plant.get_contact_results_output_port(), truth.GetInputPort("contact_results"))
+    base_truth = builder.AddSystem(ArmBaseWrenchTruth(plant, scene.vehicle, scene.arm))
+    base_truth.set_name("arm_base_wrench_truth")
+    builder.Connect(plant.get_reaction_forces_output_port(),
+                    base_truth.GetInputPort("reaction_forces"))
     for name, port in [
         ("tool_contact_W", truth.GetOutputPort("tool_contact_W")),
         ("F_W_estimated", estimator.GetOutputPort("F_W_estimated")),
@@ -339,6 +352,11 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         ("k_displacement_m", force_pid.GetOutputPort("k_displacement_m")),
         ("force_reached", force_pid.GetOutputPort("force_reached")),
         ("wrench_arm_on_vehicle_C", estimator.GetOutputPort("wrench_arm_on_vehicle_C")),
+        ("wrench_arm_on_vehicle_true_C", base_truth.GetOutputPort("wrench_arm_on_vehicle_C")),
+        ("tau_load_observed", observer.GetOutputPort("tau_load_observed")),
+        ("vdot_commanded", controller.GetOutputPort("vdot_commanded")),
+        ("q_desired", controller.GetOutputPort("q_desired")),
+        ("motor_torque_command", controller.GetOutputPort("motor_torque_command")),
     ]:
         LogVectorOutput(port, builder, log_period).set_name(f"log_{name}")
     systems.update(planner=planner, trajectory=trajectory, drives=drives, observer=observer,
@@ -371,10 +389,12 @@ def _connect_plant_kinematics(builder: DiagramBuilder, plant, system) -> None:
         builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
 
 
-def restoring_wrench_V(scene: Scene, hydro, X_WV=None) -> np.ndarray:
+def restoring_wrench_V(scene: Scene, hydro, X_WV=None, with_arm: bool = True) -> np.ndarray:
     """Net weight + buoyancy wrench on the whole vehicle + arm (Drake order [m; f], about
     the CB, in V) with the vehicle at ``X_WV`` (default: its station pose), the arm at
-    its initial configuration, at rest in still water.
+    its initial configuration, at rest in still water. ``with_arm=False``: the hull's
+    own share only (when the arm's wrench is fed forward separately, it carries the
+    arm's weight and buoyancy).
 
     Gravity acts on every body of the vehicle, arm and tool (the fold-in added-mass bodies
     included); the hydrodynamics module supplies buoyancy and cancels the fold-in weight.
@@ -388,7 +408,9 @@ def restoring_wrench_V(scene: Scene, hydro, X_WV=None) -> np.ndarray:
     p_WV, R_VW = X_WV.translation(), X_WV.rotation().inverse().matrix()
     moment_W, force_W = np.zeros(3), np.zeros(3)
     g_W = plant.gravity_field().gravity_vector()
-    instances = {scene.vehicle, scene.arm} | ({scene.tool} if scene.tool is not None else set())
+    instances = {scene.vehicle}
+    if with_arm:
+        instances |= {scene.arm} | ({scene.tool} if scene.tool is not None else set())
     for instance in instances:
         for index in plant.GetBodyIndices(instance):
             body = plant.get_body(index)
@@ -400,6 +422,8 @@ def restoring_wrench_V(scene: Scene, hydro, X_WV=None) -> np.ndarray:
                                        current_velocity_W=np.zeros(3))
     for params, F in zip(scene.hydro_model.bodies, wrenches):
         body = plant.GetBodyByName(params.body_name)
+        if body.model_instance() not in instances:
+            continue
         p_WC = plant.EvalBodyPoseInWorld(context, body) @ params.p_BC_m
         force_W += F[3:]
         moment_W += F[:3] + np.cross(p_WC - p_WV, F[3:])

@@ -6,9 +6,11 @@ true contact force), never against the system's own estimates.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 
 def collect_logs(diagram, context) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -62,6 +64,19 @@ def vehicle_block(diagram, scenario, logs, after_s: float = 0.0) -> dict:
     }
 
 
+def vehicle_block_where(diagram, scenario, logs, times: np.ndarray) -> dict:
+    """The vehicle block over the logged samples at ``times`` (e.g. while the tool presses)."""
+    t, dp, dtheta = vehicle_deviation(diagram, scenario, logs)
+    sel = np.isin(np.round(t, 6), np.round(times, 6))
+    if not np.any(sel):
+        return {"max_position_deviation_mm": None, "max_attitude_deviation_deg": None,
+                "samples": 0}
+    return {"max_position_deviation_mm": float(1e3 * dp[sel].max()),
+            "max_attitude_deviation_deg": float(np.degrees(dtheta[sel].max())),
+            "rms_position_deviation_mm": float(1e3 * np.sqrt(np.mean(dp[sel] ** 2))),
+            "samples": int(np.count_nonzero(sel))}
+
+
 def compute_metrics(diagram, scenario, logs, wall_s: float) -> dict:
     """The metrics.json dict for a finished run."""
     sim_s = float(scenario.duration_s)
@@ -76,3 +91,167 @@ def compute_metrics(diagram, scenario, logs, wall_s: float) -> dict:
     metrics["thrusters"] = {"max_abs_thrust_N": float(np.abs(thrust).max()),
                             "mean_abs_thrust_N": float(np.abs(thrust).mean())}
     return metrics
+
+
+# ---------------------------------------------------------------- the arm at work
+
+
+@dataclasses.dataclass
+class ContactSeries:
+    """Time series of one run's tool contact, from the logs (all at the log period)."""
+
+    t: np.ndarray
+    f_W: np.ndarray          # (K, 3) true force of the tool on the object [N]
+    in_contact: np.ndarray   # (K,) bool
+    normal_N: np.ndarray     # (K,) true normal force (into the real surface) [N]
+    tangential_N: np.ndarray  # (K,) true tangential force magnitude [N]
+    F_est_W: np.ndarray      # (K, 3) estimated force [N]
+    setpoint_N: np.ndarray   # (K,) commanded force setpoint [N]
+    phase: np.ndarray        # (K,) int
+    path_index: np.ndarray   # (K,) int
+    s_m: np.ndarray          # (K,) arc length along the current path [m]
+    p_WG: np.ndarray         # (K, 3) true tool-tip centre [m]
+
+
+def _real_surface_normals(diagram, points_W: np.ndarray) -> np.ndarray:
+    """Outward unit normals of the REAL objects' meshes at the points nearest to points_W."""
+    import open3d as o3d
+
+    from uuv_drake.plant.objects import real_mesh
+
+    scene_o3d = o3d.t.geometry.RaycastingScene()
+    for config in diagram.scene.object_configs.values():
+        vertices, triangles = real_mesh(config)
+        X_WO = RigidTransform(RollPitchYaw(config.rpy_W_rad), config.position_W_m)
+        v_W = vertices @ X_WO.rotation().matrix().T + X_WO.translation()
+        scene_o3d.add_triangles(o3d.core.Tensor(v_W.astype(np.float32)),
+                                o3d.core.Tensor(triangles.astype(np.uint32)))
+    query = o3d.core.Tensor(np.nan_to_num(points_W).astype(np.float32))
+    closest = scene_o3d.compute_closest_points(query)
+    return closest["primitive_normals"].numpy().astype(float)
+
+
+def contact_series(diagram, logs) -> ContactSeries:
+    """The tool's true contact (force split along the real surface normal) and estimate."""
+    plant = diagram.scene.plant
+    t, contact = logs["tool_contact_W"]
+    f_W = contact[:3].T
+    p_contact = contact[3:6].T
+    in_contact = contact[6] > 0.5
+    normals = np.zeros_like(f_W)
+    if np.any(in_contact):
+        normals[in_contact] = _real_surface_normals(diagram, p_contact[in_contact])
+    normal = -np.einsum("ij,ij->i", f_W, normals)  # force into the surface
+    tangential = np.linalg.norm(f_W + normal[:, None] * normals, axis=1)
+    normal[~in_contact] = 0.0
+    tangential[~in_contact] = 0.0
+    # True tool-tip centre from the logged plant state.
+    _, x = logs["plant_state"]
+    context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName("tool_tip", diagram.scene.tool)
+    p_WG = np.empty((x.shape[1], 3))
+    nq = plant.num_positions()
+    for k in range(x.shape[1]):
+        plant.SetPositions(context, x[:nq, k])
+        p_WG[k] = plant.CalcPointsPositions(context, frame, np.zeros(3), plant.world_frame())[:, 0]
+    return ContactSeries(
+        t=t, f_W=f_W, in_contact=in_contact, normal_N=normal, tangential_N=tangential,
+        F_est_W=logs["F_W_estimated"][1].T, setpoint_N=logs["force_setpoint_N"][1][0],
+        phase=np.rint(logs["phase"][1][0]).astype(int),
+        path_index=np.rint(logs["path_index"][1][0]).astype(int),
+        s_m=logs["path_s_m"][1][0], p_WG=p_WG)
+
+
+def _settle_time(t: np.ndarray, error: np.ndarray, band: float, max_s: float) -> float:
+    """Time from t[0] after which |error| stays ≤ band to the end (capped at max_s)."""
+    outside = np.flatnonzero(np.abs(error) > band)
+    if len(outside) == 0:
+        return 0.0
+    last = outside[-1]
+    if last + 1 >= len(t):
+        return float(max_s)
+    return float(min(t[last + 1] - t[0], max_s))
+
+
+def path_deviation(smooth, tip_radius_m: float, p_WG: np.ndarray, s_guess: np.ndarray):
+    """Distance of the true tool centre from the desired G-curve, in the surface's tangent
+    plane (the normal component is the force loop's business) [m], per sample."""
+    s_grid = np.linspace(0.0, smooth.length_m, max(2, int(smooth.length_m / 2e-4) + 1))
+    A = smooth.approach(s_grid)
+    G = smooth.position(s_grid) - tip_radius_m * A
+    deviation = np.empty(len(p_WG))
+    for k, (p, s0) in enumerate(zip(p_WG, s_guess)):
+        window = np.abs(s_grid - s0) < 0.02
+        if not np.any(window):
+            window = np.ones_like(s_grid, dtype=bool)
+        d = p - G[window]
+        j = np.argmin(np.einsum("ij,ij->i", d, d))
+        a = A[window][j]
+        lateral = d[j] - np.dot(d[j], a) * a
+        deviation[k] = np.linalg.norm(lateral)
+    return deviation
+
+
+def paths_block(diagram, scenario, logs, context, series: ContactSeries | None = None) -> list:
+    """DESIGN.md's ``paths`` list: per path, per force segment, from ground truth."""
+    from uuv_drake.planning.trajectory import Phase
+
+    planner = diagram.GetSubsystemByName("path_planner")
+    planned = planner.planned(planner.GetMyContextFromRoot(context))
+    series = series or contact_series(diagram, logs)
+    band_fraction = scenario.output.settle_band_fraction
+    blocks = []
+    for k, plan in enumerate(planned):
+        smooth = plan.smooth
+        run = (series.phase == int(Phase.RUN)) & (series.path_index == k)
+        block = {"name": plan.name, "segments": []}
+        if not np.any(run):
+            block.update(max_path_deviation_mm=float("nan"), rms_path_deviation_mm=float("nan"),
+                         contact_fraction=0.0, force_estimate_rms_error_N=float("nan"),
+                         completed=False)
+            blocks.append(block)
+            continue
+        edges = np.concatenate([[0.0], smooth.segment_edges_m, [smooth.length_m]])
+        forces = [float(smooth.force_setpoint(0.5 * (edges[i] + edges[i + 1])))
+                  for i in range(len(edges) - 1)]
+        for i, setpoint in enumerate(forces):
+            sel = run & (series.s_m >= edges[i]) & (series.s_m < edges[i + 1] + (
+                1e-9 if i == len(forces) - 1 else 0.0))
+            if i == len(forces) - 1:
+                sel |= (series.phase == int(Phase.DWELL)) & (series.path_index == k)
+            if np.count_nonzero(sel) < 3:
+                continue
+            t_seg = series.t[sel]
+            error = series.normal_N[sel] - setpoint
+            settle = _settle_time(t_seg, error, band_fraction * setpoint,
+                                  max(0.0, t_seg[-1] - t_seg[0] - 1.0))
+            steady = t_seg >= t_seg[0] + settle
+            block["segments"].append({
+                "setpoint_N": setpoint,
+                "mean_normal_N": float(np.mean(series.normal_N[sel][steady])),
+                "rms_error_N": float(np.sqrt(np.mean(error[steady] ** 2))),
+                "max_abs_error_N": float(np.max(np.abs(error[steady]))),
+                "settle_s": settle,
+                "rms_error_percent": float(100 * np.sqrt(np.mean(error[steady] ** 2)) / setpoint),
+                "mean_tangential_N": float(np.mean(series.tangential_N[sel][steady])),
+                "duration_s": float(t_seg[-1] - t_seg[0]),
+            })
+        deviation = path_deviation(smooth, scenario.trajectory.tool_tip_radius_m,
+                                   series.p_WG[run], series.s_m[run])
+        contact = run & series.in_contact
+        est_error = np.linalg.norm(series.F_est_W[contact] - series.f_W[contact], axis=1)
+        block.update(
+            max_path_deviation_mm=float(1e3 * deviation.max()),
+            rms_path_deviation_mm=float(1e3 * np.sqrt(np.mean(deviation ** 2))),
+            contact_fraction=float(np.mean(series.in_contact[run])),
+            force_estimate_rms_error_N=float(np.sqrt(np.mean(est_error ** 2))) if len(est_error)
+            else float("nan"),
+            force_estimate_rms_error_percent=float(
+                100 * np.sqrt(np.mean(est_error ** 2)) / np.mean(np.abs(series.normal_N[contact])))
+            if len(est_error) else float("nan"),
+            length_m=float(smooth.length_m),
+            completed=bool(np.any((series.path_index == k) & (series.phase > int(Phase.RUN))
+                                  & (series.phase != int(Phase.WAIT)))),
+        )
+        blocks.append(block)
+    return blocks

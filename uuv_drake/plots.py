@@ -78,7 +78,81 @@ def plot_vehicle_comparison(diagram, scenario, logs, comparison_logs, path: Path
     plt.close(fig)
 
 
-def write_plots(diagram, scenario, logs, folder: Path, comparison_logs=None) -> list[Path]:
+def plot_forces(series, path_name: str, path_index: int, path: Path) -> None:
+    """The seed's Fig. 5: normal force (red), tangential (blue), setpoint (dashed), estimate."""
+    from uuv_drake.planning.trajectory import Phase
+
+    working = (series.path_index == path_index) & np.isin(
+        series.phase, [int(Phase.PRESS), int(Phase.RUN), int(Phase.DWELL), int(Phase.RELEASE)])
+    if not np.any(working):
+        return
+    t = series.t[working]
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(t, series.normal_N[working], color="red", label="normal force (true)")
+    ax.plot(t, series.tangential_N[working], color="blue", label="tangential force (true)")
+    ax.plot(t, series.setpoint_N[working], "k--", label="setpoint")
+    est_normal = np.linalg.norm(series.F_est_W[working], axis=1)
+    ax.plot(t, est_normal, color="orange", alpha=0.6, lw=0.8, label="|F| estimated (no sensor)")
+    run = working & (series.phase == int(Phase.RUN))
+    if np.any(run):
+        ax.axvspan(series.t[run][0], series.t[run][-1], color="0.9", zorder=0,
+                   label="moving at set speed")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("force on the object [N]")
+    ax.set_title(f"{path_name}: contact force components (cf. seed Fig. 5)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_path_deviation(series, planned, tip_radius_m: float, path: Path) -> None:
+    """Tangent-plane deviation of the true tool from each desired path, against arc length."""
+    from uuv_drake.metrics import path_deviation
+    from uuv_drake.planning.trajectory import Phase
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for k, plan in enumerate(planned):
+        run = (series.phase == int(Phase.RUN)) & (series.path_index == k)
+        if not np.any(run):
+            continue
+        deviation = path_deviation(plan.smooth, tip_radius_m, series.p_WG[run], series.s_m[run])
+        ax.plot(series.s_m[run], 1e3 * deviation, label=plan.name)
+    ax.set_xlabel("arc length s [m]")
+    ax.set_ylabel("tool deviation [mm]")
+    ax.set_title("tool deviation from the desired path (tangent plane, ground truth)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_paths_3d(planned, path: Path) -> None:
+    """Each path on the model (transferred), projected onto the scan, and smoothed."""
+    fig = plt.figure(figsize=(8, 6))
+    ax = fig.add_subplot(projection="3d")
+    for plan in planned:
+        P = plan.transferred.points
+        ax.plot(P[:, 0], P[:, 1], P[:, 2], ":", label=f"{plan.name}: model, transferred (eq. 3)")
+        P = plan.projected.points
+        ax.plot(P[:, 0], P[:, 1], P[:, 2], ".", ms=2, label=f"{plan.name}: projected on the scan")
+        s = np.linspace(0, plan.smooth.length_m, 200)
+        P = plan.smooth.position(s)
+        ax.plot(P[:, 0], P[:, 1], P[:, 2], "-", label=f"{plan.name}: B-spline")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize="x-small")
+    ax.set_title("tool paths in W")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_plots(diagram, scenario, logs, folder: Path, comparison_logs=None, series=None,
+                planned=None) -> list[Path]:
     """Write every plot this run has data for; returns their paths."""
     folder.mkdir(parents=True, exist_ok=True)
     written = []
@@ -92,4 +166,16 @@ def write_plots(diagram, scenario, logs, folder: Path, comparison_logs=None) -> 
     path = folder / "thruster_commands.png"
     plot_thrusters(scenario, logs, path)
     written.append(path)
+    if series is not None and planned:
+        for k, plan in enumerate(planned):
+            path = folder / f"forces_{plan.name}.png"
+            plot_forces(series, plan.name, k, path)
+            written.append(path)
+        path = folder / "path_deviation.png"
+        plot_path_deviation(series, planned, scenario.trajectory.tool_tip_radius_m, path)
+        written.append(path)
+    if planned:
+        path = folder / "paths.png"
+        plot_paths_3d(planned, path)
+        written.append(path)
     return written

@@ -110,6 +110,7 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
         simulator, wall_s = simulate(diagram, scenario, progress=progress, meshcat=viewer)
         logs = metrics_module.collect_logs(diagram, simulator.get_context())
         metrics = metrics_module.compute_metrics(diagram, scenario, logs, wall_s)
+        extras = _work_outputs(diagram, scenario, simulator.get_context(), logs, metrics, staging)
         comparison_logs = {}
         for comparison in scenario.comparisons:
             variant = with_overrides(scenario, comparison.set)
@@ -127,7 +128,8 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
             metrics.setdefault("comparisons", {})[comparison.name] = variant_metrics
         (staging / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         if scenario.output.plots:
-            plots.write_plots(diagram, scenario, logs, staging / "plots", comparison_logs)
+            plots.write_plots(diagram, scenario, logs, staging / "plots", comparison_logs,
+                              series=extras.get("series"), planned=extras.get("planned"))
         if scenario.output.recording and viewer is not None:
             (staging / "recording.html").write_text(viewer.StaticHtml())
         if scenario.output.diagram_svg:
@@ -140,6 +142,69 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return RunResult(metrics, out, logs)
+
+
+def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) -> dict:
+    """Identification metrics and scene export, planned paths (CSV), and the arm's force
+    and path metrics, for the stages this scenario has. Fills ``metrics``; returns the
+    series and plans the plots need."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from uuv_drake import metrics as metrics_module
+    from uuv_drake.planning.paths import save_path_csv
+
+    extras: dict = {}
+    if not diagram.HasSubsystemNamed("identifier"):
+        return extras
+    from uuv_drake.perception.identifier import SYMMETRY_OF_KIND
+    from uuv_drake.perception.scenario_metrics import export_scene, identification_block
+    from uuv_drake.plant.objects import model_mesh
+
+    identifier = diagram.GetSubsystemByName("identifier")
+    identifier_context = identifier.GetMyContextFromRoot(context)
+    held = identifier.GetOutputPort("identification_result").Eval(identifier_context)
+    config = diagram.scene.object_configs[scenario.identification.object_name]
+    X_WO_true = RigidTransform(RollPitchYaw(config.rpy_W_rad), config.position_W_m)
+    metrics["identification"] = identification_block(held.result, X_WO_true, held.X_WC,
+                                                     SYMMETRY_OF_KIND.get(config.kind))
+    cloud = _camera_cloud(diagram, context)
+    if cloud is not None and cloud.size:
+        export_scene(out / "identification", cloud, model_mesh(config))
+
+    # The tool paths: planned in the loop (arm control) or, after an identification-only
+    # run, from its result.
+    planned = None
+    if diagram.HasSubsystemNamed("path_planner"):
+        planner = diagram.GetSubsystemByName("path_planner")
+        planned = planner.planned(planner.GetMyContextFromRoot(context))
+    elif scenario.paths and held.accepted:
+        from uuv_drake.planning.planner import plan_paths
+
+        planned = plan_paths(scenario.paths, scenario.trajectory, held.X_WO,
+                             held.scanned_surface_W, held.X_WC.translation(),
+                             symmetry=SYMMETRY_OF_KIND.get(config.kind),
+                             planner_config=scenario.planner)
+    if planned:
+        (out / "paths").mkdir(parents=True, exist_ok=True)
+        for plan in planned:
+            s, sampled = plan.smooth.sample(0.005)
+            save_path_csv(out / "paths" / f"{plan.name}.csv", sampled, s)
+        extras["planned"] = planned
+    if diagram.HasSubsystemNamed("path_planner") and planned:
+        series = metrics_module.contact_series(diagram, logs)
+        metrics["paths"] = metrics_module.paths_block(diagram, scenario, logs, context, series)
+        metrics["vehicle_while_pressing"] = metrics_module.vehicle_block_where(
+            diagram, scenario, logs, series.t[series.in_contact])
+        extras["series"] = series
+    return extras
+
+
+def _camera_cloud(diagram, context):
+    """The stereo camera's latest organised cloud (H, W, 3) in C, or None."""
+    if not diagram.HasSubsystemNamed("camera"):
+        return None
+    camera = diagram.GetSubsystemByName("camera")
+    return camera.GetOutputPort("point_cloud_C").Eval(camera.GetMyContextFromRoot(context))
 
 
 def write_diagram_svg(diagram, path: Path, max_depth: int = 1) -> None:

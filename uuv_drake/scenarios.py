@@ -29,6 +29,7 @@ from uuv_drake.errors import ScenarioError
 from uuv_drake.perception.camera import StereoCameraConfig
 from uuv_drake.perception.identifier import IdentificationConfig
 from uuv_drake.planning.paths import PathConfig
+from uuv_drake.planning.planner import PlannerConfig
 from uuv_drake.planning.trajectory import TrajectoryConfig
 from uuv_drake.plant.disturbance import DisturbanceConfig
 from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicsConfig
@@ -52,6 +53,9 @@ class OutputConfig:
     """Period of the signal logs used for plots and metrics [s]."""
     transient_s: float = 0.0
     """Vehicle metrics are taken over t >= transient_s (after start-up transients) [s]."""
+    settle_band_fraction: float = 0.02
+    """A force segment has settled once |normal − setpoint| stays within this fraction of
+    the setpoint to the segment's end; its statistics exclude the time before."""
 
 
 @dataclasses.dataclass
@@ -88,6 +92,7 @@ class Scenario:
         default_factory=IdentificationConfig
     )
     paths: list[PathConfig] = dataclasses.field(default_factory=list)
+    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
     navigation: NavigationConfig = dataclasses.field(default_factory=NavigationConfig)
     stabiliser: StabiliserConfig = dataclasses.field(default_factory=StabiliserConfig)

@@ -35,12 +35,18 @@ meaningless margins). The gain margin is the upper one (phase crossings above
 the gain crossover); the integral action makes the translational loops
 conditionally stable at very low frequency, which a lower margin would show.
 
-Until ``make_diagram`` and the scene carry the stabiliser, the plant side can
-be a minimal rigid vehicle (:func:`build_minimal_plant_side`) with the
-vehicle's mass + added mass and linear damping; the report says which was used.
+The plant side of ``uuv-drake analyze`` is the real scene
+(:func:`build_scene_plant_side`): vehicle + PUMA arm + tool from ``add_scene``,
+``HydrodynamicForces`` on every hydro body (its velocity memory for the lagged
+residual added mass is part of the linearised state), the arm held by the plant's
+joint PD, the gains from ``effective_vehicle_inertia_V`` and the trim from
+``restoring_wrench_V`` exactly as ``make_diagram`` builds them. A minimal rigid
+vehicle (:func:`build_minimal_plant_side`) remains for fast unit tests of the
+controller arithmetic; the report says which was used.
 """
 
 from __future__ import annotations
+
 
 import dataclasses
 import math
@@ -168,6 +174,12 @@ class PlantSide:
     inertia_V: np.ndarray
     """Effective inertia per DOF (rigid + added) [kg m², kg]."""
     description: str
+    hydro: object = None
+    """The HydrodynamicForces system inside ``system`` (it steps in an unrestricted
+    update, which ``EvalUniquePeriodicDiscreteUpdate`` does not run); None if absent."""
+    hydro_shadow: object = None
+    """A second, free-standing HydrodynamicForces of the same plant and model, stepped
+    by its own Simulator to compute the hydro state update from the pre-step state."""
 
 
 def build_minimal_plant_side(
@@ -209,6 +221,67 @@ def _add_minimal_vehicle(builder: DiagramBuilder, vehicle: MinimalVehicleConfig)
     return plant, scene_graph
 
 
+def build_scene_plant_side(scenario) -> PlantSide:
+    """The real plant side of ``scenario``: vehicle + arm (+ tool) from ``add_scene``, the
+    hydrodynamics of every hydro body, the arm held by the plant's joint PD at its
+    initial configuration, and a vector wrench input on the hull about the CB in V.
+
+    Linearised in still water (current zero) about the station pose, at rest. The
+    objects are left out (nothing touches them while hovering) and the plant does not
+    sample its output ports, so a perturbed state is seen at once by the systems that
+    read the plant's kinematics (the step itself is the same as with sampling).
+    """
+    import copy
+
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForceMultiplexer
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from uuv_drake.diagram import effective_vehicle_inertia_V, restoring_wrench_V
+    from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicForces
+    from uuv_drake.plant.scene import ARM_JOINTS, add_scene
+
+    multibody = copy.deepcopy(scenario.plant.multibody)
+    multibody.use_sampled_output_ports = False
+    still = dataclasses.replace(
+        scenario, stages=[], objects=[], current=CurrentConfig(),
+        plant=dataclasses.replace(scenario.plant, multibody=multibody))
+    builder = DiagramBuilder()
+    scene = add_scene(builder, still)
+    plant = scene.plant
+    hydro = builder.AddSystem(HydrodynamicForces(plant, scene.hydro_model, CurrentConfig(),
+                                                 seed=scenario.seed))
+    hydro.set_name("hydrodynamics")
+    adapter = builder.AddSystem(WrenchOnBody(plant, scene.hull))
+    adapter.set_name("wrench_on_hull")
+    for system in (hydro, adapter):
+        builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
+        builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                        system.GetInputPort("body_spatial_velocities"))
+    mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(2))
+    mux.set_name("applied_force_mux")
+    builder.Connect(hydro.GetOutputPort("spatial_forces"), mux.get_input_port(0))
+    builder.Connect(adapter.get_output_port(), mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
+    q_hold = np.asarray(scenario.arm.initial_q_rad, dtype=float)
+    hold = builder.AddSystem(ConstantVectorSource(np.concatenate([q_hold, np.zeros(q_hold.size)])))
+    hold.set_name("arm_hold")
+    builder.Connect(hold.get_output_port(), plant.get_desired_state_input_port(scene.arm))
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(len(ARM_JOINTS))))
+    zero.set_name("arm_feedforward_zero")
+    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(scene.arm))
+    builder.ExportInput(adapter.GetInputPort("wrench_V"), "wrench_V")
+    diagram = builder.Build()
+    X_WS = scenario.vehicle.X_WV_station()
+    plant.SetDefaultFloatingBaseBodyPose(scene.hull, X_WS)
+    shadow = HydrodynamicForces(plant, scene.hydro_model, CurrentConfig(), seed=scenario.seed)
+    return PlantSide(
+        diagram, diagram.GetInputPort("wrench_V"), plant, scene.hull, X_WS,
+        -restoring_wrench_V(scene, hydro, X_WS), effective_vehicle_inertia_V(scene),
+        f"real scene (vehicle + PUMA arm{' + tool' if scene.tool is not None else ''}, "
+        f"{len(scene.hydro_model.bodies)} hydro bodies, arm held by joint PD)",
+        hydro=hydro, hydro_shadow=shadow)
+
+
 def build_minimal_hover_loop(
     navigation: NavigationConfig,
     stabiliser: StabiliserConfig,
@@ -219,8 +292,8 @@ def build_minimal_hover_loop(
 ):
     """Minimal closed loop: rigid vehicle + wrench adapter + Navigation + VehicleStabiliser.
 
-    The stabiliser outputs thrusts [N] (no rotor model); a MatrixGain B turns them into
-    the wrench on the hull. Returns (diagram, plant_side, navigation, stabiliser); the
+    The stabiliser outputs thrusts [N] (no rotor model, so its feed-forward rotor lead
+    is off); a MatrixGain B turns them into the wrench on the hull. Returns (diagram, plant_side, navigation, stabiliser); the
     diagram exports ``wrench_arm_on_vehicle_C`` (added to the hull wrench and fed to the
     stabiliser's feedforward port).
     """
@@ -234,7 +307,8 @@ def build_minimal_hover_loop(
     allocator = ThrustAllocator(B, -thrust_limit_N, thrust_limit_N, stabiliser.allocation)
     nav = builder.AddSystem(Navigation(side.plant, side.body, side.X_WS, navigation, seed))
     nav.set_name("navigation")
-    ctrl = builder.AddSystem(VehicleStabiliser(stabiliser, allocator, side.inertia_V))
+    no_rotors = dataclasses.replace(stabiliser, feedforward_lead_s=0.0)
+    ctrl = builder.AddSystem(VehicleStabiliser(no_rotors, allocator, side.inertia_V))
     ctrl.set_name("stabiliser")
     thrust_to_wrench = builder.AddSystem(MatrixGain(B))
     thrust_to_wrench.set_name("thrust_to_wrench")
@@ -276,19 +350,31 @@ def _set_flat(context, x: np.ndarray) -> None:
         start += n
 
 
-def _discrete_jacobians(system, context, input_ports, step_scale: float = 1e-6):
-    """Central differences of the unique periodic discrete update w.r.t. state and inputs."""
+def _discrete_jacobians(system, context, input_ports, step_scale: float = 1e-6,
+                        next_state=None, held=()):
+    """Central differences of the discrete step w.r.t. state and inputs.
+
+    ``next_state(context)`` gives the flat next state (default: the unique periodic
+    discrete update); the state entries in ``held`` are not perturbed (their columns
+    of A stay zero).
+    """
     x0 = _flat(context.get_discrete_state())
     u0 = [port.Eval(context).copy() for port in input_ports]
+    if next_state is None:
+        def next_state(c):
+            return _flat(system.EvalUniquePeriodicDiscreteUpdate(c))
 
     def step(x, u):
         _set_flat(context, x)
         for port, value in zip(input_ports, u):
             port.FixValue(context, value)
-        return _flat(system.EvalUniquePeriodicDiscreteUpdate(context))
+        return next_state(context)
 
     A = np.zeros((x0.size, x0.size))
+    held = set(int(j) for j in held)
     for j in range(x0.size):
+        if j in held:
+            continue
         d = step_scale * max(1.0, abs(x0[j]))
         xp, xm = x0.copy(), x0.copy()
         xp[j] += d
@@ -315,15 +401,73 @@ def _plant_state_slice(side: PlantSide, context) -> tuple[int, int]:
     """Where the plant's [q; v] sits in the plant-side system's flat discrete state."""
     if side.system is side.plant:
         return 0, side.plant.num_multibody_states()
-    plant_context = side.plant.GetMyContextFromRoot(context)
-    x_plant = plant_context.get_discrete_state_vector().CopyToVector()
-    marker = np.arange(1, x_plant.size + 1, dtype=float) * np.pi
+    return _subsystem_state_slice(side.system, side.plant, context)
+
+
+def _subsystem_state_slice(diagram, subsystem, context) -> tuple[int, int]:
+    """Where ``subsystem``'s (single-group) discrete state sits in the root's flat state."""
+    sub_context = subsystem.GetMyMutableContextFromRoot(context)
+    x_sub = sub_context.get_discrete_state_vector().CopyToVector()
+    marker = np.arange(1, x_sub.size + 1, dtype=float) * np.pi + 1e3
     saved = _flat(context.get_discrete_state())
-    plant_context.SetDiscreteState(marker)
+    sub_context.SetDiscreteState(marker)
     flat = _flat(context.get_discrete_state())
     start = int(np.flatnonzero(np.isclose(flat, marker[0]))[0])
     _set_flat(context, saved)
-    return start, start + x_plant.size
+    return start, start + x_sub.size
+
+
+class _SceneStep:
+    """The plant side's one-step map when it holds HydrodynamicForces.
+
+    In the simulation the (sampled) plant and the hydrodynamics both step in unrestricted
+    updates from the same pre-step state. Here the plant (unsampled) steps in its
+    discrete update, evaluated with ``EvalUniquePeriodicDiscreteUpdate``; the hydro
+    state (its velocity memory for the lagged residual added mass) is stepped by a
+    free-standing copy of the system, given the same pre-step state and kinematics, and
+    advanced one period by its own Simulator. Entries of the hydro state that are not
+    dynamics of the linearised loop (the current, constant in still water, and the
+    steps-seen counter) are held.
+    """
+
+    def __init__(self, side: PlantSide, context):
+        from pydrake.systems.analysis import Simulator
+
+        self._side = side
+        self._plant_context = side.plant.GetMyContextFromRoot(context)
+        self._slice = slice(*_subsystem_state_slice(side.system, side.hydro, context))
+        hydro_context = side.hydro.GetMyMutableContextFromRoot(context)
+        x_hydro = hydro_context.get_discrete_state_vector().CopyToVector()
+        memory = 12 * len(side.hydro.model.bodies)  # [ν_{n−1}, ν_{n−2}] per body
+        if x_hydro.size != memory + 4:
+            raise RuntimeError(
+                f"linearize: HydrodynamicForces state has {x_hydro.size} entries, expected "
+                f"12 per body + current (3) + steps seen (1) = {memory + 4}; update "
+                "_SceneStep to the new state layout")
+        x_hydro[memory:memory + 3] = 0.0   # still water
+        x_hydro[memory + 3] = 2.0          # past the start-up steps: full extrapolation
+        hydro_context.SetDiscreteState(x_hydro)
+        self.held = np.arange(self._slice.start + memory, self._slice.stop)
+        self._shadow = side.hydro_shadow
+        self._shadow_context = self._shadow.CreateDefaultContext()
+        self._simulator = Simulator(self._shadow, self._shadow_context)
+        self._h = side.plant.time_step()
+
+    def __call__(self, context) -> np.ndarray:
+        x_next = _flat(self._side.system.EvalUniquePeriodicDiscreteUpdate(context))
+        plant = self._side.plant
+        shadow, shadow_context = self._shadow, self._shadow_context
+        shadow.GetInputPort("body_poses").FixValue(
+            shadow_context, plant.get_body_poses_output_port().Eval(self._plant_context))
+        shadow.GetInputPort("body_spatial_velocities").FixValue(
+            shadow_context,
+            plant.get_body_spatial_velocities_output_port().Eval(self._plant_context))
+        shadow_context.SetTime(0.0)
+        shadow_context.SetDiscreteState(_flat(context.get_discrete_state())[self._slice])
+        self._simulator.Initialize()
+        self._simulator.AdvanceTo(self._h)  # exactly the update at t = 0
+        x_next[self._slice] = shadow_context.get_discrete_state_vector().CopyToVector()
+        return x_next
 
 
 def _linearize_plant_side(side: PlantSide):
@@ -332,20 +476,31 @@ def _linearize_plant_side(side: PlantSide):
     context = system.CreateDefaultContext()
     side.wrench_port.FixValue(context, side.trim_wrench_V)
     h = side.plant.time_step()
+    held = np.array([], dtype=int)
     if side.system is side.plant:
         # A bare MultibodyPlant supports AutoDiff: Drake's own linearisation.
         linear = Linearize(system, context, input_port_index=side.wrench_port.get_index(),
                            output_port_index=OutputPortSelection.kNoOutput)
         A, B = linear.A(), linear.B()
         method = "drake Linearize"
+    elif side.hydro is not None:
+        # Python systems (no AutoDiff), SceneGraph's abstract state and the hydro's
+        # unrestricted update rule Linearize out.
+        step = _SceneStep(side, context)
+        held = step.held
+        A, (B,) = _discrete_jacobians(system, context, [side.wrench_port],
+                                      next_state=step, held=held)
+        method = "central differences of the plant + hydrodynamics step"
     else:
         # Python systems (no AutoDiff) and SceneGraph's abstract state rule Linearize out.
         A, (B,) = _discrete_jacobians(system, context, [side.wrench_port])
         method = "central differences of the discrete update"
     start, _ = _plant_state_slice(side, context)
-    # Drop the quaternion's scalar part (decoupled unit-norm direction).
+    # Drop the quaternion's scalar part (decoupled unit-norm direction) and the held
+    # entries (constants of the linearised loop).
     qw_index = start + side.body.floating_positions_start()
-    kept = np.array([i for i in range(A.shape[0]) if i != qw_index])
+    dropped = set(held.tolist()) | {qw_index}
+    kept = np.array([i for i in range(A.shape[0]) if i not in dropped])
     A, B = A[np.ix_(kept, kept)], B[kept]
     C = _measurement_jacobian(side, context, kept)
     return A, B, C, h, method
@@ -516,9 +671,22 @@ def _plant_with_lag(A_s, B_s, C_meas, lag: float, n_t: int):
 
 
 def _frequency_response(A, B, C, z: np.ndarray) -> np.ndarray:
-    """C (zI − A)⁻¹ B at each z, (len(z), outputs, inputs)."""
-    eye = np.eye(A.shape[0])
-    return C @ np.linalg.solve(z[:, None, None] * eye - A, B)
+    """C (zI − A)⁻¹ B at each z, (len(z), outputs, inputs).
+
+    Through the complex Schur form A = Q T Qᴴ (one O(n³) step): each frequency is then
+    a triangular solve, O(n²) per input, and robust where A's eigenvectors are nearly
+    parallel (the lifted plant's fast hydro-memory modes all sit near z = 0).
+    """
+    from scipy.linalg import schur, solve_triangular
+
+    T, Q = schur(np.asarray(A, dtype=complex), output="complex")
+    CQ = np.asarray(C) @ Q
+    QB = Q.conj().T @ np.asarray(B)
+    eye = np.eye(T.shape[0])
+    out = np.empty((z.size, CQ.shape[0], QB.shape[1]), dtype=complex)
+    for k, zk in enumerate(z):
+        out[k] = CQ @ solve_triangular(zk * eye - T, QB, check_finite=False)
+    return out
 
 
 def _margins(omega: np.ndarray, L: np.ndarray) -> tuple[float, float, float]:
@@ -548,10 +716,12 @@ def _margins(omega: np.ndarray, L: np.ndarray) -> tuple[float, float, float]:
 # Scenario entry points.
 
 
-def linearize_hover(scenario) -> HoverLinearization:
-    """Linearise the closed hover loop of ``scenario`` (no current) about station keeping."""
-    side = build_minimal_plant_side(X_WS=scenario.vehicle.X_WV_station())
-    time_constant = float(getattr(scenario.thrusters, "time_constant_s", 0.0) or 0.0)
+def linearize_hover(scenario, plant_side: PlantSide | None = None) -> HoverLinearization:
+    """Linearise the closed hover loop of ``scenario`` (no current) about station keeping,
+    on the real scene (:func:`build_scene_plant_side`) unless ``plant_side`` is given."""
+    side = plant_side if plant_side is not None else build_scene_plant_side(scenario)
+    time_constant = float(scenario.thrusters.time_constant_s) if scenario.thrusters.enabled \
+        else 0.0
     return linearize_loop(side, scenario.navigation, scenario.stabiliser, time_constant)
 
 

@@ -25,7 +25,6 @@ minimised over all thrusters together rather than clipped thruster by thruster.
 The program is built once; each solve only updates the linear cost term.
 """
 
-from __future__ import annotations
 
 import dataclasses
 

@@ -77,6 +77,10 @@ class ArmControllerConfig:
     double_correction: bool = True
     """Express the world target in V with the *measured* vehicle pose (the seed's
     double correction); false: with the station pose (tool fixed relative to V)."""
+    vehicle_pose_filter_time_constant_s: float = 0.05
+    """First-order filter on the navigation's vehicle pose before the double correction
+    [s]. Navigation arrives in noisy 10 Hz steps; fed raw into a 200/s IK gain, each
+    step would be a torque-saturating jolt of the arm. 0 = no filter."""
 
     # Inverse kinematics.
     task_position_gain_per_s: float = 200.0
@@ -421,6 +425,12 @@ class ArmController(LeafSystem):
         self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * n)
 
         # Discrete state: four output groups and the controller's memory.
+        self._pose_filter_alpha = (
+            1.0 if config.vehicle_pose_filter_time_constant_s <= 0 else
+            1.0 - np.exp(-self._dt / config.vehicle_pose_filter_time_constant_s))
+        # [p_WV (3), R_WV row-major (9)] as filtered for the double correction.
+        self._vehicle_index = self.DeclareDiscreteState(
+            BasicVector(np.concatenate([self._p_WV_station, self._R_WV_station.reshape(9)])))
         self._tau_index = self.DeclareDiscreteState(n)
         self._vdot_index = self.DeclareDiscreteState(n)
         self._q_d_index = self.DeclareDiscreteState(n)
@@ -451,12 +461,36 @@ class ArmController(LeafSystem):
         p_VG_star, R_VG_star, _ = self._target(context)
         return p_VG_star, R_VG_star
 
-    def _target(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """P*_C = Rᵀ(P* − r), X*_C = Rᵀ X*_O with P* = p*_WG + k a; also returns R_VW."""
+    def _filtered_vehicle_pose(self, context: Context, previous) -> tuple[np.ndarray, np.ndarray]:
+        """One step of the first-order filter on the measured vehicle pose: (p_WV, R_WV)."""
+        memory = previous.get_vector(self._vehicle_index).get_value()
+        p_f, R_f = memory[:3], memory[3:].reshape(3, 3)
+        p_m = self._p_WV_measured.Eval(context)
+        R_m = self._R_WV_measured.Eval(context).reshape(3, 3)
+        a = self._pose_filter_alpha
+        p = p_f + a * (p_m - p_f)
+        w = a * rotation_error(R_m, R_f)  # rotation vector from R_f toward R_m, in W
+        angle = np.linalg.norm(w)
+        if angle > 1e-12:
+            k = w / angle
+            K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            R = (np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K) @ R_f
+        else:
+            R = R_f
+        return p, R
+
+    def _target(self, context: Context, vehicle_pose=None) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+        """P*_C = Rᵀ(P* − r), X*_C = Rᵀ X*_O with P* = p*_WG + k a; also returns R_VW.
+
+        vehicle_pose: (p_WV, R_WV) to use (the filtered measurement); None = the raw
+        measurement on the input ports."""
         X_WG = self._X_WG_desired.Eval(context)
         R_WG = X_WG.rotation().matrix()
         p_WG = X_WG.translation() + self._k_displacement.Eval(context)[0] * R_WG[:, 2]
-        if self._double_correction:
+        if self._double_correction and vehicle_pose is not None:
+            p_WV, R_VW = vehicle_pose[0], vehicle_pose[1].T
+        elif self._double_correction:
             p_WV = self._p_WV_measured.Eval(context)
             R_VW = self._R_WV_measured.Eval(context).reshape(3, 3).T
         else:
@@ -468,6 +502,8 @@ class ArmController(LeafSystem):
         n = self._n
         q = self._arm_state.Eval(context)[:n]
         q_d = np.minimum(np.maximum(q, self._q_lower), self._q_upper)
+        discrete_state.set_value(self._vehicle_index, np.concatenate([
+            self._p_WV_measured.Eval(context), self._R_WV_measured.Eval(context)]))
         discrete_state.set_value(self._q_d_index, q_d)
         discrete_state.set_value(self._v_d_index, np.zeros(n))
         memory = np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal])
@@ -481,8 +517,10 @@ class ArmController(LeafSystem):
         """One controller period: target, IK step, servo; writes every state group."""
         n, dt, config, plant = self._n, self._dt, self._config, self._plant
 
-        # Target in V (double correction) and the measured state.
-        p_VG_star, R_VG_star, R_VW = self._target(context)
+        # Target in V (double correction, filtered vehicle pose) and the measured state.
+        p_WV, R_WV = self._filtered_vehicle_pose(context, previous)
+        discrete_state.set_value(self._vehicle_index, np.concatenate([p_WV, R_WV.reshape(9)]))
+        p_VG_star, R_VG_star, R_VW = self._target(context, (p_WV, R_WV))
         V_WG = self._V_WG_desired.Eval(context)
         x = self._arm_state.Eval(context)
         q, v = x[:n], x[n:]

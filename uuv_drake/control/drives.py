@@ -30,7 +30,6 @@ Defaults: Corke & Armstrong-Helouvry's Puma 560 (gear ratios, rotor inertias
 shaft by N² and N; torque limits as in ``models/puma560.sdf``).
 """
 
-from __future__ import annotations
 
 import dataclasses
 

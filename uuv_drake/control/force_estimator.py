@@ -37,7 +37,6 @@ inverse dynamics, one Jacobian, a 3x3 or 6x6 solve; the hydrodynamic callable
 (the expensive part) every ``hydro_period_s``, its generalized forces held between.
 """
 
-from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable

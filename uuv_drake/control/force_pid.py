@@ -26,7 +26,6 @@ The step is the pure function :func:`force_pid_step` on a (7,) state vector
 discrete LeafSystem around it.
 """
 
-from __future__ import annotations
 
 import dataclasses
 

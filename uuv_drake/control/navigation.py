@@ -14,7 +14,6 @@ a pure function of the seed and the sample index, so a rerun of the same
 scenario sees the same noise whatever the Simulator or Context.
 """
 
-from __future__ import annotations
 
 import dataclasses
 

@@ -13,6 +13,21 @@ seed's position–force method, compensated open-loop through the thrusters).
 The wrench goes through :class:`~uuv_drake.control.allocation.ThrustAllocator`
 (saturation-aware) and the inverse thrust curve to rotor-speed commands.
 
+Rotor-lag compensation of the feed-forward: the rotors follow their commands
+through a first-order lag τ (``plant/thrusters.py``), so a feed-forward that
+only follows w_arm arrives τ late and the vehicle feels the difference while
+w_arm changes (a 90 N push ramped in 0.5 s leaves ≈ 25 N uncancelled at the
+steepest point). With ``feedforward_lead_s`` = τ_lead > 0 the rotor command
+gets the lead that inverts that lag for the feed-forward part only,
+
+    n_cmd = n(T_k) + (τ_lead / T_s) · (n(T_k) − n(T_k − ΔT_ff)),
+
+n(·) the inverse thrust curve, T_k the allocated thrusts, ΔT_ff the change of
+the thrusts due to w_arm's change over the last control period (same feedback):
+n_cmd = n + τ ṅ_ff, the exact inverse of a first-order lag of the rotor speed.
+The feedback part gets no lead (it would amplify the navigation noise and the
+10 Hz steps of the navigation into the rotors).
+
 Gains come from a per-DOF natural frequency ωn and damping ratio ζ on the
 effective inertia J (rigid body + added mass, a constructor argument):
 kp = J ωn², kd = 2 ζ J ωn, ki = kp ωn · integral_ratio. The defaults
@@ -29,7 +44,6 @@ for anti-windup. This LeafSystem is the same PID arithmetic, discrete at
 ``integral_limit`` (in wrench units) and frozen while the allocation saturates.
 """
 
-from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
@@ -76,6 +90,9 @@ class StabiliserConfig:
     """Anti-windup: |ki ∫e| per DOF at most this [N m ×3, N ×3]."""
     feedforward: bool = True
     """Cancel the input ``wrench_arm_on_vehicle_C`` open-loop."""
+    feedforward_lead_s: float = 0.1
+    """Lead on the feed-forward's rotor commands that cancels the rotor lag [s]: the
+    thrusters' ``time_constant_s``; 0 = no lead (see the module docstring)."""
     geometry: ThrusterGeometryConfig = dataclasses.field(default_factory=ThrusterGeometryConfig)
     allocation: AllocationConfig = dataclasses.field(default_factory=AllocationConfig)
 
@@ -150,6 +167,8 @@ class VehicleStabiliser(LeafSystem):
         T0 = allocator.thrusts(self._trim)
         self._thrust = self.DeclareDiscreteState(T0)
         self._rotor = self.DeclareDiscreteState(np.asarray(self._to_rotor(T0), dtype=float))
+        # w_arm at the last update, for the feed-forward's rotor-lag lead.
+        self._arm_previous = self.DeclareDiscreteState(WRENCH_SIZE)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period_s, offset_sec=0.0, update=self._update)
         self.DeclareStateOutputPort("thrust_commands", self._rotor)
@@ -176,14 +195,24 @@ class VehicleStabiliser(LeafSystem):
 
         feedback = self._kp * e + self._ki * integral_new + self._kd * nu
         wrench = self._trim - feedback
+        arm = np.zeros(WRENCH_SIZE)
         if self._config.feedforward and self._arm_wrench.HasValue(context):
-            wrench = wrench - self._arm_wrench.Eval(context)
+            arm = self._arm_wrench.Eval(context)
+            wrench = wrench - arm
         thrust = self._allocator.thrusts(wrench)
+        saturated = self._allocator.last_saturated
+        rotor = np.asarray(self._to_rotor(thrust), dtype=float)
+        lead = self._config.feedforward_lead_s
+        change = arm - context.get_discrete_state(self._arm_previous).value()
+        if lead > 0.0 and np.any(change != 0.0):
+            before = np.asarray(self._to_rotor(self._allocator.thrusts(wrench + change)))
+            rotor = rotor + (lead / self._period_s) * (rotor - before)
         # Anti-windup (2): no integration while the thrusters cannot deliver.
-        if self._allocator.last_saturated:
+        if saturated:
             integral_new = integral
 
         discrete_state.get_mutable_vector(self._integral).SetFromVector(integral_new)
         discrete_state.get_mutable_vector(self._wrench).SetFromVector(wrench)
         discrete_state.get_mutable_vector(self._thrust).SetFromVector(thrust)
-        discrete_state.get_mutable_vector(self._rotor).SetFromVector(self._to_rotor(thrust))
+        discrete_state.get_mutable_vector(self._rotor).SetFromVector(rotor)
+        discrete_state.get_mutable_vector(self._arm_previous).SetFromVector(arm)

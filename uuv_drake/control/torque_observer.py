@@ -32,7 +32,6 @@ torque (``JointDrives.shaft_torque``) sampled at ``period_s`` plus white
 Gaussian noise (seeded).
 """
 
-from __future__ import annotations
 
 import dataclasses
 

@@ -196,18 +196,27 @@ def identify_cloud(
 def depth_edge_mask(z: np.ndarray, config: IdentificationConfig) -> np.ndarray:
     """Pixels next to a depth discontinuity (relative jump over the edge filter's window).
 
-    z: (H, W) depth or range image, NaN where invalid.
+    z: (H, W) depth or range image, NaN where invalid. A pixel is marked when any pixel
+    within ``edge_filter_window_px // 2`` rows or columns of it differs in depth by more than
+    ``edge_filter_jump_fraction`` of its own (a cross-shaped window: shifted differences
+    are several times cheaper than 2-D min/max filters).
     """
-    from scipy.ndimage import maximum_filter, minimum_filter
-
     if config.edge_filter_jump_fraction <= 0:
         return np.zeros(z.shape, bool)
-    z_filled = np.where(np.isfinite(z), z, np.inf)
-    size = config.edge_filter_window_px
-    near = minimum_filter(z_filled, size=size, mode="nearest")
-    far = maximum_filter(z_filled, size=size, mode="nearest")
+    z = np.asarray(z, dtype=np.float32)
+    limit = np.float32(config.edge_filter_jump_fraction) * z
+    edge = np.zeros(z.shape, bool)
     with np.errstate(invalid="ignore"):
-        return np.isfinite(z) & ((far - near) > config.edge_filter_jump_fraction * near)
+        for k in range(1, config.edge_filter_window_px // 2 + 1):
+            for axis in (0, 1):
+                a = [slice(None)] * 2
+                b = [slice(None)] * 2
+                a[axis], b[axis] = slice(k, None), slice(None, -k)
+                jump = np.abs(z[tuple(a)] - z[tuple(b)])
+                # NaN neighbours (no depth) are not edges here: dropouts border real surfaces.
+                edge[tuple(a)] |= jump > limit[tuple(a)]
+                edge[tuple(b)] |= jump > limit[tuple(b)]
+    return edge & np.isfinite(z)
 
 
 def segmentation_stride(grid: np.ndarray, config: IdentificationConfig) -> int:
@@ -268,6 +277,7 @@ class ObjectIdentifier(LeafSystem):
     Output ports:
       X_CO_identified (abstract RigidTransform)  object frame O in C (identity until found)
       X_WO_identified (abstract RigidTransform)  object frame O in W (= X_WC · X_CO)
+      X_WC_identified (abstract RigidTransform)  camera pose S of the held identification
       accepted (1,)                    1 when the held pose passed verification (eq. 2)
       Q_m (1,)                         verification criterion Q [m] (inf until found)
       scanned_surface_W (abstract TriangleSurface)  triangulated scan around the object, W
@@ -296,6 +306,10 @@ class ObjectIdentifier(LeafSystem):
         self.DeclareAbstractOutputPort(
             "X_WO_identified", lambda: AbstractValue.Make(RigidTransform()),
             lambda c, o: o.set_value(self._held_value(c).X_WO), prerequisites_of_calc=ticket,
+        )  # fmt: skip
+        self.DeclareAbstractOutputPort(
+            "X_WC_identified", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, o: o.set_value(self._held_value(c).X_WC), prerequisites_of_calc=ticket,
         )  # fmt: skip
         self.DeclareVectorOutputPort(
             "accepted", 1,
@@ -371,7 +385,8 @@ def add_identification_stages(builder, scene, scenario) -> dict:
 
     Call after ``add_scene`` and before ``builder.Build()``. Returns the added systems by
     name: ``camera`` (StereoNoise), ``camera_depth``, ``camera_pose`` and, with the
-    identifier stage, ``identifier``. The identifier looks for the MODEL of
+    identifier stage, ``identifier`` and ``X_WC`` (an OutputPort, not a system: the camera
+    pose of the held identification, for projecting paths along o from the camera). The identifier looks for the MODEL of
     ``scenario.identification.object_name`` (nominal mesh, no dents or fouling) and its
     verification uses the camera's f, b and σ_d.
     """
@@ -404,6 +419,7 @@ def add_identification_stages(builder, scene, scenario) -> dict:
     builder.Connect(camera.noise.GetOutputPort("capture_time_s"),
                     identifier.GetInputPort("capture_time_s"))
     systems["identifier"] = identifier
+    systems["X_WC"] = identifier.GetOutputPort("X_WC_identified")
     return systems
 
 

@@ -6,7 +6,6 @@ or a cloud (PLY without faces, PCD, XYZ).  Every user error is an ``InputDataErr
 one-line message naming the problem and the fix.
 """
 
-from __future__ import annotations
 
 import dataclasses
 from pathlib import Path

@@ -30,7 +30,6 @@ are removed (Open3D ``hidden_point_removal``), and the second ICP runs against
 the visible part only, which rejects scene points that matched the far side.
 """
 
-from __future__ import annotations
 
 import dataclasses
 import time
@@ -73,7 +72,7 @@ class RegistrationParams:
     """Coarse ICP correspondence distance, fraction of model diameter."""
     coarse_inlier_fraction: float = 0.03
     """Inlier distance used to score starts, fraction of model diameter."""
-    coarse_iterations: int = 15
+    coarse_iterations: int = 12
     fine_max_correspondence_m: float = 0.03
     """First fine ICP correspondence distance [m]."""
     final_max_correspondence_m: float = 0.01
@@ -239,8 +238,7 @@ def _voxel_down(points: np.ndarray, normals: np.ndarray | None, voxel_m: float):
     per voxel (averaging would cancel opposite normals at thin walls and edges)."""
     if normals is None:
         return np.asarray(_pcd(points).voxel_down_sample(voxel_m).points), None
-    keys = np.floor(np.asarray(points) / voxel_m).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    first = _first_per_voxel(np.asarray(points), voxel_m)
     return np.asarray(points)[first], np.asarray(normals)[first]
 
 
@@ -250,12 +248,20 @@ def _stride(points: np.ndarray, max_points: int) -> np.ndarray:
     return points[::k]
 
 
+def _first_per_voxel(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Indices of the first point in each occupied voxel (1-D keys: much faster than rows)."""
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+    _, first = np.unique(flat, return_index=True)
+    return first
+
+
 def _thin(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """One measured point per voxel (not the voxel centroid: centroids round off edges and
     rims, which biases the pose where an edge is what fixes it)."""
-    keys = np.floor(points / voxel_m).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    return points[first]
+    return points[_first_per_voxel(points, voxel_m)]
 
 
 def model_diameter(model_points: np.ndarray) -> float:
@@ -605,11 +611,14 @@ def register(
     X_MS = best[0]
 
     # Seed step 3: drop the model points the camera cannot see, then ICP again (step 4).
+    # Back faces are culled first (cheap and exact), HPR then removes self-occluded fronts.
     X_SM = _invert(X_MS)
-    visible = remove_hidden_points(
-        K_f @ X_SM[:3, :3].T + X_SM[:3, 3], camera, normals=N_f @ X_SM[:3, :3].T,
-        radius_factor=params.hpr_radius_factor,
-    )  # fmt: skip
+    D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]
+    facing = np.einsum("ij,ij->i", N_f @ X_SM[:3, :3].T, camera - D_f) > 0.0
+    visible = np.zeros(len(K_f), bool)
+    visible[np.flatnonzero(facing)[
+        remove_hidden_points(D_f[facing], camera, radius_factor=params.hpr_radius_factor)
+    ]] = True  # fmt: skip
     X_MS, fitness, rmse = icp(
         S_f, K_f[visible], N_f[visible], X_MS, params.final_max_correspondence_m,
         iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,

@@ -16,7 +16,6 @@ a number picked by experiment (see ``acceptance_threshold``); (c) too few rays h
 surfaces is "not verified", never a pass.
 """
 
-from __future__ import annotations
 
 import dataclasses
 

@@ -23,7 +23,6 @@ Tool frame G from a path sample: z_G = a (approach, the tool axis, see
 docs/conventions.md), x_G = b (along the motion), y_G = a × b.
 """
 
-from __future__ import annotations
 
 import csv
 import dataclasses
@@ -161,7 +160,7 @@ class ToolPath:
         """(N, 3, 3) tool orientations, columns [b, a × b, a] (x_G = b, z_G = a)."""
         return _frames(self.approach, self.along)
 
-    def replace(self, **changes) -> ToolPath:
+    def replace(self, **changes) -> "ToolPath":
         return dataclasses.replace(self, **changes)
 
 

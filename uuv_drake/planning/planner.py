@@ -26,6 +26,54 @@ from uuv_drake.planning.trajectory import TrajectoryConfig
 
 
 @dataclasses.dataclass
+class PlannerConfig:
+    """How the identified pose of a symmetric object is made definite before planning.
+
+    A barrel's pose is unobservable about its axis (and up to a 180° flip): the
+    identifier returns one member of the symmetry class. The model paths are defined
+    with "top" = model +z, so the pose is turned about the symmetry axis until model +z
+    is closest to ``up_W``, and flipped so that the model's symmetry axis points along
+    ``axis_direction_W`` (which end the longitudinal path starts from)."""
+
+    up_W: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 1.0])
+    """World direction that the model's +z ("top") should face [-]."""
+    axis_direction_W: list[float] = dataclasses.field(default_factory=lambda: [-1.0, 0.0, 0.0])
+    """World direction the model's symmetry axis should point along after the flip [-]."""
+    check_reachability: bool = True
+    """Check every path point against the arm's workspace before running."""
+
+
+def canonical_pose(X_WO: RigidTransform, symmetry, config: PlannerConfig) -> RigidTransform:
+    """The member of X_WO's symmetry class whose model +z is closest to ``up_W`` and
+    whose continuous axis points along ``axis_direction_W`` (see PlannerConfig)."""
+    from pydrake.math import RotationMatrix
+
+    if symmetry is None or symmetry.continuous_axis is None:
+        return X_WO
+    R = X_WO.rotation().matrix()
+    axis = np.asarray(symmetry.continuous_axis, dtype=float)
+    axis /= np.linalg.norm(axis)
+    if symmetry.flip_axis is not None:
+        if np.dot(R @ axis, np.asarray(config.axis_direction_W, dtype=float)) < 0:
+            f = np.asarray(symmetry.flip_axis, dtype=float)
+            f /= np.linalg.norm(f)
+            R = R @ (2.0 * np.outer(f, f) - np.eye(3))  # 180° about the flip axis
+    # Rotate about the axis: maximise (R Rot(axis, θ) e_z) · up.
+    up_O = R.T @ np.asarray(config.up_W, dtype=float)
+    e_z = np.array([0.0, 0.0, 1.0])
+    u = up_O - np.dot(up_O, axis) * axis
+    v = e_z - np.dot(e_z, axis) * axis
+    if np.linalg.norm(u) < 1e-9 or np.linalg.norm(v) < 1e-9:
+        return RigidTransform(RotationMatrix(R), X_WO.translation())
+    u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
+    theta = np.arctan2(np.dot(axis, np.cross(v, u)), np.dot(v, u))
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    R_turn = RotationMatrix(AngleAxis(theta, axis)).matrix()
+    return RigidTransform(RotationMatrix(R @ R_turn), X_WO.translation())
+
+
+@dataclasses.dataclass
 class PlannedPath:
     """One path through every stage of planning (all in W except ``model``)."""
 
@@ -43,11 +91,16 @@ def plan_paths(
     scan_W,
     p_WCamera: np.ndarray | None = None,
     reachability=None,
+    symmetry=None,
+    planner_config: PlannerConfig | None = None,
 ) -> list[PlannedPath]:
     """Model paths → eq. (3) transfer → projection onto ``scan_W`` → B-spline.
 
-    reachability: optional callable(list[SmoothPath]) that raises UnreachablePathError.
+    The identified pose is first made definite for a symmetric object
+    (``canonical_pose``). reachability: optional callable(list[SmoothPath]) that
+    raises UnreachablePathError.
     """
+    X_WO = canonical_pose(X_WO, symmetry, planner_config or PlannerConfig())
     planned = []
     o_W = None
     if p_WCamera is not None:
@@ -80,8 +133,11 @@ class PathPlanner(LeafSystem):
     """
 
     def __init__(self, path_configs: list[PathConfig], trajectory: TrajectoryConfig,
-                 period_s: float, reachability=None):
+                 period_s: float, reachability=None, symmetry=None,
+                 config: PlannerConfig | None = None):
         super().__init__()
+        self._symmetry = symmetry
+        self._planner_config = config or PlannerConfig()
         self._configs = list(path_configs)
         self._trajectory = trajectory
         self._reachability = reachability
@@ -105,7 +161,7 @@ class PathPlanner(LeafSystem):
         planned = plan_paths(self._configs, self._trajectory, self._X_WO.Eval(context),
                              self._scan.Eval(context),
                              None if X_WC is None else X_WC.translation(),
-                             self._reachability)
+                             self._reachability, self._symmetry, self._planner_config)
         state.get_mutable_abstract_state(self._planned).set_value(planned)
         state.get_mutable_abstract_state(self._smooth).set_value([p.smooth for p in planned])
 

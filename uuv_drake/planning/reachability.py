@@ -14,6 +14,7 @@ arm-base transform X_VB.
 
 from __future__ import annotations
 
+
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path

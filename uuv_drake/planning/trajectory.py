@@ -9,7 +9,6 @@ is true. The progress through the phases is discrete state advanced by a
 periodic update, so every output is a function of the state alone (not of t).
 """
 
-from __future__ import annotations
 
 import dataclasses
 import enum

@@ -65,3 +65,46 @@ class ToolContactTruth(LeafSystem):
             weight += 1.0
         point = weighted_point / weight if weight > 0 else np.full(3, np.nan)
         output.SetFromVector(np.concatenate([force, point, [1.0 if weight > 0 else 0.0]]))
+
+
+class ArmBaseWrenchTruth(LeafSystem):
+    """The true wrench the arm exerts on the vehicle at its mount, from the plant's joint
+    reaction forces (for checking the force estimator's feed-forward; metrics only).
+
+    Input ports:
+      reaction_forces              the plant's reaction_forces output
+    Output ports:
+      wrench_arm_on_vehicle_C (6,) [m; f] about the vehicle's CB, in V [N·m, N]
+    """
+
+    def __init__(self, plant, vehicle, arm):
+        super().__init__()
+        from pydrake.multibody.tree import JointIndex
+        from pydrake.multibody.math import SpatialForce
+
+        hull = plant.GetBodyByName("hull", vehicle)
+        base = plant.GetBodyByName("puma_link_0", arm)
+        self._joint = None
+        for i in range(plant.num_joints()):
+            joint = plant.get_joint(JointIndex(i))
+            if joint.parent_body().index() == hull.index() and (
+                    joint.child_body().index() == base.index()):
+                self._joint = int(joint.ordinal()) if hasattr(joint, "ordinal") else i
+                X_VJc = joint.frame_on_parent().GetFixedPoseInBodyFrame() @ (
+                    joint.frame_on_child().GetFixedPoseInBodyFrame().inverse()
+                    @ joint.frame_on_child().GetFixedPoseInBodyFrame())
+                self._X_VJc = X_VJc
+        if self._joint is None:
+            raise RuntimeError("no joint between the hull and the arm base")
+        self._SpatialForce = SpatialForce
+        self._reactions = self.DeclareAbstractInputPort(
+            "reaction_forces", plant.get_reaction_forces_output_port().Allocate())
+        self.DeclareVectorOutputPort("wrench_arm_on_vehicle_C", BasicVector(6), self._calc)
+
+    def _calc(self, context, output) -> None:
+        F_CJc_Jc = self._reactions.Eval(context)[self._joint]
+        R_VJc = self._X_VJc.rotation().matrix()
+        f_V = -(R_VJc @ F_CJc_Jc.translational())
+        m_V = -(R_VJc @ F_CJc_Jc.rotational())
+        p_VJc = self._X_VJc.translation()
+        output.SetFromVector(np.concatenate([m_V + np.cross(p_VJc, f_V), f_V]))

@@ -83,6 +83,13 @@ Fossen's C_A with the relative velocity. For a constant current, ν̇_r = ν̇ +
 [ω×v_c^B; 0] (the kinematic part is applied exactly, without lag); the
 Gauss–Markov part of the current is treated as quasi-steady (its
 Froude–Krylov/acceleration force is neglected).
+
+Implementation: every term above is linear or bilinear in the body-frame velocities,
+so the force law is a constant tensor per body applied to a feature vector
+(``_force_law_weights``, see "The force law" below): one step is a dozen numpy calls
+for all bodies together, in one cache entry shared by the outputs and the state update.
+``HydrodynamicForces`` is a diagram of that Python system and a C++ ``Propeller`` that
+turns the body-frame wrenches into the plant's applied spatial forces.
 """
 
 
@@ -100,9 +107,9 @@ from pydrake.geometry import (
     SceneGraph,
     Sphere,
 )
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.plant import MultibodyPlant, Propeller, PropellerInfo
 from pydrake.multibody.tree import (
     BodyIndex,
     CalcSpatialInertia,
@@ -110,7 +117,13 @@ from pydrake.multibody.tree import (
     RotationalInertia,
     SpatialInertia,
 )
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import (
+    BasicVector,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+    ValueProducer,
+)
 
 from uuv_drake.errors import ScenarioError
 
@@ -529,7 +542,36 @@ def add_hydrodynamics(
 
 
 # ----------------------------------------------------------------------------------------
-# The force law (vectorised over bodies).
+# The force law, as constant per-body tensors (vectorised over bodies).
+#
+# In body axes every term of τ is linear or bilinear in s = [ω_B, v_Bo_B, v_c_B] (the
+# body's angular velocity, the velocity of its origin and the current, all in B), plus
+# the lag or true ν̇, the gravity direction g_B and the elementwise |ν_r|∘ν_r. One
+# feature vector per body holds, in this order,
+#
+#   s ⊗ s (81) | s, g_B (12) | h = [ν_{n−1}, ν_{n−2}] (12, from the state)
+#   | ν, ν_{n−1}, ν_r, d₁ = ν − ν_{n−1}, d₂ = ν_{n−1} − ν_{n−2} (30, = K [s, g_B, h])
+#   | |ν_r|∘ν_r (6),
+#
+# and τ = Wᵀ f with W (141 × 6 per body) built once from the parameters
+# (``_force_law_weights``; the estimator puts ν̇ in d₁). A step is then a handful of
+# numpy calls on (n, ·) stacks whatever the number of bodies, and [ν, ν_{n−1}] is
+# already the next history for the state update.
+
+_OUTER = slice(0, 81)
+_S = slice(81, 90)
+_S_G = slice(81, 93)
+_LINEAR_IN = slice(81, 105)  # s, g_B, h
+_HISTORY = slice(93, 105)
+_LINEAR_OUT = slice(105, 135)  # ν, ν_{n−1}, ν_r, d₁, d₂
+_NEXT_HISTORY = slice(105, 117)
+_NU = slice(105, 111)
+_NU_R = slice(117, 123)
+_D1 = slice(123, 129)
+_D2 = slice(129, 135)
+_QUADRATIC_DAMPING = slice(135, 141)
+_NUM_FEATURES = 141
+_SPATIAL_FORCE_ORDER = [3, 4, 5, 0, 1, 2]  # Fossen [f; m] -> Drake [m; f]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -546,7 +588,7 @@ class _Stacked:
 
     def __init__(self, plant: MultibodyPlant, model: HydrodynamicModel):
         rho = model.water_density_kgpm3
-        g_W = np.asarray(plant.gravity_field().gravity_vector(), dtype=float)
+        self.g_W = np.asarray(plant.gravity_field().gravity_vector(), dtype=float)
         self.body_indices = [
             plant.GetBodyByName(p.body_name, plant.GetModelInstanceByName(p.model_name)).index()
             for p in model.bodies
@@ -560,100 +602,163 @@ class _Stacked:
             M_fold[i, 3:, 3:] = p.fold_inertia_kgm2
         self.M_fold = M_fold
         self.M_residual = self.M_A - M_fold
-        self.M_A_trans = np.ascontiguousarray(self.M_A[:, :, :3])
         self.m_fold = np.array([p.fold_mass_kg for p in model.bodies])
         self.I_fold = np.array([p.fold_inertia_kgm2 for p in model.bodies]).reshape(-1, 3, 3)
         self.D_l = np.array([p.linear_damping for p in model.bodies], dtype=float)
         self.D_q = np.array([p.quadratic_damping for p in model.bodies], dtype=float)
-        volume = np.array([p.volume_m3 for p in model.bodies])
-        self.f_buoyancy_W = -rho * volume[:, None] * g_W[None, :]
-        self.f_fold_gravity_cancel_W = -self.m_fold[:, None] * g_W[None, :]
-        self.has_fold = bool(np.any(self.m_fold > 0.0))
+        self.buoyancy_mass = rho * np.array([p.volume_m3 for p in model.bodies])
+        # [ν, ν_{n−1}, ν_r, d₁, d₂] = K [s, g_B, h].
+        self.K = np.zeros((self.n, 30, 24))
+        eye = np.eye(6)
+        for i in range(self.n):
+            L_nu, L_r = _velocity_maps(self.p_BC[i])
+            K = np.zeros((30, 24))  # column form, rows: outputs
+            K[0:6, :9] = L_nu
+            K[6:12, 12:18] = eye
+            K[12:18, :9] = L_r
+            K[18:24, :9], K[18:24, 12:18] = L_nu, -eye
+            K[24:30, 12:18], K[24:30, 18:24] = eye, -eye
+            self.K[i] = K
 
 
-def _relative_velocities(S: _Stacked, R_WB, w_W, v_WBo_W, v_current_W):
-    """Body-frame ν at C, ν_r, the current in B, and R_WB (all (n, ·))."""
-    rows = np.empty((S.n, 3, 3))
-    rows[:, 0] = w_W
-    rows[:, 1] = v_WBo_W
-    rows[:, 2] = v_current_W
-    rows = rows @ R_WB  # row vectors times R_WB = Rᵀ x for each
-    w_B = rows[:, 0]
-    v_C_B = rows[:, 1] + _cross(w_B, S.p_BC)
-    vc_B = rows[:, 2]
-    nu = np.concatenate([v_C_B, w_B], axis=1)
-    nu_r = np.concatenate([v_C_B - vc_B, w_B], axis=1)
-    return nu, nu_r, vc_B
+def _velocity_maps(p_BC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(6, 9) maps from s = [ω_B, v_Bo_B, v_c_B] to ν at C and to ν_r."""
+    eye, zero = np.eye(3), np.zeros((3, 3))
+    top = np.hstack([-_skew(p_BC), eye, zero])  # v_C = v_Bo + ω × r
+    bottom = np.hstack([eye, zero, zero])
+    L_nu = np.vstack([top, bottom])
+    L_r = L_nu.copy()
+    L_r[:3, 6:] = -eye
+    return L_nu, L_r
 
 
-def _body_frame_wrenches(S: _Stacked, nu, nu_r, vc_B, nu_dot, fold_in: bool):
-    """τ (n, 6), Fossen order in body axes about C, without buoyancy.
+def _bilinear_cross(P: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(9, 9, 6) Q with Σ_jk Q_jk s_j s_k = P ((A s) × (B s)); A, B (3, 9), P (6, 3)."""
+    crosses = np.cross(A.T[:, None, :], B.T[None, :, :])  # (9, 9, 3)
+    return crosses @ P.T
 
-    fold_in=True: what must be applied next to the welded added-mass bodies,
-    −(M_A − M_fold)ν̇ − M_A[ω×v_c; 0] − C_A(ν_r)ν_r + C_fold(ν)ν − Dν_r.
-    fold_in=False: the physical −M_A ν̇_r − C_A(ν_r)ν_r − Dν_r.
+
+def _force_law_weights(S: _Stacked, fold_in: bool, lag_d1: float, lag_d2: float,
+                       body_slice: slice = slice(None)) -> np.ndarray:
+    """(n, 111, 6) W of the force law τ = Wᵀ f, output in SpatialForce order [m_B; f_B].
+
+    The acceleration term is −M (lag_d1 d₁ + lag_d2 d₂). fold_in=True: what goes next to
+    the welded added-mass bodies, −(M_A − M_fold)ν̇ − M_A[ω×v_c; 0] − C_A(ν_r)ν_r +
+    C_fold(ν)ν − Dν_r + (ρ∇ + m_f)(−g_B); fold_in=False: the physical −M_A ν̇_r −
+    C_A(ν_r)ν_r − Dν_r + ρ∇(−g_B).
     """
-    w = nu[:, 3:]
-    v = nu[:, :3]
-    v_r = nu_r[:, :3]
-    p = (S.M_A @ nu_r[:, :, None])[:, :, 0]
-    p1, p2 = p[:, :3], p[:, 3:]
-    w_fold = (S.I_fold @ w[:, :, None])[:, :, 0]
-    crosses = _cross(np.concatenate([w, v_r, w, w, w, w]),
-                     np.concatenate([p1, p1, p2, vc_B, v, w_fold]))
-    n = S.n
-    c_w_p1, c_vr_p1, c_w_p2 = crosses[:n], crosses[n:2 * n], crosses[2 * n:3 * n]
-    c_w_vc, c_w_v, c_w_Iw = crosses[3 * n:4 * n], crosses[4 * n:5 * n], crosses[5 * n:]
-    M = S.M_residual if fold_in else S.M_A
-    tau = -(M @ nu_dot[:, :, None])[:, :, 0]
-    tau -= (S.M_A_trans @ c_w_vc[:, :, None])[:, :, 0]
-    tau[:, :3] -= c_w_p1
-    tau[:, 3:] -= c_vr_p1 + c_w_p2
-    if fold_in:
-        tau[:, :3] += S.m_fold[:, None] * c_w_v
-        tau[:, 3:] += c_w_Iw
-    tau -= (S.D_l + S.D_q * np.abs(nu_r)) * nu_r
-    return tau
+    eye, zero = np.eye(3), np.zeros((3, 3))
+    omega = np.hstack([eye, zero, zero])
+    current = np.hstack([zero, zero, eye])
+    force = np.vstack([eye, zero])  # places a 3-vector in the force rows of τ
+    moment = np.vstack([zero, eye])
+    indices = range(S.n)[body_slice]
+    W = np.zeros((len(indices), _NUM_FEATURES, 6))
+    for out, i in enumerate(indices):
+        L_nu, L_r = _velocity_maps(S.p_BC[i])
+        M_A = S.M_A[i]
+        p = M_A @ L_r  # p = M_A ν_r
+        Q = _bilinear_cross(-force, omega, p[:3])             # −ω × p₁
+        Q += _bilinear_cross(-moment, L_r[:3], p[:3])         # −v_r × p₁
+        Q += _bilinear_cross(-moment, omega, p[3:])           # −ω × p₂
+        Q += _bilinear_cross(-M_A[:, :3], omega, current)     # −M_A[ω × v_c; 0]
+        if fold_in:
+            Q += _bilinear_cross(S.m_fold[i] * force, omega, L_nu[:3])   # m_f ω × v
+            Q += _bilinear_cross(moment, omega, S.I_fold[i] @ omega)     # ω × I_f ω
+        M = S.M_residual[i] if fold_in else M_A
+        lifted_mass = S.buoyancy_mass[i] + (S.m_fold[i] if fold_in else 0.0)
+        Wi = np.zeros((_NUM_FEATURES, 6))
+        Wi[_OUTER] = Q.reshape(81, 6)
+        Wi[_S] = (-S.D_l[i][:, None] * L_r).T
+        Wi[_S.stop:_S_G.stop] = (-lifted_mass * force).T  # buoyancy (+ fold cancel)
+        Wi[_D1] = -lag_d1 * M.T
+        Wi[_D2] = -lag_d2 * M.T
+        Wi[_QUADRATIC_DAMPING] = np.diag(-S.D_q[i])
+        W[out] = Wi[:, _SPATIAL_FORCE_ORDER]
+    return W
 
 
-def _world_wrenches(S: _Stacked, R_WB, tau, fold_in: bool):
-    """(n, 6) SpatialForce order [m_W; f_W] about C, with buoyancy (and fold gravity cancel)."""
-    m_W = (R_WB @ tau[:, 3:, None])[:, :, 0]
-    f_W = (R_WB @ tau[:, :3, None])[:, :, 0] + S.f_buoyancy_W
-    if fold_in:
-        f_W += S.f_fold_gravity_cancel_W
-    return np.concatenate([m_W, f_W], axis=1)
+def _transposed(W: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(W.transpose(0, 2, 1))
 
 
-def _nu_dot_from_spatial_accelerations(S: _Stacked, R_WB, w_W, v_WBo_W, A_WB):
-    """Fossen ν̇ (body-frame derivative at C) from Drake's A_WB at Bo in W, (n, 6) [α; a]."""
-    RT = R_WB.transpose(0, 2, 1)
-    alpha_W, a_Bo_W = A_WB[:, :3], A_WB[:, 3:]
-    p_BC_W = (R_WB @ S.p_BC[:, :, None])[:, :, 0]
-    a_C_W = a_Bo_W + _cross(alpha_W, p_BC_W) + _cross(w_W, _cross(w_W, p_BC_W))
-    v_C_W = v_WBo_W + _cross(w_W, p_BC_W)
-    a_C_B = (RT @ a_C_W[:, :, None])[:, :, 0]
-    w_B = (RT @ w_W[:, :, None])[:, :, 0]
-    v_C_B = (RT @ v_C_W[:, :, None])[:, :, 0]
-    return np.concatenate([a_C_B - _cross(w_B, v_C_B), (RT @ alpha_W[:, :, None])[:, :, 0]],
-                          axis=1)
+class _Workspace:
+    """Buffers of one evaluation of the force law (the value of a cache entry).
+
+    ``X`` holds world-frame row vectors [ω_W, v_W, v_c_W, g_W] per body; ``X @ R_WB``
+    gives them in body axes, written straight into the feature vector ``f`` (layout
+    above); ``tau`` (n, 1, 6) is the result, [m_B; f_B] per body.
+    """
+
+    def __init__(self, n: int, g_W: np.ndarray):
+        self.n = n
+        self.g_W = g_W
+        self.X = np.zeros((n, 4, 3))
+        self.X[:, 3] = g_W
+        self.f = np.zeros((n, _NUM_FEATURES))
+        self.tau = np.zeros((n, 1, 6))
+        self.weights_row = 0
+        self._views()
+
+    def _views(self):
+        f, n = self.f, self.n
+        self.body_rows = f[:, _S_G].reshape(n, 4, 3)
+        s = f[:, _S]
+        self.s_col, self.s_row = s[:, :, None], s[:, None, :]
+        self.outer = f[:, _OUTER].reshape(n, 9, 9)
+        # Column vectors: a stack of (rows × 141) @ (141 × 1) products is numpy's
+        # fastest batched form here (contiguous matrix rows).
+        self.linear_in = f[:, _LINEAR_IN, None]
+        self.linear_out = f[:, _LINEAR_OUT, None]
+        self.history = f[:, _HISTORY]
+        self.next_history = f[:, _NEXT_HISTORY]
+        self.nu, self.nu_r = f[:, _NU], f[:, _NU_R]
+        self.d1 = f[:, _D1]
+        self.quadratic = f[:, _QUADRATIC_DAMPING]
+        self.f_col = f[:, :, None]
+        self.tau_col = self.tau.reshape(n, 6, 1)
+        self.tau_flat = self.tau.reshape(6 * n)
+
+    def __deepcopy__(self, memo):
+        # Context clones deep-copy cache values; the views must point at the copy.
+        other = _Workspace(self.n, self.g_W)
+        for name in ("X", "f", "tau"):
+            getattr(other, name)[...] = getattr(self, name)
+        other.weights_row = self.weights_row
+        return other
+
+    def body_kinematics(self, S: _Stacked, R_WB: np.ndarray) -> None:
+        """All features but h (the caller's, set before) from X and R_WB."""
+        np.matmul(self.X, R_WB, out=self.body_rows)
+        np.multiply(self.s_col, self.s_row, out=self.outer)
+        np.matmul(S.K, self.linear_in, out=self.linear_out)
+        np.abs(self.nu_r, out=self.quadratic)
+        np.multiply(self.quadratic, self.nu_r, out=self.quadratic)
+
+    def body_wrenches(self, weights_T: np.ndarray) -> None:
+        """τ (n, 1, 6) [m_B; f_B] about each C in body axes; weights_T (n, 6, 141) = Wᵀ."""
+        np.matmul(weights_T, self.f_col, out=self.tau_col)
+
+    def world_wrenches(self, R_WB: np.ndarray) -> np.ndarray:
+        """(n, 6) [m_W; f_W] of τ (a new array)."""
+        return (self.tau.reshape(self.n, 2, 3) @ R_WB.transpose(0, 2, 1)).reshape(self.n, 6)
 
 
-class HydrodynamicForces(LeafSystem):
-    """Fossen/Morison hydrodynamics of every hydro body as applied spatial forces.
+class HydrodynamicWrenches(LeafSystem):
+    """The force law of every hydro body, as body-frame wrench components.
 
-    Built from the ``HydrodynamicModel`` that ``add_hydrodynamics`` returned (which also
-    added the welded ``<body>_added_mass`` bodies; see the module docstring). Runs at
-    the plant's time step: discrete state holds each body's last ν (for a_prev) and
-    the Gauss–Markov current.
+    The Python half of ``HydrodynamicForces`` (which turns ``wrench_components`` into
+    applied spatial forces with a C++ ``Propeller``). Runs at the plant's time step:
+    discrete state holds each body's last two ν (for a_prev) and the Gauss–Markov
+    current. One cache entry evaluates the force law once per step (``_Workspace``);
+    the outputs and the state update read it.
 
     Input ports:
       body_poses                 plant's body_poses output (list of X_WB)
       body_spatial_velocities    plant's body_spatial_velocities output (list of V_WB)
     Output ports:
-      spatial_forces             list of ExternallyAppliedSpatialForce, one per hydro body,
-                                 at its centre of buoyancy (for the plant's
-                                 applied_spatial_force input)
+      wrench_components (6n,)    per hydro body, [m_B; f_B] about its C in its axes B
+                                 (fold-in form, with buoyancy) [N·m; N]
       current_velocity_W (3,)    water current in world W [m/s]
       vehicle_hydro_wrench_V (6,) physical hydrodynamic wrench on the vehicle (added
                                  mass with the lagged ν̇, C_A, damping, buoyancy), about
@@ -681,106 +786,88 @@ class HydrodynamicForces(LeafSystem):
         self._seed = int(seed)
         self._noise_block = (-1, None)
         n = self._S.n
-        # State: [ν_{n−1} (6n), ν_{n−2} (6n), current_W (3), steps seen (1)].
+        self._n = n
+        self._indices = [int(i) for i in self._S.body_indices]
+
+        # Weights per number of steps seen (0, 1, ≥ 2): a_prev = 0, d₁/h, and
+        # ((1 + β)d₁ − βd₂)/h.
+        h, beta = self._h, float(model.added_mass_extrapolation)
+        lags = [(0.0, 0.0), (1.0 / h, 0.0), ((1.0 + beta) / h, -beta / h)]
+        self._weights_T = [_transposed(_force_law_weights(self._S, True, *lag))
+                           for lag in lags]
+        self._vehicle_weights = [_force_law_weights(self._S, False, *lag, slice(0, 1))[0]
+                                 for lag in lags]
+        self._estimator_weights_T = {
+            fold_in: _transposed(_force_law_weights(self._S, fold_in, 1.0, 0.0))
+            for fold_in in (False, True)}
+
+        # State: [ν_{n−1}, ν_{n−2} (12 per body), current_W (3), steps seen (1)].
         self._i_current = 12 * n
-        self._i_init = 12 * n + 3
-        self._beta = float(model.added_mass_extrapolation)
+        self._i_seen = 12 * n + 3
         x0 = np.zeros(12 * n + 4)
-        x0[self._i_current:self._i_init] = self._current_mean
-        self._state = self.DeclareDiscreteState(x0)
+        x0[self._i_current:self._i_seen] = self._current_mean
+        self.DeclareDiscreteState(x0)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=self._h, offset_sec=0.0,
-                                                update=self._update)
+                                                    update=self._update)
 
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate())
         self._velocities = self.DeclareAbstractInputPort(
             "body_spatial_velocities",
             plant.get_body_spatial_velocities_output_port().Allocate())
-        self._kinematics = self.DeclareCacheEntry(
-            description="hydro body kinematics",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()),
-                                         calc=self._calc_kinematics),
-            prerequisites_of_calc={self._poses.ticket(), self._velocities.ticket()})
-        self._wrenches = self.DeclareCacheEntry(
-            description="hydro wrenches",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()),
-                                         calc=self._calc_wrenches),
+        g_W = self._S.g_W
+        self._estimator_workspace = _Workspace(n, g_W)
+        self._step = self.DeclareCacheEntry(
+            description="hydro force law",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Workspace(n, g_W)),
+                calc=self._calc_step),
             prerequisites_of_calc={self._poses.ticket(), self._velocities.ticket(),
                                    self.xd_ticket()})
 
-        self._forces = []
-        for body_index, p_BC in zip(self._S.body_indices, self._S.p_BC):
-            F = ExternallyAppliedSpatialForce()
-            F.body_index = body_index
-            F.p_BoBq_B = p_BC
-            self._forces.append(F)
-        self.DeclareAbstractOutputPort(
-            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc_spatial_forces,
-            prerequisites_of_calc={self._wrenches.ticket()})
+        self.DeclareVectorOutputPort(
+            "wrench_components", BasicVector(6 * n), self._calc_wrench_components,
+            prerequisites_of_calc={self._step.ticket()})
         self.DeclareVectorOutputPort(
             "current_velocity_W", BasicVector(3), self._calc_current,
             prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort(
             "vehicle_hydro_wrench_V", BasicVector(6), self._calc_vehicle_wrench,
-            prerequisites_of_calc={self._wrenches.ticket()})
-
-    @property
-    def model(self) -> HydrodynamicModel:
-        """The resolved parameters (vehicle first)."""
-        return self._model
+            prerequisites_of_calc={self._step.ticket()})
 
     # -- per-step computations -----------------------------------------------------------
 
-    def _body_kinematics(self, poses, velocities):
-        idx = self._S.body_indices
-        A = np.array([poses[i].GetAsMatrix34() for i in idx])
-        V = np.array([velocities[i].get_coeffs() for i in idx])
-        return A[:, :, :3], V[:, :3], V[:, 3:]
+    def _load_kinematics(self, work: _Workspace, poses, velocities,
+                         current_W: np.ndarray) -> np.ndarray:
+        """Fill work.X from the plant's body lists; returns R_WB (n, 3, 3) of the hydro bodies."""
+        idx = self._indices
+        R_WB = np.array([poses[i].GetAsMatrix34() for i in idx])[:, :, :3]
+        work.X[:, :2] = np.array([velocities[i].get_coeffs() for i in idx]).reshape(
+            self._n, 2, 3)
+        work.X[:, 2] = current_W
+        return R_WB
 
-    def _calc_kinematics(self, context, value):
-        R, w_W, v_W = self._body_kinematics(self._poses.Eval(context),
-                                            self._velocities.Eval(context))
-        value.set_value((R, w_W, v_W))
-
-    def _calc_wrenches(self, context, value):
-        S = self._S
-        R, w_W, v_W = self._kinematics.Eval(context)
+    def _calc_step(self, context, value):
+        work = value.get_mutable_value()
         x = context.get_discrete_state_vector().get_value()
-        current = x[self._i_current:self._i_init]
-        nu, nu_r, vc_B = _relative_velocities(S, R, w_W, v_W, current)
-        seen = x[self._i_init]
-        if seen > 0.0:
-            nu_1 = x[:6 * S.n].reshape(S.n, 6)
-            a_prev = (nu - nu_1) / self._h
-            if seen > 1.0 and self._beta > 0.0:
-                a_2 = (nu_1 - x[6 * S.n:self._i_current].reshape(S.n, 6)) / self._h
-                a_prev = a_prev + self._beta * (a_prev - a_2)
-        else:
-            a_prev = np.zeros_like(nu)
-        tau = _body_frame_wrenches(S, nu, nu_r, vc_B, a_prev, fold_in=True)
-        value.set_value((_world_wrenches(S, R, tau, fold_in=True), tau, a_prev, nu, R))
+        R_WB = self._load_kinematics(work, self._poses.Eval(context),
+                                     self._velocities.Eval(context),
+                                     x[self._i_current:self._i_seen])
+        work.history[...] = x[:self._i_current].reshape(self._n, 12)
+        work.body_kinematics(self._S, R_WB)
+        work.weights_row = int(x[self._i_seen])
+        work.body_wrenches(self._weights_T[work.weights_row])
 
-    def _calc_spatial_forces(self, context, output):
-        F_W = self._wrenches.Eval(context)[0]
-        for force, F in zip(self._forces, F_W):
-            force.F_Bq_W = SpatialForce(F)
-        output.set_value(self._forces)
+    def _calc_wrench_components(self, context, output):
+        output.SetFromVector(self._step.Eval(context).tau_flat)
 
     def _calc_current(self, context, output):
         x = context.get_discrete_state_vector().get_value()
-        output.SetFromVector(x[self._i_current:self._i_init])
+        output.SetFromVector(x[self._i_current:self._i_seen])
 
     def _calc_vehicle_wrench(self, context, output):
-        S = self._S
-        _, tau, a_prev, nu, R = self._wrenches.Eval(context)
-        w = nu[0, 3:]
-        # Remove the fold-in correction: +M_fold a_prev + C_fold(ν)ν restores −M_A ν̇_r.
-        tau_phys = tau[0] - S.M_fold[0] @ a_prev[0]
-        tau_phys[:3] -= S.m_fold[0] * np.cross(w, nu[0, :3])
-        tau_phys[3:] -= np.cross(w, S.I_fold[0] @ w)
-        f = tau_phys[:3] + R[0].T @ S.f_buoyancy_W[0]
-        output.SetFromVector(np.concatenate([tau_phys[3:], f]))
+        work = self._step.Eval(context)
+        output.SetFromVector(work.f[0] @ self._vehicle_weights[work.weights_row])
 
     def _noise(self, step: int) -> np.ndarray:
         # Blocks of samples keyed by (seed, block): a pure function of the step index,
@@ -796,25 +883,21 @@ class HydrodynamicForces(LeafSystem):
         # An unrestricted update: a discrete plant with sampled output ports steps in
         # an unrestricted update too, and only updates of the same kind see the same
         # pre-step state (a discrete update would run after the plant had stepped).
-        # ν_n as the force calculation saw it (same context, so a cache hit).
-        nu = self._wrenches.Eval(context)[3]
-        x = context.get_discrete_state_vector().get_value()
-        current = x[self._i_current:self._i_init]
-        x_next = np.empty_like(x)
-        n6 = 6 * self._S.n
-        x_next[:n6] = nu.ravel()
-        x_next[n6:self._i_current] = x[:n6]
+        # [ν_n, ν_{n−1}] as the force calculation saw them (same context: a cache hit);
+        # ``state`` comes in as a copy of the current state, so only changes are written.
+        work = self._step.Eval(context)
+        x_next = state.get_mutable_discrete_state().get_mutable_vector().get_mutable_value()
+        x_next[:self._i_current].reshape(self._n, 12)[...] = work.next_history
+        seen = x_next[self._i_seen]
+        if seen < 2.0:
+            x_next[self._i_seen] = seen + 1.0
         if self._gm_active:
+            current = x_next[self._i_current:self._i_seen]
             step = round(context.get_time() / self._h)
-            deviation = current - self._current_mean
-            x_next[self._i_current:self._i_init] = (
-                self._current_mean + self._gm_a * deviation + self._gm_b * self._noise(step))
-        else:
-            x_next[self._i_current:self._i_init] = current
-        x_next[self._i_init] = min(x[self._i_init] + 1.0, 2.0)
-        state.get_mutable_discrete_state().set_value(x_next)
+            current[...] = (self._current_mean + self._gm_a * (current - self._current_mean)
+                            + self._gm_b * self._noise(step))
 
-    # -- for estimators -------------------------------------------------------------------
+    # -- for estimators (the same force law on any plant context) ---------------------
 
     def CalcHydroWrenches(self, plant_context, v_dot: np.ndarray,
                           current_velocity_W: np.ndarray | None = None,
@@ -826,19 +909,102 @@ class HydrodynamicForces(LeafSystem):
         next to the welded added-mass bodies (use with CalcInverseDynamics of this
         plant); fold_in=False: the full physical hydrodynamic wrench (−M_A ν̇_r, ...).
         """
-        S = self._S
         plant = self._plant
-        R, w_W, v_W = self._body_kinematics(
-            plant.get_body_poses_output_port().Eval(plant_context),
-            plant.get_body_spatial_velocities_output_port().Eval(plant_context))
-        A_all = plant.CalcSpatialAccelerationsFromVdot(plant_context, np.asarray(v_dot))
-        A_WB = np.array([A_all[int(i)].get_coeffs() for i in S.body_indices])
-        nu_dot = _nu_dot_from_spatial_accelerations(S, R, w_W, v_W, A_WB)
+        work = self._estimator_workspace
         current = (self._current_mean if current_velocity_W is None
                    else np.asarray(current_velocity_W, dtype=float))
-        nu, nu_r, vc_B = _relative_velocities(S, R, w_W, v_W, current)
-        tau = _body_frame_wrenches(S, nu, nu_r, vc_B, nu_dot, fold_in=fold_in)
-        return _world_wrenches(S, R, tau, fold_in=fold_in)
+        R_WB = self._load_kinematics(
+            work, plant.get_body_poses_output_port().Eval(plant_context),
+            plant.get_body_spatial_velocities_output_port().Eval(plant_context), current)
+        work.body_kinematics(self._S, R_WB)
+        # Fossen ν̇ = [a_C_B − ω_B × v_C_B, α_B] = [a_B + α_B × r − ω_B × v_B, α_B] at C
+        # (the ω × (ω × r) of a_C and of ω × v_C cancel), from Drake's A_WB at Bo.
+        A_all = plant.CalcSpatialAccelerationsFromVdot(plant_context, np.asarray(v_dot))
+        A_B = np.array([A_all[i].get_coeffs() for i in self._indices]).reshape(self._n, 2, 3)
+        A_B = A_B @ R_WB  # rows [α_B, a_B]
+        rows = work.body_rows
+        work.d1[:, :3] = A_B[:, 1] + _cross(A_B[:, 0], self._S.p_BC) - _cross(rows[:, 0],
+                                                                               rows[:, 1])
+        work.d1[:, 3:] = A_B[:, 0]
+        work.body_wrenches(self._estimator_weights_T[bool(fold_in)])
+        return work.world_wrenches(R_WB)
+
+
+# Propeller frame P per body axis k: z_P = e_k, (x_P, y_P) = (e_{k+1}, e_{k+2}).
+_R_BP = [RotationMatrix(np.eye(3)[:, [(k + 1) % 3, (k + 2) % 3, k]]) for k in range(3)]
+
+
+class HydrodynamicForces(Diagram):
+    """Fossen/Morison hydrodynamics of every hydro body as applied spatial forces.
+
+    Built from the ``HydrodynamicModel`` that ``add_hydrodynamics`` returned (which also
+    added the welded ``<body>_added_mass`` bodies; see the module docstring). A diagram
+    of the force law (``HydrodynamicWrenches``, Python, at the plant's time step) and a
+    C++ ``Propeller`` that applies its body-frame components as six spatial forces per
+    body at C (three along and three about the body axes; Propeller pushes along and
+    turns about +z of a frame P, so P is a cyclic permutation of B), so no Python
+    builds the force list each step.
+
+    Input ports:
+      body_poses                 plant's body_poses output (list of X_WB)
+      body_spatial_velocities    plant's body_spatial_velocities output (list of V_WB)
+    Output ports:
+      spatial_forces             list of ExternallyAppliedSpatialForce, six per hydro
+                                 body, at its centre of buoyancy (for the plant's
+                                 applied_spatial_force input); they sum to the body's
+                                 hydrodynamic wrench
+      current_velocity_W (3,)    water current in world W [m/s]
+      vehicle_hydro_wrench_V (6,) physical hydrodynamic wrench on the vehicle (added
+                                 mass with the lagged ν̇, C_A, damping, buoyancy), about
+                                 its CB, in V, SpatialForce order [N·m; N]
+    """
+
+    def __init__(self, plant: MultibodyPlant, model: HydrodynamicModel,
+                 current: CurrentConfig | None = None, seed: int = 0,
+                 time_step: float | None = None):
+        super().__init__()
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem(
+            "force_law", HydrodynamicWrenches(plant, model, current, seed, time_step))
+        self._law = law
+        self._plant = plant
+        self._model = model
+        self._S = law._S
+        info = []
+        for body_index, p_BC in zip(self._S.body_indices, self._S.p_BC):
+            for moment_ratio, thrust_ratio in ((1.0, 0.0), (0.0, 1.0)):
+                for axis in range(3):
+                    info.append(PropellerInfo(body_index, RigidTransform(_R_BP[axis], p_BC),
+                                              thrust_ratio=thrust_ratio,
+                                              moment_ratio=moment_ratio))
+        propeller = builder.AddNamedSystem("apply_wrenches", Propeller(info))
+        builder.Connect(law.GetOutputPort("wrench_components"),
+                        propeller.get_command_input_port())
+        builder.ExportInput(law.GetInputPort("body_poses"), "body_poses")
+        builder.ConnectInput("body_poses", propeller.get_body_poses_input_port())
+        builder.ExportInput(law.GetInputPort("body_spatial_velocities"),
+                            "body_spatial_velocities")
+        builder.ExportOutput(propeller.get_spatial_forces_output_port(), "spatial_forces")
+        builder.ExportOutput(law.GetOutputPort("current_velocity_W"), "current_velocity_W")
+        builder.ExportOutput(law.GetOutputPort("vehicle_hydro_wrench_V"),
+                             "vehicle_hydro_wrench_V")
+        builder.BuildInto(self)
+
+    @property
+    def model(self) -> HydrodynamicModel:
+        """The resolved parameters (vehicle first)."""
+        return self._model
+
+    @property
+    def force_law(self) -> HydrodynamicWrenches:
+        """The Python force-law system inside (its context holds the lag history)."""
+        return self._law
+
+    def CalcHydroWrenches(self, plant_context, v_dot: np.ndarray,
+                          current_velocity_W: np.ndarray | None = None,
+                          fold_in: bool = True) -> np.ndarray:
+        """See ``HydrodynamicWrenches.CalcHydroWrenches``."""
+        return self._law.CalcHydroWrenches(plant_context, v_dot, current_velocity_W, fold_in)
 
     def CalcHydroMultibodyForces(self, plant_context, v_dot: np.ndarray,
                                  current_velocity_W: np.ndarray | None = None,

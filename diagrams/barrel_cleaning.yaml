@@ -31,6 +31,7 @@ navigation:
   delay_s: 0.1
 camera:
   rate_hz: 2.0
+  stop_after_s: 1.0
 identification:
   object_name: barrel
   identify_at_s: 0.0

@@ -45,9 +45,6 @@ vehicle (:func:`build_minimal_plant_side`) remains for fast unit tests of the
 controller arithmetic; the report says which was used.
 """
 
-from __future__ import annotations
-
-
 import dataclasses
 import math
 
@@ -371,7 +368,7 @@ def _discrete_jacobians(system, context, input_ports, step_scale: float = 1e-6,
         return next_state(context)
 
     A = np.zeros((x0.size, x0.size))
-    held = set(int(j) for j in held)
+    held = {int(j) for j in held}
     for j in range(x0.size):
         if j in held:
             continue

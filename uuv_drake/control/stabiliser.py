@@ -33,7 +33,9 @@ effective inertia J (rigid body + added mass, a constructor argument):
 kp = J ωn², kd = 2 ζ J ωn, ki = kp ωn · integral_ratio. The defaults
 (ωn = 0.8 rad/s, ζ = 1, integral_ratio = 0.15) keep ≥ 45° phase margin with
 the 100 ms, 10 Hz navigation (an effective lag of ≈ 150 ms) and the thruster
-lag; ``uuv-drake analyze hover`` reports the margins.
+lag; ``uuv-drake analyze hover`` reports the margins (real vehicle + arm:
+56.5–58.8° phase, 11.9–12.6 dB gain margin, crossovers 1.6–2.6 rad/s; ωn = 2
+leaves ≈ 20°, ωn = 4 is unstable).
 
 Why not Drake's ``PidController``: it is a continuous-time system (its integral
 is continuous state), so it would add continuous state to an otherwise

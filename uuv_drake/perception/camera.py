@@ -81,6 +81,9 @@ class StereoCameraConfig:
     """Capture rate [Hz]; the scene is rendered only at these instants."""
     offset_s: float = 0.0
     """Time of the first capture [s]."""
+    stop_after_s: float = float("inf")
+    """No captures after this time [s] (a scan for a one-off identification need not go
+    on rendering and adding noise at the capture rate for the whole run)."""
     render: bool = True
     """True: Drake RgbdSensor with RenderEngineVtk (headless EGL); False: Open3D ray cast of
     the scene's object meshes and seabed (same pinhole model, no renderer needed)."""
@@ -251,6 +254,8 @@ class StereoNoise(LeafSystem):
 
     def _capture(self, context, state) -> None:
         t = context.get_time()
+        if t > self._config.stop_after_s:
+            return
         index = round((t - self._config.offset_s) * self._config.rate_hz)
         rng = np.random.default_rng([self._seed, index])
         depth = np.asarray(self._depth.Eval(context).data, dtype=np.float32)[..., 0]

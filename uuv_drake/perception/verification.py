@@ -28,7 +28,8 @@ from uuv_drake.geometry import TriangleSurface
 class VerificationParams:
     """Check path, acceptance rule and scan triangulation (embedded in the scenario)."""
 
-    ring_radius_fractions: tuple[float, ...] = tuple(0.1 * k for k in range(1, 15))
+    ring_radius_fractions: list[float] = dataclasses.field(
+        default_factory=lambda: [0.1 * k for k in range(1, 15)])
     """Check path: concentric circles, radii as fractions of the model's silhouette radius;
     the outer ones probe around the silhouette for scanned matter the model does not explain."""
     foreground_margin_factor: float = 3.0

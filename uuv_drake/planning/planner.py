@@ -119,6 +119,18 @@ def plan_paths(
     return planned
 
 
+class _Frozen:
+    """An immutable value in abstract state: Drake copies abstract state (by deepcopy) at
+    every unrestricted update; the plan never changes once made, so sharing is safe."""
+
+    def __init__(self, value):
+        self.value = value
+        self.smooth = [p.smooth for p in value]  # one list object, so readers can cache on it
+
+    def __deepcopy__(self, memo):
+        return self
+
+
 class PathPlanner(LeafSystem):
     """Plans the tool paths when the identification is first accepted; holds them.
 
@@ -146,14 +158,17 @@ class PathPlanner(LeafSystem):
         self._accepted = self.DeclareVectorInputPort("accepted", 1)
         self._scan = self.DeclareAbstractInputPort("scanned_surface_W", AbstractValue.Make(None))
         self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
-        self._planned = self.DeclareAbstractState(AbstractValue.Make([]))
-        self._smooth = self.DeclareAbstractState(AbstractValue.Make([]))
+        self._planned = self.DeclareAbstractState(AbstractValue.Make(_Frozen([])))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=period_s, offset_sec=0.0,
                                                     update=self._update)
-        self.DeclareStateOutputPort("planned_paths", self._smooth)
+        self.DeclareAbstractOutputPort(
+            "planned_paths", lambda: AbstractValue.Make([]),
+            lambda context, output: output.set_value(
+                context.get_abstract_state(self._planned).get_value().smooth),
+            prerequisites_of_calc={self.abstract_state_ticket(self._planned)})
 
     def _update(self, context, state) -> None:
-        if context.get_abstract_state(self._planned).get_value():
+        if context.get_abstract_state(self._planned).get_value().value:
             return
         if self._accepted.Eval(context)[0] < 0.5:
             return
@@ -162,9 +177,8 @@ class PathPlanner(LeafSystem):
                              self._scan.Eval(context),
                              None if X_WC is None else X_WC.translation(),
                              self._reachability, self._symmetry, self._planner_config)
-        state.get_mutable_abstract_state(self._planned).set_value(planned)
-        state.get_mutable_abstract_state(self._smooth).set_value([p.smooth for p in planned])
+        state.get_mutable_abstract_state(self._planned).set_value(_Frozen(planned))
 
     def planned(self, context) -> list[PlannedPath]:
         """The planned paths held in this system's state in ``context`` (after a run)."""
-        return context.get_abstract_state(self._planned).get_value()
+        return context.get_abstract_state(self._planned).get_value().value

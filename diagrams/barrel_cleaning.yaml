@@ -29,9 +29,15 @@ current:
   velocity_W_mps: [0.1, 0.0, 0.0]
 navigation:
   delay_s: 0.1
+  position_noise_m: 0.0005
+  attitude_noise_rad: 0.0005
+stabiliser:
+  feedforward: true
+  feedforward_filter_s: 0.3
+  feedforward_lead_s: 0.0
 camera:
   rate_hz: 2.0
-  stop_after_s: 1.0
+  stop_after_s: 0.0
 identification:
   object_name: barrel
   identify_at_s: 0.0
@@ -39,6 +45,7 @@ paths:
   - name: longitudinal
     kind: barrel_longitudinal
     segment_forces_N: [60.0, 90.0, 60.0]
+    line_length_m: 0.30  # the tip sphere (r 25 mm) stays clear of the hoops' flanks
   - name: transverse
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]

@@ -16,6 +16,7 @@ objects:
     rpy_W_rad: [0.0, 0.0, 0.0]
 camera:
   rate_hz: 2.0
+  stop_after_s: 0.0  # one scan (t = 0): the one identified and exported
   scale_error: 0.003
 identification:
   object_name: barrel

@@ -57,7 +57,8 @@ def test_force_not_reached_holds_the_first_point_for_any_t(source):
     paths = source._paths
     contact = paths[0].pose(0.0)
     a0 = contact.rotation().matrix()[:, 2]
-    p_contact = contact.translation() - CONFIG.tool_tip_radius_m * a0
+    # G is held the tip radius plus the contact clearance off the surface (guarded move).
+    p_contact = contact.translation() - (CONFIG.tool_tip_radius_m + CONFIG.contact_clearance_m) * a0
     simulator = Simulator(source)
     context = simulator.get_mutable_context()
     source.GetInputPort("force_reached").FixValue(context, [0.0])

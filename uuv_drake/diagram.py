@@ -279,8 +279,15 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     drives.set_name("joint_drives")
     observer = builder.AddSystem(TorqueObserver(scenario.observer, scenario.drives))
     observer.set_name("torque_observer")
+    import dataclasses
+
+    # The model torques get the observer's own lag (0 for a shaft sensor: no lag).
+    estimator_config = dataclasses.replace(
+        scenario.force_estimator,
+        model_filter_bandwidth_radps=(scenario.observer.bandwidth_radps
+                                      if scenario.observer.kind == "observer" else 0.0))
     estimator = builder.AddSystem(ForceEstimator(
-        plant, scenario.force_estimator,
+        plant, estimator_config,
         link_hydrodynamics_from(hydro, plant, scenario.hydrodynamics.link_model_names)))
     estimator.set_name("force_estimator")
     force_pid = builder.AddSystem(ForcePid(scenario.force_pid))
@@ -321,6 +328,9 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
                     estimator.GetInputPort("tau_load_observed"))
     builder.Connect(plant.get_state_output_port(), estimator.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("vdot_commanded"), estimator.GetInputPort("vdot_commanded"))
+    # What differentiating the joint encoders gives (the discrete plant's last step).
+    builder.Connect(plant.get_generalized_acceleration_output_port(scene.arm),
+                    estimator.GetInputPort("vdot_measured"))
     # Force estimate → force PID → controller; force reached → path.
     builder.Connect(trajectory.GetOutputPort("force_setpoint_N"), force_pid.GetInputPort("force_setpoint_N"))
     builder.Connect(trajectory.GetOutputPort("approach_W"), force_pid.GetInputPort("approach_W"))
@@ -329,8 +339,13 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     builder.Connect(force_pid.GetOutputPort("force_reached"), trajectory.GetInputPort("force_reached"))
     # Stage 3: the arm's wrench on the vehicle, fed forward to the thrusters.
     if scenario.stabiliser.feedforward:
-        builder.Connect(estimator.GetOutputPort("wrench_arm_on_vehicle_C"),
-                        stabiliser.GetInputPort("wrench_arm_on_vehicle_C"))
+        wrench = estimator.GetOutputPort("wrench_arm_on_vehicle_C")
+        tau_f = scenario.stabiliser.feedforward_filter_s
+        if tau_f > 0:
+            wrench = _add_discrete_low_pass(builder, wrench, tau_f,
+                                            scenario.stabiliser.update_rate_hz,
+                                            "feedforward_filter")
+        builder.Connect(wrench, stabiliser.GetInputPort("wrench_arm_on_vehicle_C"))
 
     # Ground truth and logs.
     truth = builder.AddSystem(ToolContactTruth(plant, scene.tool))
@@ -362,6 +377,22 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     systems.update(planner=planner, trajectory=trajectory, drives=drives, observer=observer,
                    estimator=estimator, force_pid=force_pid, controller=controller)
     return systems
+
+
+def _add_discrete_low_pass(builder: DiagramBuilder, port, time_constant_s: float,
+                           rate_hz: float, name: str):
+    """A first-order low-pass (Drake C++ discrete LinearSystem) on ``port``; returns its
+    output port."""
+    from pydrake.systems.primitives import LinearSystem
+
+    n = port.size()
+    h = 1.0 / rate_hz
+    a = float(np.exp(-h / time_constant_s))
+    low_pass = builder.AddSystem(LinearSystem(a * np.eye(n), (1 - a) * np.eye(n), np.eye(n),
+                                              np.zeros((n, n)), h))
+    low_pass.set_name(name)
+    builder.Connect(port, low_pass.get_input_port())
+    return low_pass.get_output_port()
 
 
 def _reachability_check(scene: Scene, scenario):

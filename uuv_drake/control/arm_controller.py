@@ -78,9 +78,11 @@ class ArmControllerConfig:
     """Express the world target in V with the *measured* vehicle pose (the seed's
     double correction); false: with the station pose (tool fixed relative to V)."""
     vehicle_pose_filter_time_constant_s: float = 0.05
-    """First-order filter on the navigation's vehicle pose before the double correction
-    [s]. Navigation arrives in noisy 10 Hz steps; fed raw into a 200/s IK gain, each
-    step would be a torque-saturating jolt of the arm. 0 = no filter."""
+    """Time constant of each of the two cascaded first-order filters on the navigation's
+    vehicle pose before the double correction [s]. Navigation arrives in noisy 10 Hz
+    steps; fed raw (or through one first-order stage, whose output *rate* still jumps)
+    into a 200/s IK gain, each step is a torque-saturating jolt of the arm. Two stages
+    make the corrected target's velocity continuous. 0 = no filter."""
 
     # Inverse kinematics.
     task_position_gain_per_s: float = 200.0
@@ -428,9 +430,9 @@ class ArmController(LeafSystem):
         self._pose_filter_alpha = (
             1.0 if config.vehicle_pose_filter_time_constant_s <= 0 else
             1.0 - np.exp(-self._dt / config.vehicle_pose_filter_time_constant_s))
-        # [p_WV (3), R_WV row-major (9)] as filtered for the double correction.
-        self._vehicle_index = self.DeclareDiscreteState(
-            BasicVector(np.concatenate([self._p_WV_station, self._R_WV_station.reshape(9)])))
+        # Two filter stages, each [p_WV (3), R_WV row-major (9)], for the double correction.
+        station = np.concatenate([self._p_WV_station, self._R_WV_station.reshape(9)])
+        self._vehicle_index = self.DeclareDiscreteState(BasicVector(np.tile(station, 2)))
         self._tau_index = self.DeclareDiscreteState(n)
         self._vdot_index = self.DeclareDiscreteState(n)
         self._q_d_index = self.DeclareDiscreteState(n)
@@ -461,23 +463,31 @@ class ArmController(LeafSystem):
         p_VG_star, R_VG_star, _ = self._target(context)
         return p_VG_star, R_VG_star
 
-    def _filtered_vehicle_pose(self, context: Context, previous) -> tuple[np.ndarray, np.ndarray]:
-        """One step of the first-order filter on the measured vehicle pose: (p_WV, R_WV)."""
+    def _filtered_vehicle_pose(self, context: Context, previous):
+        """One step of the two-stage filter on the measured vehicle pose.
+
+        Returns (p_WV, R_WV) of the second stage and the new filter memory (24,)."""
         memory = previous.get_vector(self._vehicle_index).get_value()
-        p_f, R_f = memory[:3], memory[3:].reshape(3, 3)
-        p_m = self._p_WV_measured.Eval(context)
-        R_m = self._R_WV_measured.Eval(context).reshape(3, 3)
+        p_in = self._p_WV_measured.Eval(context)
+        R_in = self._R_WV_measured.Eval(context).reshape(3, 3)
         a = self._pose_filter_alpha
-        p = p_f + a * (p_m - p_f)
-        w = a * rotation_error(R_m, R_f)  # rotation vector from R_f toward R_m, in W
-        angle = np.linalg.norm(w)
-        if angle > 1e-12:
-            k = w / angle
-            K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-            R = (np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K) @ R_f
-        else:
-            R = R_f
-        return p, R
+        out = np.empty(24)
+        for stage in range(2):
+            p_f = memory[12 * stage:12 * stage + 3]
+            R_f = memory[12 * stage + 3:12 * stage + 12].reshape(3, 3)
+            p = p_f + a * (p_in - p_f)
+            w = a * rotation_error(R_in, R_f)  # rotation vector from R_f toward R_in, in W
+            angle = np.linalg.norm(w)
+            if angle > 1e-12:
+                k = w / angle
+                K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+                R = (np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K) @ R_f
+            else:
+                R = R_f
+            out[12 * stage:12 * stage + 3] = p
+            out[12 * stage + 3:12 * stage + 12] = R.reshape(9)
+            p_in, R_in = p, R
+        return p_in, R_in, out
 
     def _target(self, context: Context, vehicle_pose=None) -> tuple[np.ndarray, np.ndarray,
                                                                     np.ndarray]:
@@ -502,8 +512,8 @@ class ArmController(LeafSystem):
         n = self._n
         q = self._arm_state.Eval(context)[:n]
         q_d = np.minimum(np.maximum(q, self._q_lower), self._q_upper)
-        discrete_state.set_value(self._vehicle_index, np.concatenate([
-            self._p_WV_measured.Eval(context), self._R_WV_measured.Eval(context)]))
+        discrete_state.set_value(self._vehicle_index, np.tile(np.concatenate([
+            self._p_WV_measured.Eval(context), self._R_WV_measured.Eval(context)]), 2))
         discrete_state.set_value(self._q_d_index, q_d)
         discrete_state.set_value(self._v_d_index, np.zeros(n))
         memory = np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal])
@@ -518,8 +528,8 @@ class ArmController(LeafSystem):
         n, dt, config, plant = self._n, self._dt, self._config, self._plant
 
         # Target in V (double correction, filtered vehicle pose) and the measured state.
-        p_WV, R_WV = self._filtered_vehicle_pose(context, previous)
-        discrete_state.set_value(self._vehicle_index, np.concatenate([p_WV, R_WV.reshape(9)]))
+        p_WV, R_WV, filter_memory = self._filtered_vehicle_pose(context, previous)
+        discrete_state.set_value(self._vehicle_index, filter_memory)
         p_VG_star, R_VG_star, R_VW = self._target(context, (p_WV, R_WV))
         V_WG = self._V_WG_desired.Eval(context)
         x = self._arm_state.Eval(context)

@@ -85,6 +85,13 @@ class ForceEstimatorConfig:
     held [s] (a multiple of period_s). The force law costs several hundred us per call;
     buoyancy moves with the configuration and drag / added mass with the slow cleaning
     motion, so a 10 ms hold is well below the 2 % budget at cleaning speeds."""
+    model_filter_bandwidth_radps: float = 50.0
+    """The model part M_wz (inverse dynamics, gravity, water) passes through the same
+    first-order lag as the torque observer's M̂_dz (its bandwidth K_O) before the two are
+    subtracted [rad/s]; 0 = no filter (for the sensor variant). Subtracting an
+    instantaneous M_wz from a lagged M̂_dz leaves the lag's error of every inertial
+    torque in the force estimate — and, through the force loop, in the commanded
+    accelerations that make it: matched filtering removes that loop."""
     p_VC_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     """Centre of buoyancy C in the vehicle body frame V [m] (V's origin is at C by
     the conventions; nonzero only for a hull whose frame is elsewhere)."""
@@ -152,6 +159,9 @@ class ForceEstimator(LeafSystem):
       tau_load_observed (6,)    M_dz, load torque on the arm's output shafts [N m]
       state (nx,)               the plant's (measured) state [q; v]
       vdot_commanded (6,)       commanded arm joint accelerations [rad/s²] (zero if unconnected)
+      vdot_measured (6,)        measured arm joint accelerations [rad/s²] (differentiated
+                                encoder velocities); used instead of vdot_commanded when
+                                connected
       vehicle_acceleration (6,) vehicle's spatial acceleration [alpha_WV_W; a_WV_W]
                                 [rad/s², m/s²] (zero, hover, if unconnected)
     Output ports (discrete, updated every ``period_s``):
@@ -204,6 +214,7 @@ class ForceEstimator(LeafSystem):
             name="state", size=plant.num_positions() + plant.num_velocities()
         )
         self._vdot_commanded = self.DeclareVectorInputPort(name="vdot_commanded", size=6)
+        self._vdot_measured = self.DeclareVectorInputPort(name="vdot_measured", size=6)
         self._vehicle_acceleration = self.DeclareVectorInputPort(
             name="vehicle_acceleration", size=6
         )
@@ -211,6 +222,10 @@ class ForceEstimator(LeafSystem):
         self._F_W = self.DeclareDiscreteState(3)
         self._wrench = self.DeclareDiscreteState(6)
         self._tau_hydro = self.DeclareDiscreteState(nv)
+        self._tau_id_filtered = self.DeclareDiscreteState(nv)
+        self._filter_alpha = (
+            1.0 if config.model_filter_bandwidth_radps <= 0 else
+            1.0 - np.exp(-config.model_filter_bandwidth_radps * config.period_s))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=config.period_s, offset_sec=0.0, update=self._update
         )
@@ -250,11 +265,14 @@ class ForceEstimator(LeafSystem):
         vdot_arm: np.ndarray,
         vehicle_acceleration: np.ndarray | None = None,
         tau_hydro: np.ndarray | None = None,
+        tau_id_filter=None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One estimate: (F_G, F_W, wrench_arm_on_vehicle_C, M_ez, tau_hydro).
 
         ``tau_hydro`` (nv,): the links' hydrodynamic generalized forces to use; None:
-        compute them now (and return them, for holding). See the class docstring.
+        compute them now (and return them, for holding). ``tau_id_filter``: applied to
+        the model torques (nv,) before the subtraction (the system's matched lag; None
+        for an instantaneous estimate). See the class docstring.
         """
         plant, context, forces = self._plant, self._context, self._forces
         plant.SetPositionsAndVelocities(context, state)
@@ -272,6 +290,8 @@ class ForceEstimator(LeafSystem):
         plant.CalcForceElementsContribution(context, forces)
         forces.mutable_generalized_forces()[:] += tau_hydro
         tau_id = plant.CalcInverseDynamics(context, vdot, forces)
+        if tau_id_filter is not None:
+            tau_id = tau_id_filter(tau_id)
         M_ez = np.asarray(tau_load) - tau_id[self._arm_v]
 
         cfg = self._config
@@ -314,11 +334,15 @@ class ForceEstimator(LeafSystem):
     def _update(self, context: Context, state: DiscreteValues) -> None:
         if not self._config.enabled:
             return
-        vdot_arm = (
-            self._vdot_commanded.Eval(context)
-            if self._vdot_commanded.HasValue(context)
-            else np.zeros(6)
-        )
+        # The measured acceleration wins when connected: in contact a position servo
+        # commands v̇ = Kp·e into the surface that the arm never makes, and M·v̇_cmd would
+        # then be booked as inertia instead of contact (a large under-estimate).
+        if self._vdot_measured.HasValue(context):
+            vdot_arm = self._vdot_measured.Eval(context)
+        elif self._vdot_commanded.HasValue(context):
+            vdot_arm = self._vdot_commanded.Eval(context)
+        else:
+            vdot_arm = np.zeros(6)
         vehicle_acc = (
             self._vehicle_acceleration.Eval(context)
             if self._vehicle_acceleration.HasValue(context)
@@ -328,9 +352,22 @@ class ForceEstimator(LeafSystem):
         held = None
         if step % self._hydro_every != 0:
             held = context.get_discrete_state(self._tau_hydro).get_value()
+        previous = context.get_discrete_state(self._tau_id_filtered).get_value()
+        started = step > 0
+        alpha = self._filter_alpha
+        filtered = {}
+
+        def matched_lag(tau_id: np.ndarray) -> np.ndarray:
+            # The observer starts at the drives' static balance; so does this filter.
+            out = previous + alpha * (tau_id - previous) if started else tau_id.copy()
+            filtered["tau_id"] = out
+            return out
+
         F_G, F_W, wrench_C, _, tau_hydro = self.estimate(
-            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc, held
+            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc, held,
+            tau_id_filter=matched_lag,
         )
+        state.set_value(self._tau_id_filtered, filtered["tau_id"])
         state.set_value(self._tau_hydro, tau_hydro)
         state.set_value(self._F_G, F_G)
         state.set_value(self._F_W, F_W)

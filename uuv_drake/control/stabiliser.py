@@ -92,6 +92,10 @@ class StabiliserConfig:
     """Anti-windup: |ki ∫e| per DOF at most this [N m ×3, N ×3]."""
     feedforward: bool = True
     """Cancel the input ``wrench_arm_on_vehicle_C`` open-loop."""
+    feedforward_filter_s: float = 0.0
+    """Time constant of a first-order low-pass on the feed-forward wrench before it is
+    used [s] (0 = none). An *estimated* arm wrench (from joint torques, at 1 kHz) is
+    noisy; the thrusters can only follow its slow part anyway."""
     feedforward_lead_s: float = 0.1
     """Lead on the feed-forward's rotor commands that cancels the rotor lag [s]: the
     thrusters' ``time_constant_s``; 0 = no lead (see the module docstring)."""

@@ -346,7 +346,7 @@ class ObjectIdentifier(LeafSystem):
         due = capture_time >= self._config.identify_at_s and capture_time > held.cloud_time_s
         if not due or (held.count > 0 and not self._config.repeat):
             return
-        X_WC = self._X_WC.Eval(context)
+        X_WC = RigidTransform(self._X_WC.Eval(context))  # a copy: the port's value is reused
         result = identify_cloud(self._cloud.Eval(context), self._model, self._config)
         self.identification_count += 1
         new = _Held(

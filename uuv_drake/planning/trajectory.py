@@ -62,6 +62,11 @@ class TrajectoryConfig:
     """Radius of the tool's tip sphere [m] (models/tool.sdf: 0.025): the commanded G
     (the sphere's centre) is this far off the surface along −a, so the sphere just
     touches the path point."""
+    contact_clearance_m: float = 0.003
+    """The position target stays this far off the planned surface along −a [m]: the
+    approach ends just short of the surface and the force loop's displacement k closes
+    the gap (a guarded move), so an error in the identified surface is not hit at
+    approach speed under position control."""
     update_period_s: float = 0.001
     """Period of the discrete update that advances the phase clock [s]."""
     pause_run_on_force_loss: bool = False
@@ -148,7 +153,8 @@ def plan_phases(
     plan: list[PhaseSegment] = []
     X_prev = X_WG_initial
     for k, path in enumerate(paths):
-        X_contact = _tool_pose(path, 0.0, c.tool_tip_radius_m)
+        offset = c.tool_tip_radius_m + c.contact_clearance_m
+        X_contact = _tool_pose(path, 0.0, offset)
         a0 = X_contact.rotation().matrix()[:, 2]
         X_standoff = RigidTransform(X_contact.rotation(),
                                     X_contact.translation() - c.approach_standoff_m * a0)
@@ -173,7 +179,7 @@ def plan_phases(
         F1 = float(path.force_setpoint(path.length_m))
         plan.append(PhaseSegment(Phase.PRESS, k, c.press_ramp_s, X_contact, X_contact, 0.0, F0))
         plan.append(PhaseSegment(Phase.RUN, k, path.duration_s, X_contact,
-                                 _tool_pose(path, path.length_m, c.tool_tip_radius_m),
+                                 _tool_pose(path, path.length_m, offset),
                                  F0, F1, path=path))
         X_end = plan[-1].X_end
         plan.append(PhaseSegment(Phase.DWELL, k, c.end_dwell_s, X_end, X_end, F1, F1))
@@ -213,7 +219,8 @@ class ToolTrajectorySource(LeafSystem):
 
     Tool frame G: z_G = a (approach, into the surface), x_G = b (along the
     motion), y_G = a × b; G's origin is the tip-sphere centre,
-    ``tool_tip_radius_m`` off the surface point along −a.
+    ``tool_tip_radius_m + contact_clearance_m`` off the surface point along −a (the
+    force loop's k closes the clearance).
 
     With ``paths=None`` the paths arrive at run time on the abstract input
     ``planned_paths`` (a list of SmoothPath, empty until the object has been
@@ -374,7 +381,7 @@ class ToolTrajectorySource(LeafSystem):
             s, sdot = path.timing.at(tau)
             p, R, tangent, omega_s, force = path.lookup(s)
             a = R[:, 2]
-            r_tip = self._config.tool_tip_radius_m
+            r_tip = self._config.tool_tip_radius_m + self._config.contact_clearance_m
             w = omega_s * sdot
             # G sits r off the spline along −a, so v_G = ṡ·t − r·ȧ with ȧ = ω × a.
             w_cross_a = np.array([w[1] * a[2] - w[2] * a[1], w[2] * a[0] - w[0] * a[2],

@@ -33,8 +33,8 @@ navigation:
   attitude_noise_rad: 0.0005
 stabiliser:
   feedforward: true
-  feedforward_filter_s: 0.3
-  feedforward_lead_s: 0.0
+  feedforward_filter_s: 0.05
+  feedforward_lead_s: 0.1
 camera:
   rate_hz: 2.0
   stop_after_s: 0.0

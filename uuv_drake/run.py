@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import shutil
 import subprocess
 import tempfile
@@ -126,7 +127,7 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
                                                              variant_logs, variant_wall)
             variant_metrics["overrides"] = list(comparison.set)
             metrics.setdefault("comparisons", {})[comparison.name] = variant_metrics
-        (staging / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        (staging / "metrics.json").write_text(json.dumps(_finite(metrics), indent=2) + "\n")
         if scenario.output.plots:
             plots.write_plots(diagram, scenario, logs, staging / "plots", comparison_logs,
                               series=extras.get("series"), planned=extras.get("planned"))
@@ -142,6 +143,17 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return RunResult(metrics, out, logs)
+
+
+def _finite(value):
+    """NaN/inf → None, so metrics.json is strict JSON."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) -> dict:

@@ -77,7 +77,7 @@ class ArmControllerConfig:
     double_correction: bool = True
     """Express the world target in V with the *measured* vehicle pose (the seed's
     double correction); false: with the station pose (tool fixed relative to V)."""
-    vehicle_pose_filter_time_constant_s: float = 0.05
+    vehicle_pose_filter_time_constant_s: float = 0.15
     """Time constant of each of the two cascaded first-order filters on the navigation's
     vehicle pose before the double correction [s]. Navigation arrives in noisy 10 Hz
     steps; fed raw (or through one first-order stage, whose output *rate* still jumps)
@@ -85,9 +85,9 @@ class ArmControllerConfig:
     make the corrected target's velocity continuous. 0 = no filter."""
 
     # Inverse kinematics.
-    task_position_gain_per_s: float = 200.0
+    task_position_gain_per_s: float = 60.0
     """P gain on the tool position error inside the differential IK [1/s]."""
-    task_orientation_gain_per_s: float = 200.0
+    task_orientation_gain_per_s: float = 60.0
     """P gain on the tool orientation error inside the differential IK [1/s]."""
     ik_damping: float = 1e-3
     """Damping λ of the damped least squares, in the Jacobian's units (m, rad)."""
@@ -100,9 +100,12 @@ class ArmControllerConfig:
 
     # Joint servo (computed torque; gains in acceleration units, independent of inertia).
     servo_natural_frequency_rad_per_s: list[float] = dataclasses.field(
-        default_factory=lambda: [60.0] * NUM_ARM_JOINTS
+        default_factory=lambda: [30.0] * NUM_ARM_JOINTS
     )
-    """Closed-loop natural frequency ω of each joint's servo, Kp = ω² [rad/s]."""
+    """Closed-loop natural frequency ω of each joint's servo, Kp = ω² [rad/s]. Pressing
+    on a stiff surface (a compliant tip of ≈ 6·10⁴ N/m) adds the contact stiffness to
+    the servo loop: at 60 rad/s the arm chattered in contact (±10 rad/s² at the
+    joints), which ruined the torque-based force estimate; 30 rad/s does not."""
     servo_damping_ratio: float = 1.0
     """Damping ratio ζ of each joint's servo, Kd = 2 ζ ω [-]."""
     servo_integral_rate_per_s: float = 5.0
@@ -529,6 +532,7 @@ class ArmController(LeafSystem):
 
         # Target in V (double correction, filtered vehicle pose) and the measured state.
         p_WV, R_WV, filter_memory = self._filtered_vehicle_pose(context, previous)
+        old = previous.get_vector(self._vehicle_index).get_value()
         discrete_state.set_value(self._vehicle_index, filter_memory)
         p_VG_star, R_VG_star, R_VW = self._target(context, (p_WV, R_WV))
         V_WG = self._V_WG_desired.Eval(context)
@@ -553,6 +557,13 @@ class ArmController(LeafSystem):
         V_VG[3:] = p_VG_star - X_VG.translation()
         V_VG *= self._task_gain
         V_VG += (R_VW @ V_WG.reshape(2, 3).T).T.reshape(6)
+        if self._double_correction:
+            # Feed forward the vehicle's own motion (from the filtered pose): a still
+            # world target moves in V by −ω×p − v.
+            v_WV = (p_WV - old[12:15]) / dt
+            w_V = R_VW @ rotation_error(R_WV, old[15:24].reshape(3, 3)) / dt
+            V_VG[:3] -= w_V
+            V_VG[3:] -= R_VW @ v_WV + np.cross(w_V, p_VG_star)
         v_d = damped_least_squares_with_limits(
             J, V_VG, config.ik_damping,
             (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,

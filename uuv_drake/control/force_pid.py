@@ -40,9 +40,9 @@ class ForcePidConfig:
 
     enabled: bool = True
     """False: k stays zero and force_reached is 1 (position control only)."""
-    kp_m_per_N: float = 8e-6
+    kp_m_per_N: float = 2e-5
     """Proportional gain [m/N]."""
-    ki_m_per_Ns: float = 1.6e-4
+    ki_m_per_Ns: float = 4e-4
     """Integral gain [m/(N s)]; with an environment of stiffness k_env the loop's time
     constant is about 1 / (k_env ki)."""
     kd_m_s_per_N: float = 0.0

@@ -42,3 +42,32 @@ def test_bad_input_is_one_line_exit_2(tmp_path, args, needle):
     assert len(lines) == 1, result.stderr
     assert needle in lines[0]
     assert not (tmp_path / "o").exists(), "nothing may be half-written in --out"
+
+
+def test_barrel_identification_exports_paths_and_an_identifiable_scene(tmp_path):
+    out = tmp_path / "bi"
+    result = _cli("run", "barrel_identification", "--out", str(out), "--quiet",
+                  "--set", "output.recording=false")
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["identification"]["accepted"] is True
+    for name in ("longitudinal", "transverse"):
+        lines = (out / "paths" / f"{name}.csv").read_text().splitlines()
+        assert lines[0] == "s_m,x,y,z,ax,ay,az,bx,by,bz,force_N,projected"
+        assert len(lines) > 20
+        az = [float(line.split(",")[6]) for line in lines[1:]]
+        assert max(az) < -0.4, "the tool should press down onto the top of the barrel"
+    # The exported mesh/scene pair goes through the file API.
+    ident = _cli("identify", "--model", str(out / "identification" / "model.obj"),
+                 "--scene", str(out / "identification" / "scene.pcd"), "--json")
+    assert ident.returncode == 0, ident.stderr
+    answer = json.loads(ident.stdout)
+    assert list(answer)[:6] == ["pose", "fitness", "inlier_rmse_m", "Q_m", "accepted", "time_ms"]
+    assert answer["accepted"] is True
+
+
+def test_identify_bad_input_is_one_line_exit_2(tmp_path):
+    result = _cli("identify", "--model", str(tmp_path / "missing.obj"), "--scene",
+                  str(tmp_path / "missing.ply"))
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1

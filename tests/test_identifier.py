@@ -146,7 +146,8 @@ def test_barrel_identified_inside_diagram(tmp_path):
     """barrel_identification with the VTK renderer, noise only: pose within a few mm."""
     try:
         scenario, systems, simulator = _simulate("barrel_identification",
-                                                 ["camera.scale_error=0.0"], 0.6)
+                                                 ["camera.scale_error=0.0",
+                                                  "camera.stop_after_s=inf"], 0.6)
     except RuntimeError as error:
         if "Vtk" not in str(error) and "EGL" not in str(error):
             raise

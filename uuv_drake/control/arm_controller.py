@@ -89,6 +89,9 @@ class ArmControllerConfig:
     """P gain on the tool position error inside the differential IK [1/s]."""
     task_orientation_gain_per_s: float = 60.0
     """P gain on the tool orientation error inside the differential IK [1/s]."""
+    tool_roll_weight: float = 0.05
+    """Weight of the tool's roll about its own axis in the IK (1 = full 6-DOF pose;
+    small = the roll is nearly free, as it may be for a sphere-tipped tool) [-]."""
     ik_damping: float = 1e-3
     """Damping λ of the damped least squares, in the Jacobian's units (m, rad)."""
     joint_limit_margin_rad: float = 0.02
@@ -564,6 +567,14 @@ class ArmController(LeafSystem):
             w_V = R_VW @ rotation_error(R_WV, old[15:24].reshape(3, 3)) / dt
             V_VG[:3] -= w_V
             V_VG[3:] -= R_VW @ v_WV + np.cross(w_V, p_VG_star)
+        if config.tool_roll_weight < 1.0:
+            # A sphere-tipped tool does not care about its roll about its own axis a:
+            # weight that task row down, which frees a DOF to steer the wrist clear of
+            # its singularity (a hanging Puma pressing straight down sits next to q5 = 0).
+            a_V = R_VG_star[:, 2]
+            J = J.copy()
+            J[:3] -= (1.0 - config.tool_roll_weight) * np.outer(a_V, a_V @ J[:3])
+            V_VG[:3] -= (1.0 - config.tool_roll_weight) * a_V * (a_V @ V_VG[:3])
         v_d = damped_least_squares_with_limits(
             J, V_VG, config.ik_damping,
             (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,

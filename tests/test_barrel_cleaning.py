@@ -13,8 +13,8 @@ from uuv_drake.run import run_scenario
 from uuv_drake.scenarios import load_scenario
 
 SHORT = [
-    "paths=[{name: longitudinal, kind: barrel_longitudinal, segment_forces_N: [60.0],"
-    " line_length_m: 0.06}]",
+    ("paths=[{name: longitudinal, kind: barrel_longitudinal, segment_forces_N: [60.0],"
+     " line_length_m: 0.06}]"),
     "trajectory.approach_standoff_m=0.02",
     "trajectory.start_stop_ramp_s=1.0",
     "duration_s=30.0",

@@ -9,7 +9,7 @@ import pytest
 
 def _cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "uuv_drake.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
+                          text=True, cwd=cwd, timeout=600, check=False)
 
 
 def test_run_hover_writes_the_four_outputs(tmp_path):

@@ -48,7 +48,7 @@ class TriangleSurface:
             np.float64
         )
 
-    def transformed(self, X, frame: str) -> "TriangleSurface":
+    def transformed(self, X, frame: str) -> TriangleSurface:
         """This surface under the rigid transform X (a Drake RigidTransform or 4×4)."""
         T = X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X)
         v = self.vertices @ T[:3, :3].T + T[:3, 3]

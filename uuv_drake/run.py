@@ -33,8 +33,8 @@ class RunResult:
 
     def summary(self) -> str:
         m = self.metrics
-        lines = [f"scenario {m['scenario']}: {m['sim']['sim_s']:.1f} s simulated in "
-                 f"{m['sim']['wall_s']:.1f} s ({m['sim']['realtime_factor']:.1f}x real time)"]
+        lines = [(f"scenario {m['scenario']}: {m['sim']['sim_s']:.1f} s simulated in "
+                  f"{m['sim']['wall_s']:.1f} s ({m['sim']['realtime_factor']:.1f}x real time)")]
         if "vehicle" in m:
             v = m["vehicle"]
             lines.append(f"  vehicle: max |Δp| {v['max_position_deviation_mm']:.2f} mm, "

@@ -6,7 +6,6 @@ verified" (accepted False with a reason) rather than a wrong pose.
 
 from __future__ import annotations
 
-
 import argparse
 import dataclasses
 import json

@@ -53,11 +53,11 @@ def canonical_pose(X_WO: RigidTransform, symmetry, config: PlannerConfig) -> Rig
     R = X_WO.rotation().matrix()
     axis = np.asarray(symmetry.continuous_axis, dtype=float)
     axis /= np.linalg.norm(axis)
-    if symmetry.flip_axis is not None:
-        if np.dot(R @ axis, np.asarray(config.axis_direction_W, dtype=float)) < 0:
-            f = np.asarray(symmetry.flip_axis, dtype=float)
-            f /= np.linalg.norm(f)
-            R = R @ (2.0 * np.outer(f, f) - np.eye(3))  # 180° about the flip axis
+    pointing_back = np.dot(R @ axis, np.asarray(config.axis_direction_W, dtype=float)) < 0
+    if symmetry.flip_axis is not None and pointing_back:
+        f = np.asarray(symmetry.flip_axis, dtype=float)
+        f /= np.linalg.norm(f)
+        R = R @ (2.0 * np.outer(f, f) - np.eye(3))  # 180° about the flip axis
     # Rotate about the axis: maximise (R Rot(axis, θ) e_z) · up.
     up_O = R.T @ np.asarray(config.up_W, dtype=float)
     e_z = np.array([0.0, 0.0, 1.0])

@@ -14,7 +14,6 @@ arm-base transform X_VB.
 
 from __future__ import annotations
 
-
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path

@@ -329,7 +329,7 @@ class ToolTrajectorySource(LeafSystem):
     def _advance(self, context: Context, discrete_state: DiscreteValues) -> None:
         k_float, tau = context.get_discrete_state(self._state_index).get_value()
         k = int(k_float)
-        paths, plan = self._paths_and_plan(context)
+        _, plan = self._paths_and_plan(context)
         if k < 0:
             if plan:
                 discrete_state.set_value(self._state_index, [0.0, 0.0])

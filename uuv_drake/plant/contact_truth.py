@@ -80,7 +80,6 @@ class ArmBaseWrenchTruth(LeafSystem):
     def __init__(self, plant, vehicle, arm):
         super().__init__()
         from pydrake.multibody.tree import JointIndex
-        from pydrake.multibody.math import SpatialForce
 
         hull = plant.GetBodyByName("hull", vehicle)
         base = plant.GetBodyByName("puma_link_0", arm)
@@ -89,14 +88,12 @@ class ArmBaseWrenchTruth(LeafSystem):
             joint = plant.get_joint(JointIndex(i))
             if joint.parent_body().index() == hull.index() and (
                     joint.child_body().index() == base.index()):
+                # The reaction port is indexed by joint ordinal (JointIndex in old Drake).
                 self._joint = int(joint.ordinal()) if hasattr(joint, "ordinal") else i
-                X_VJc = joint.frame_on_parent().GetFixedPoseInBodyFrame() @ (
-                    joint.frame_on_child().GetFixedPoseInBodyFrame().inverse()
-                    @ joint.frame_on_child().GetFixedPoseInBodyFrame())
-                self._X_VJc = X_VJc
+                # A weld: Jc coincides with Jp, whose pose in the hull frame is fixed.
+                self._X_VJc = joint.frame_on_parent().GetFixedPoseInBodyFrame()
         if self._joint is None:
             raise RuntimeError("no joint between the hull and the arm base")
-        self._SpatialForce = SpatialForce
         self._reactions = self.DeclareAbstractInputPort(
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate())
         self.DeclareVectorOutputPort("wrench_arm_on_vehicle_C", BasicVector(6), self._calc)

@@ -31,6 +31,16 @@ navigation:
   delay_s: 0.1
   position_noise_m: 0.0005
   attitude_noise_rad: 0.0005
+force_pid:
+  # Tuned (see the tuning log): a stronger integral halves the steady error while the
+  # force loop tracks the surface's ramps (error ~ ramp rate / ki); a smaller kp keeps
+  # less estimate noise in k. ki 4e-3 limit-cycles (0.3 Hz) against the estimate's lag.
+  kp_m_per_N: 1.0e-5
+  ki_m_per_Ns: 2.0e-3
+arm_controller:
+  # Stiffer joint servo (still below the ~40 rad/s where contact chatter starts):
+  # the tool follows the path against the 20-30 N of friction within ~1 mm.
+  servo_natural_frequency_rad_per_s: [38.0, 38.0, 38.0, 38.0, 38.0, 38.0]
 stabiliser:
   feedforward: true
   feedforward_filter_s: 0.05
@@ -45,6 +55,7 @@ paths:
   - name: longitudinal
     kind: barrel_longitudinal
     segment_forces_N: [60.0, 90.0, 60.0]
+    force_ramp_s: 0.1  # short blend: little of the next level leaks into a segment's end
     line_length_m: 0.30  # the tip sphere (r 25 mm) stays clear of the hoops' flanks
   - name: transverse
     kind: barrel_transverse

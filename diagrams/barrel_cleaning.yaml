@@ -39,7 +39,7 @@ force_pid:
   ki_m_per_Ns: 2.0e-3
 arm_controller:
   # Stiffer joint servo (still below the ~40 rad/s where contact chatter starts):
-  # the tool follows the path against the 20-30 N of friction within ~1 mm.
+  # the tool follows the path against 20-30 N of friction (lateral rms ~0.8 mm, max ~2 mm).
   servo_natural_frequency_rad_per_s: [38.0, 38.0, 38.0, 38.0, 38.0, 38.0]
 stabiliser:
   feedforward: true
@@ -61,6 +61,6 @@ paths:
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
     axial_position_m: 0.0
-    arc_span_rad: 2.1
+    arc_span_rad: 1.6  # ±46° over the top: the hanging arm keeps its wrist clear of the limits
 output:
   transient_s: 0.0

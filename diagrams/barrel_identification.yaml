@@ -33,4 +33,4 @@ paths:
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
     axial_position_m: 0.0
-    arc_span_rad: 2.1
+    arc_span_rad: 1.6  # ±46° over the top: the hanging arm keeps its wrist clear of the limits

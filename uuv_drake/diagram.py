@@ -18,7 +18,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from uuv_drake.plant.scene import ARM_JOINTS, Scene, add_scene
 
-KNOWN_STAGES = ("stabiliser", "camera", "identifier", "trajectory", "arm_control",
+KNOWN_STAGES = ("stabiliser", "camera", "identifier", "arm_control",
                 "disturbance")
 
 

@@ -78,8 +78,9 @@ class Scenario:
     duration_s: float = 10.0
     """Simulated time [s]."""
     stages: list[str] = dataclasses.field(default_factory=list)
-    """Which stages are in the loop, e.g. [stabiliser, camera, identifier, trajectory,
-    arm_control]; the plant, hydrodynamics and thrusters are always there."""
+    """Which stages are in the loop: any of stabiliser, camera, identifier, arm_control
+    (path planner, trajectory, drives, observer, estimator, force PID, arm controller),
+    disturbance; the plant, hydrodynamics and thrusters are always there."""
     plant: PlantConfig = dataclasses.field(default_factory=PlantConfig)
     vehicle: VehicleConfig = dataclasses.field(default_factory=VehicleConfig)
     arm: ArmConfig = dataclasses.field(default_factory=ArmConfig)

@@ -286,3 +286,17 @@ def test_force_profile_switches_at_segment_boundaries_with_the_ramp(smooth):
     s = np.linspace(edges[0] - ramp, edges[0] + ramp, 101)
     assert np.all(np.diff(path.force_setpoint(s)) >= 0)
     assert math.isclose(path.force_setpoint(0.0), 60.0) and path.force_setpoint(path.length_m) == 60
+
+
+def test_reversed_transverse_arc_is_the_same_arc_travelled_backwards():
+    from uuv_drake.planning.paths import PathConfig, barrel_transverse_path
+
+    forward = barrel_transverse_path(PathConfig(name="t", kind="barrel_transverse",
+                                                segment_forces_N=[60.0, 90.0]))
+    backward = barrel_transverse_path(PathConfig(name="t", kind="barrel_transverse",
+                                                 segment_forces_N=[60.0, 90.0], reverse=True))
+    np.testing.assert_allclose(backward.points, forward.points[::-1], atol=1e-12)
+    np.testing.assert_allclose(backward.approach, forward.approach[::-1], atol=1e-12)
+    np.testing.assert_allclose(backward.along, -forward.along[::-1], atol=1e-12)
+    # The force levels follow the travel order: 60 N first, then 90 N.
+    assert backward.force_N[0] == 60.0 and backward.force_N[-1] == 90.0

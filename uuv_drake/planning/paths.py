@@ -91,6 +91,9 @@ class PathConfig:
     axial_position_m: float = 0.0
     """x of the transverse semicircle's plane, model frame [m] (0 = midway between
     the two rolling hoops of a 200 L drum)."""
+    reverse: bool = False
+    """Run the transverse arc from θ = +span/2 to −span/2 instead (which side the tool
+    starts on: the wrist's tilt then grows away from its singularity, not through it)."""
     arc_span_rad: float = math.pi
     """Angular span of the transverse arc, centred on the top [rad] (π = semicircle)."""
     point_spacing_m: float = 0.005
@@ -245,12 +248,14 @@ def barrel_transverse_path(config: PathConfig) -> ToolPath:
     r = config.barrel_radius_m
     arc_length = r * config.arc_span_rad
     n = max(2, round(arc_length / config.point_spacing_m) + 1)
-    theta = np.linspace(-config.arc_span_rad / 2, config.arc_span_rad / 2, n)
+    direction = -1.0 if config.reverse else 1.0
+    theta = direction * np.linspace(-config.arc_span_rad / 2, config.arc_span_rad / 2, n)
     radial = np.column_stack([np.zeros(n), -np.sin(theta), np.cos(theta)])
-    tangent = np.column_stack([np.zeros(n), -np.cos(theta), -np.sin(theta)])
+    tangent = direction * np.column_stack([np.zeros(n), -np.cos(theta), -np.sin(theta)])
     points = r * radial + np.array([config.axial_position_m, 0.0, 0.0])
     forces = _check_forces(config)
-    segment = _segments_from_fractions(r * (theta - theta[0]), forces, config.segment_fractions)
+    segment = _segments_from_fractions(r * np.abs(theta - theta[0]), forces,
+                                       config.segment_fractions)
     return ToolPath(
         name=config.name,
         points=points,

@@ -14,7 +14,11 @@ stages: [stabiliser, camera, identifier, arm_control]
 plant:
   seabed_z_W_m: -1.522
 arm:
-  initial_q_rad: [0.34, -0.689, 0.524, 0.0, 0.165, 2.80]
+  # Stowed to starboard, out of the camera's view: with the arm hanging over the
+  # barrel the scan missed the far half of the longitudinal path (dent included),
+  # which was then left unprojected. The joint-space transit (planning/rehearsal.py)
+  # takes the arm from here to each path's start.
+  initial_q_rad: [1.57, -0.5, 0.0, 0.0, 0.5, 0.0]
 objects:
   - kind: barrel
     name: barrel

@@ -9,6 +9,7 @@ import pytest
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
@@ -460,3 +461,49 @@ def test_config_loads_from_yaml():
     )
     assert config.double_correction is False
     assert config.servo_natural_frequency_rad_per_s[3] == 80.0
+
+
+def test_force_feedforward_adds_the_contact_points_jacobian_transpose_times_the_set_force():
+    """τ(F*) − τ(0) = J_Pᵀ F*, P the tip sphere's point on its axis, frame V = W here."""
+    config = ArmControllerConfig()
+    X_WG = _X_VG_nominal()
+    controller, context = _controller_alone(config, Q_NOMINAL, X_WG)
+    F_W = np.array([3.0, -5.0, 60.0])
+    controller.GetInputPort("F_setpoint_W").FixValue(context, F_W)
+    context_ff = context.Clone()
+    simulator = Simulator(controller, context_ff)
+    simulator.Initialize()
+    tau_with = controller.GetOutputPort("motor_torque_command").Eval(context_ff)
+    controller.GetInputPort("F_setpoint_W").FixValue(context, np.zeros(3))
+    simulator_0 = Simulator(controller, context)
+    simulator_0.Initialize()
+    tau_without = controller.GetOutputPort("motor_torque_command").Eval(context)
+    model = controller.arm_model
+    plant_context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(plant_context, Q_NOMINAL)
+    J_P = model.plant.CalcJacobianTranslationalVelocity(
+        plant_context, JacobianWrtVariable.kV, model.tool_frame, np.array([0.0, 0.0, 0.025]),
+        model.plant.world_frame(), model.plant.world_frame())
+    np.testing.assert_allclose(tau_with - tau_without, J_P.T @ F_W, rtol=1e-9, atol=1e-9)
+
+
+def test_joint_move_interpolates_from_where_it_found_the_arm():
+    """With joint_move active, q_d = q_start + λ (q_end − q_start), v_d = λ̇ (q_end − q_start)."""
+    config = ArmControllerConfig()
+    controller, context = _controller_alone(config, Q_NOMINAL, _X_VG_nominal())
+    q_end = Q_NOMINAL + np.array([0.2, -0.1, 0.1, 0.3, -0.2, 0.5])
+    controller.GetInputPort("joint_move").FixValue(
+        context, np.concatenate([[1.0, 0.25, 0.5], q_end]))
+    simulator = Simulator(controller, context)
+    simulator.Initialize()  # the move starts at the initial q_d = Q_NOMINAL
+    simulator.AdvanceTo(0.01)
+    q_d = controller.GetOutputPort("q_desired").Eval(context)
+    v_d = controller.GetOutputPort("v_desired").Eval(context)
+    np.testing.assert_allclose(q_d, Q_NOMINAL + 0.25 * (q_end - Q_NOMINAL), atol=1e-12)
+    np.testing.assert_allclose(v_d, 0.5 * (q_end - Q_NOMINAL), atol=1e-12)
+    # The end of the move: back to the IK, from q_end.
+    controller.GetInputPort("joint_move").FixValue(
+        context, np.concatenate([[1.0, 1.0, 0.0], q_end]))
+    simulator.AdvanceTo(0.02)
+    np.testing.assert_allclose(controller.GetOutputPort("q_desired").Eval(context), q_end,
+                               atol=1e-12)

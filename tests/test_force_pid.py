@@ -99,6 +99,28 @@ def test_direction_rate_limit_and_antiwindup():
         config.k_max_m - 2 * config.k_rate_limit_mps * config.period_s, rel=1e-9)
 
 
+
+def test_idle_negative_k_is_held_then_returned_slowly():
+    """After a release k < 0 (backed off); it must not jump back toward the surface."""
+    config = ForcePidConfig()
+    h = config.period_s
+    x = force_pid_initial_state()
+    for _ in range(2000):  # too hard: k goes negative
+        x = force_pid_step(x, 10.0, 40.0, config)
+    k0 = ForcePidState(x).k
+    assert k0 < -1e-3
+    steps_hold = round(config.idle_hold_s / h)
+    for _ in range(steps_hold - 2):
+        x = force_pid_step(x, 0.0, 0.0, config)
+    assert ForcePidState(x).k == pytest.approx(k0)  # held
+    for _ in range(1002):
+        x = force_pid_step(x, 0.0, 0.0, config)
+    # then returned at the slow idle rate (1 s after the hold ended).
+    assert ForcePidState(x).k == pytest.approx(k0 + config.idle_return_rate_mps * 1.0, abs=2 * h * config.idle_return_rate_mps)
+    for _ in range(int(-k0 / config.idle_return_rate_mps / h) + 10):
+        x = force_pid_step(x, 0.0, 0.0, config)
+    assert ForcePidState(x).k == 0.0
+
 class _SpringContact(LeafSystem):
     """F_W = k_env max(0, k - gap) a: the object's reaction projected on the approach."""
 

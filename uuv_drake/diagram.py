@@ -271,7 +271,14 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         builder.Connect(identifier.GetOutputPort(name), planner.GetInputPort(name))
     if "X_WC" in perception:
         builder.Connect(perception["X_WC"], planner.GetInputPort("X_WC"))
-    trajectory = builder.AddSystem(ToolTrajectorySource(None, scenario.trajectory, X_WG_initial))
+    arm_model = make_arm_model()
+    from uuv_drake.planning.rehearsal import TransitPlanner
+
+    transit = TransitPlanner(arm_model, scenario.vehicle.X_WV_station(), scenario.arm_controller,
+                             roll_samples=scenario.trajectory.rehearsal_roll_samples)
+    q_initial = plant.GetPositions(context, scene.arm)
+    trajectory = builder.AddSystem(ToolTrajectorySource(
+        None, scenario.trajectory, X_WG_initial, transit_planner=transit, q_initial=q_initial))
     trajectory.set_name("trajectory")
     builder.Connect(planner.GetOutputPort("planned_paths"), trajectory.GetInputPort("planned_paths"))
 
@@ -292,7 +299,6 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     estimator.set_name("force_estimator")
     force_pid = builder.AddSystem(ForcePid(scenario.force_pid))
     force_pid.set_name("force_pid")
-    arm_model = make_arm_model()
     controller = builder.AddSystem(ArmController(
         scenario.arm_controller, scenario.vehicle.X_WV_station(),
         viscous_friction_Nms_per_rad=np.asarray(scenario.drives.viscous_friction_Nms),
@@ -310,6 +316,8 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     builder.Connect(navigation.GetOutputPort("p_WV_measured"), controller.GetInputPort("p_WV_measured"))
     builder.Connect(navigation.GetOutputPort("R_WV_measured"), controller.GetInputPort("R_WV_measured"))
     builder.Connect(arm_state, controller.GetInputPort("arm_state"))
+    builder.Connect(trajectory.GetOutputPort("F_setpoint_W"), controller.GetInputPort("F_setpoint_W"))
+    builder.Connect(trajectory.GetOutputPort("joint_move"), controller.GetInputPort("joint_move"))
     # Controller → drives → plant.
     builder.Connect(controller.GetOutputPort("motor_torque_command"),
                     drives.GetInputPort("motor_torque_command"))

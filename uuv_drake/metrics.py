@@ -214,9 +214,15 @@ def paths_block(diagram, scenario, logs, context, series: ContactSeries | None =
         edges = np.concatenate([[0.0], smooth.segment_edges_m, [smooth.length_m]])
         forces = [float(smooth.force_setpoint(0.5 * (edges[i] + edges[i + 1])))
                   for i in range(len(edges) - 1)]
+        # A segment runs from the start of the blend out of the previous level (the
+        # setpoint change, from which settle_s counts) to the start of the blend into
+        # the next one: the blend's second half belongs to the next setpoint, and
+        # counting it here made every segment's end look unsettled.
+        half = 0.5 * smooth.force_ramp_m
+        starts = [0.0] + [e - half for e in edges[1:-1]]
+        ends = [e - half for e in edges[1:-1]] + [smooth.length_m + 1e-9]
         for i, setpoint in enumerate(forces):
-            sel = run & (series.s_m >= edges[i]) & (series.s_m < edges[i + 1] + (
-                1e-9 if i == len(forces) - 1 else 0.0))
+            sel = run & (series.s_m >= starts[i]) & (series.s_m < ends[i])
             if i == len(forces) - 1:
                 sel |= (series.phase == int(Phase.DWELL)) & (series.path_index == k)
             if np.count_nonzero(sel) < 3:

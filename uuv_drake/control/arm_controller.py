@@ -115,6 +115,16 @@ class ArmControllerConfig:
     """Integral action Ki = rate · Kp [1/s]; 0 disables it."""
     servo_integral_limit_rad: float = 0.01
     """Anti-windup bound on each joint's integrated position error [rad·s]."""
+    force_feedforward_fraction: float = 1.0
+    """Fraction of the set contact force fed forward as joint torque J_Pᵀ F* [-] (0 = off).
+    The seed's loop makes the force by position alone: the PID's k deflects the servo
+    until its stiffness pushes with F*, so every change of setpoint, of configuration
+    (the servo's Cartesian stiffness changes along the path) or of friction must be
+    integrated out by the slow force loop. With the torque the drives push with F*
+    from the start and k only trims the rest (parallel force/position control)."""
+    contact_point_G_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.025])
+    """Point P of the tool, in G, where the fed-forward force acts [m] (the tip sphere's
+    surface on its axis, as the force estimator's ``p_GP_contact_m``)."""
     acceleration_feedforward: bool = True
     """Feed forward v̇_d, the filtered rate of change of the IK's v_d."""
     acceleration_filter_time_constant_s: float = 0.01
@@ -331,6 +341,11 @@ class ArmController(LeafSystem):
       p_WV_measured (3,)    vehicle position in W as navigation reports it [m]
       R_WV_measured (9,)    vehicle attitude, rotation matrix row-major [-]
       arm_state (12,)       measured [q; v] of puma_joint_1 … 6 [rad, rad/s]
+      joint_move (9,)       optional: [active, λ, dλ/dt, q_end (6)] from the trajectory;
+                            while active, q_d = q_start + λ (q_end − q_start) with
+                            q_start the q_d the move began at (no IK)
+      F_setpoint_W (3,)     optional: set force of the tool on the object, W [N]; fed
+                            forward as J_Pᵀ F (``force_feedforward_fraction``)
     Output ports:
       motor_torque_command (6,) output-shaft torque command [N·m]
       vdot_commanded (6,)   commanded joint acceleration v̇_cmd [rad/s²]
@@ -431,6 +446,9 @@ class ArmController(LeafSystem):
         self._p_WV_measured = self.DeclareVectorInputPort("p_WV_measured", 3)
         self._R_WV_measured = self.DeclareVectorInputPort("R_WV_measured", 9)
         self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * n)
+        self._F_setpoint = self.DeclareVectorInputPort("F_setpoint_W", 3)
+        self._joint_move = self.DeclareVectorInputPort("joint_move", 9)
+        self._p_GP = np.asarray(config.contact_point_G_m, dtype=float).reshape(3)
 
         # Discrete state: four output groups and the controller's memory.
         self._pose_filter_alpha = (
@@ -447,6 +465,8 @@ class ArmController(LeafSystem):
         self._memory_index = self.DeclareDiscreteState(
             BasicVector(np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal]))
         )
+        # [joint move active (0/1), q_start (6)]
+        self._move_index = self.DeclareDiscreteState(n + 1)
         self._n = n
 
         self.DeclareStateOutputPort("motor_torque_command", self._tau_index)
@@ -531,24 +551,40 @@ class ArmController(LeafSystem):
 
     def _compute(self, context: Context, previous, discrete_state: DiscreteValues) -> None:
         """One controller period: target, IK step, servo; writes every state group."""
-        n, dt, config, plant = self._n, self._dt, self._config, self._plant
+        n = self._n
 
         # Target in V (double correction, filtered vehicle pose) and the measured state.
         p_WV, R_WV, filter_memory = self._filtered_vehicle_pose(context, previous)
         old = previous.get_vector(self._vehicle_index).get_value()
         discrete_state.set_value(self._vehicle_index, filter_memory)
         p_VG_star, R_VG_star, R_VW = self._target(context, (p_WV, R_WV))
-        V_WG = self._V_WG_desired.Eval(context)
         x = self._arm_state.Eval(context)
         q, v = x[:n], x[n:]
         q_d = previous.get_vector(self._q_d_index).get_value().copy()
         v_d_previous = previous.get_vector(self._v_d_index).get_value()
         # memory = [filtered v̇_d, ∫(q_d − q), F_c estimate, b estimate]; views, updated in place.
         memory = previous.get_vector(self._memory_index).get_value().copy()
-        vdot_ff, integral = memory[:n], memory[n:2 * n]
-        fc_hat, b_hat = memory[2 * n:3 * n], memory[3 * n:]
 
-        # Differential IK at the commanded configuration, task P gain on the pose error.
+        move = self._joint_move.Eval(context) if self._joint_move.HasValue(context) else None
+        if move is not None and move[0] > 0.5:
+            # Joint-space transit: no IK; from where the move found q_d to q_end.
+            move_state = previous.get_vector(self._move_index).get_value()
+            q_start = move_state[1:] if move_state[0] > 0.5 else q_d
+            discrete_state.set_value(self._move_index, np.concatenate([[1.0], q_start]))
+            q_end = move[3:]
+            v_d = move[2] * (q_end - q_start)
+            q_d = q_start + move[1] * (q_end - q_start)
+        else:
+            if move is not None:
+                discrete_state.set_value(self._move_index, np.zeros(n + 1))
+            v_d, q_d = self._ik_step(context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW)
+        return self._servo(context, discrete_state, x, q, v, q_d, v_d, v_d_previous, memory,
+                           R_VW)
+
+    def _ik_step(self, context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW):
+        """Differential IK at the commanded configuration q_d; returns (v_d, q_d + dt v_d)."""
+        dt, config, plant = self._dt, self._config, self._plant
+        V_WG = self._V_WG_desired.Eval(context)
         plant.SetPositions(self._ik_context, q_d)
         X_VG = self._tool_frame.CalcPoseInWorld(self._ik_context)
         J = plant.CalcJacobianSpatialVelocity(
@@ -580,8 +616,13 @@ class ArmController(LeafSystem):
             (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,
             self._speed_limit, config.ik_max_locking_passes,
         )
-        q_d += dt * v_d
+        return v_d, q_d + dt * v_d
 
+    def _servo(self, context, discrete_state, x, q, v, q_d, v_d, v_d_previous, memory, R_VW):
+        """Computed-torque servo toward (q_d, v_d); writes the output and memory states."""
+        n, dt, config, plant = self._n, self._dt, self._config, self._plant
+        vdot_ff, integral = memory[:n], memory[n:2 * n]
+        fc_hat, b_hat = memory[2 * n:3 * n], memory[3 * n:]
         # Joint servo: commanded acceleration, then computed torque.
         if config.acceleration_feedforward:
             vdot_ff += self._vdot_filter_alpha * ((v_d - v_d_previous) / dt - vdot_ff)
@@ -596,6 +637,13 @@ class ArmController(LeafSystem):
             tau -= self._gravity_fn(q, R_VW.T)
         else:
             tau -= self._model.gravity_generalized_forces(self._dynamics_context, R_VW @ self._g_W)
+        if config.force_feedforward_fraction != 0.0 and self._F_setpoint.HasValue(context):
+            F_W = self._F_setpoint.Eval(context)
+            if F_W.any():
+                J_P = plant.CalcJacobianTranslationalVelocity(
+                    self._dynamics_context, JacobianWrtVariable.kV, self._tool_frame,
+                    self._p_GP, self._world, self._world)
+                tau += config.force_feedforward_fraction * (J_P.T @ (R_VW @ F_W))
         tau += config.friction_compensation_fraction * friction_compensation(
             v_d, b_hat, fc_hat, config.friction_smoothing_speed_rad_per_s
         )

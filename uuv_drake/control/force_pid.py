@@ -15,7 +15,13 @@ Details a real loop needs:
   tracks the limited output (so it never holds more than k itself);
 * a rate limit on k (the arm is asked for no faster correction than this);
 * below ``min_active_setpoint_N`` (approach, retract) the loop is idle: the
-  integrator resets and k returns to zero at the rate limit;
+  integrator resets and k returns to zero. A positive k (the target beyond the
+  planned surface) goes back at once at the rate limit: that is away from the
+  surface. A negative k (left by the release, which backs the tool off until the
+  force is gone) is held for ``idle_hold_s`` and then returned at
+  ``idle_return_rate_mps``, slower than the retract moves away: returning it at
+  once would throw the tool back into the surface it has just left (a 115 N
+  spike at the start of every retract, measured before this rule);
 * ``force_reached`` is 1 once |error| < ``reached_band_fraction`` x setpoint has
   held for ``reached_hold_s``, and stays latched until the setpoint changes
   (a new segment: 60 -> 90 N re-qualifies) or the loop goes idle. Latching keeps
@@ -57,6 +63,12 @@ class ForcePidConfig:
     """Largest |dk/dt| [m/s]."""
     min_active_setpoint_N: float = 1.0
     """Setpoints below this mean 'no contact wanted': the loop idles [N]."""
+    idle_hold_s: float = 1.0
+    """When the loop goes idle, a negative k (toward −a, off the surface) is held this
+    long before it returns to zero [s]."""
+    idle_return_rate_mps: float = 0.002
+    """Rate at which a negative k returns to zero once idle (toward the surface) [m/s];
+    keep it below the trajectory's retract speed."""
     reached_band_fraction: float = 0.05
     """force_reached band: |error| < this x setpoint [-]."""
     reached_hold_s: float = 0.5
@@ -97,8 +109,15 @@ def force_pid_step(
     )
     max_step = config.k_rate_limit_mps * h
     if setpoint_N < config.min_active_setpoint_N:
-        k = k_previous - min(max(k_previous, -max_step), max_step)
-        return np.array([k, k, force_N, 0.0, 0.0, 0.0, setpoint_N])
+        # Idle: time_in_band counts the time since the loop went idle.
+        idle_s = time_in_band + h if setpoint < config.min_active_setpoint_N else h
+        if k_previous >= 0.0:  # back off the surface at once
+            k = k_previous - min(k_previous, max_step)
+        elif idle_s >= config.idle_hold_s:  # toward the surface: late and slowly
+            k = k_previous + min(-k_previous, config.idle_return_rate_mps * h)
+        else:
+            k = k_previous
+        return np.array([k, k, force_N, 0.0, idle_s, 0.0, setpoint_N])
     if setpoint_N != setpoint:
         time_in_band, reached, setpoint = 0.0, 0.0, setpoint_N
 

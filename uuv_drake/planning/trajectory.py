@@ -67,6 +67,17 @@ class TrajectoryConfig:
     approach ends just short of the surface and the force loop's displacement k closes
     the gap (a guarded move), so an error in the identified surface is not hit at
     approach speed under position control."""
+    joint_space_transit: bool = True
+    """Make the move across between paths in joint space, to the configuration that
+    rehearsing the next path kinematically shows to keep the wrist clear of its limits
+    and its singularity (:mod:`uuv_drake.planning.rehearsal`); needs a transit planner
+    (the diagram gives one). False: a Cartesian move with slerped orientation."""
+    transit_joint_speed_radps: float = 0.3
+    """Largest joint speed of a joint-space transit [rad/s]."""
+    rehearsal_roll_samples: int = 12
+    """Tool rolls about a tried for each path's start configuration [-]."""
+    rehearsal_sample_m: float = 0.005
+    """Spacing of the poses the rehearsal follows along a path [m]."""
     update_period_s: float = 0.001
     """Period of the discrete update that advances the phase clock [s]."""
     pause_run_on_force_loss: bool = False
@@ -107,13 +118,20 @@ class PhaseSegment:
     profile: SpeedProfile | None = None
     path: SmoothPath | None = None
     axis_angle: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
+    roll_rad: float = 0.0
+    """RUN: the roll of the tool about a added to the path's orientation [rad]."""
+    q_end: np.ndarray | None = None
+    """Joint-space move (TRANSIT only): the configuration the arm goes to [rad]; the
+    Cartesian X_start → X_end is then only indicative."""
 
 
-def _tool_pose(path: SmoothPath, s: float, tip_radius_m: float) -> RigidTransform:
-    """Pose of G (tip-sphere centre) touching the surface at T(s)."""
+def _tool_pose(path: SmoothPath, s: float, tip_radius_m: float,
+               roll_rad: float = 0.0) -> RigidTransform:
+    """Pose of G (tip-sphere centre) touching the surface at T(s), rolled about a."""
     X = path.pose(s)
     a = X.rotation().matrix()[:, 2]
-    return RigidTransform(X.rotation(), X.translation() - tip_radius_m * a)
+    R = X.rotation() if roll_rad == 0.0 else X.rotation() @ RotationMatrix.MakeZRotation(roll_rad)
+    return RigidTransform(R, X.translation() - tip_radius_m * a)
 
 
 def _move(
@@ -134,10 +152,62 @@ def _move(
                         axis_angle=(axis_W, angle))
 
 
+def _joint_move(index: int, X0: RigidTransform, X1: RigidTransform, q0: np.ndarray,
+                q1: np.ndarray, config: TrajectoryConfig) -> PhaseSegment:
+    """A joint-space TRANSIT q0 → q1, timed by the slower of the Cartesian and joint limits."""
+    move = _move(Phase.TRANSIT, index, X0, X1, config.transit_speed_mps,
+                 config.transit_angular_speed_radps, config.move_ramp_s)
+    cruise_s = max(float(np.max(np.abs(q1 - q0))) / config.transit_joint_speed_radps,
+                   move.duration_s - (move.profile.ramp_s if move.profile else 0.0), 1e-3)
+    profile = SpeedProfile(1.0, 1.0 / cruise_s, config.move_ramp_s)
+    return dataclasses.replace(move, duration_s=profile.duration_s, profile=profile,
+                               q_end=np.asarray(q1, dtype=float).copy())
+
+
+def _path_start(path: SmoothPath, offset: float, roll: float, config: TrajectoryConfig
+                ) -> tuple[RigidTransform, RigidTransform]:
+    """(contact pose, standoff pose) of G at a path's first point."""
+    X_contact = _tool_pose(path, 0.0, offset, roll)
+    a0 = X_contact.rotation().matrix()[:, 2]
+    X_standoff = RigidTransform(X_contact.rotation(),
+                                X_contact.translation() - config.approach_standoff_m * a0)
+    return X_contact, X_standoff
+
+
+def _transit_waypoints(X_prev: RigidTransform, X_standoff: RigidTransform,
+                       config: TrajectoryConfig) -> list[RigidTransform]:
+    """Up to ``transit_clearance_m`` above the higher end, across, and down."""
+    z_top = max(X_prev.translation()[2], X_standoff.translation()[2]) + config.transit_clearance_m
+    p_up = X_prev.translation().copy()
+    p_up[2] = z_top
+    p_over = X_standoff.translation().copy()
+    p_over[2] = z_top
+    return [X_prev, RigidTransform(X_prev.rotation(), p_up),
+            RigidTransform(X_standoff.rotation(), p_over), X_standoff]
+
+
+def _rehearsal_poses(X_over: RigidTransform, X_standoff: RigidTransform,
+                     X_contact: RigidTransform, path: SmoothPath, offset: float, roll: float,
+                     config: TrajectoryConfig) -> list[RigidTransform]:
+    """The tool poses (W) from the end of a joint-space transit to the end of the path."""
+    step = config.rehearsal_sample_m
+    poses = []
+    for X0, X1 in ((X_over, X_standoff), (X_standoff, X_contact)):
+        n = max(2, math.ceil(np.linalg.norm(X1.translation() - X0.translation()) / step))
+        for lam in np.linspace(0.0, 1.0, n)[1:]:
+            poses.append(RigidTransform(X1.rotation(),
+                                        X0.translation() + lam * (X1.translation() - X0.translation())))
+    n = max(2, math.ceil(path.length_m / step) + 1)
+    poses += [_tool_pose(path, s, offset, roll) for s in np.linspace(0.0, path.length_m, n)]
+    return poses
+
+
 def plan_phases(
     paths: Sequence[SmoothPath],
     config: TrajectoryConfig,
     X_WG_initial: RigidTransform | None = None,
+    transit_planner=None,
+    q_initial: np.ndarray | None = None,
 ) -> list[PhaseSegment]:
     """The sequence of phases through ``paths``.
 
@@ -145,32 +215,48 @@ def plan_phases(
     RUN → DWELL → RELEASE → RETRACT, then DONE. The first TRANSIT is there only
     if ``X_WG_initial`` is given (else the tool starts at the first standoff).
     Transits between paths go up to ``transit_clearance_m`` above the higher
-    end, across, and down.
+    end, across, and down. With a ``transit_planner``
+    (:class:`uuv_drake.planning.rehearsal.TransitPlanner`), ``q_initial`` (the arm's
+    configuration at ``X_WG_initial``) and ``config.joint_space_transit``, the move
+    across is a joint-space move to the configuration the rehearsal of the path
+    chooses (a Cartesian move where the IK finds no candidate at all).
     """
     if not paths:
         raise ScenarioError("the trajectory has no paths; add at least one to `paths:`")
     c = config
     plan: list[PhaseSegment] = []
     X_prev = X_WG_initial
+    q_prev = None
+    if transit_planner is not None and q_initial is not None and c.joint_space_transit:
+        q_prev = np.asarray(q_initial, dtype=float)
     for k, path in enumerate(paths):
         offset = c.tool_tip_radius_m + c.contact_clearance_m
-        X_contact = _tool_pose(path, 0.0, offset)
-        a0 = X_contact.rotation().matrix()[:, 2]
-        X_standoff = RigidTransform(X_contact.rotation(),
-                                    X_contact.translation() - c.approach_standoff_m * a0)
+
+        roll = 0.0
+        choice = None
+        if X_prev is not None and q_prev is not None:
+            X_up = _transit_waypoints(X_prev, _path_start(path, offset, 0.0, c)[1], c)[1]
+            q_up, _ = transit_planner.solve_ik(transit_planner.to_vehicle(X_up), q_prev,
+                                               roll_weight=transit_planner.roll_weight)
+
+            def poses_for_roll(r: float, path=path, offset=offset, X_prev=X_prev):
+                X_c, X_s = _path_start(path, offset, r, c)
+                over = _transit_waypoints(X_prev, X_s, c)[2]
+                return over, _rehearsal_poses(over, X_s, X_c, path, offset, r, c)
+
+            choice = transit_planner.choose(q_up, poses_for_roll)
+            roll = choice.roll_rad if choice is not None else 0.0
+        X_contact, X_standoff = _path_start(path, offset, roll, c)
         if X_prev is not None:
-            z_top = max(X_prev.translation()[2], X_standoff.translation()[2]) + c.transit_clearance_m
-            p_up = X_prev.translation().copy()
-            p_up[2] = z_top
-            p_over = X_standoff.translation().copy()
-            p_over[2] = z_top
-            waypoints = [X_prev, RigidTransform(X_prev.rotation(), p_up),
-                         RigidTransform(X_standoff.rotation(), p_over), X_standoff]
-            for X0, X1 in itertools.pairwise(waypoints):
+            waypoints = _transit_waypoints(X_prev, X_standoff, c)
+            for i, (X0, X1) in enumerate(itertools.pairwise(waypoints)):
                 move = _move(Phase.TRANSIT, k, X0, X1, c.transit_speed_mps,
                              c.transit_angular_speed_radps, c.move_ramp_s)
+                if i == 1 and choice is not None:
+                    move = _joint_move(k, X0, X1, q_up, choice.q_start, c)
                 if move.duration_s > 0:
                     plan.append(move)
+        q_prev = choice.q_end if choice is not None else None
         approach = _move(Phase.APPROACH, k, X_standoff, X_contact, c.approach_speed_mps,
                          c.transit_angular_speed_radps, c.move_ramp_s)
         if approach.duration_s > 0:
@@ -179,8 +265,8 @@ def plan_phases(
         F1 = float(path.force_setpoint(path.length_m))
         plan.append(PhaseSegment(Phase.PRESS, k, c.press_ramp_s, X_contact, X_contact, 0.0, F0))
         plan.append(PhaseSegment(Phase.RUN, k, path.duration_s, X_contact,
-                                 _tool_pose(path, path.length_m, offset),
-                                 F0, F1, path=path))
+                                 _tool_pose(path, path.length_m, offset, roll),
+                                 F0, F1, path=path, roll_rad=roll))
         X_end = plan[-1].X_end
         plan.append(PhaseSegment(Phase.DWELL, k, c.end_dwell_s, X_end, X_end, F1, F1))
         plan.append(PhaseSegment(Phase.RELEASE, k, c.release_ramp_s, X_end, X_end, F1, 0.0))
@@ -204,6 +290,10 @@ class _Sample:
     s_m: float
     phase: int
     path_index: int
+    joint_move: np.ndarray = dataclasses.field(default_factory=lambda: _NO_JOINT_MOVE)
+
+
+_NO_JOINT_MOVE = np.zeros(9)
 
 
 class ToolTrajectorySource(LeafSystem):
@@ -228,6 +318,12 @@ class ToolTrajectorySource(LeafSystem):
     ``planning.planner.PathPlanner``); until then the tool holds
     ``X_WG_initial`` (phase WAIT).
 
+    With ``transit_planner`` (:class:`uuv_drake.planning.rehearsal.TransitPlanner`)
+    and ``q_initial`` (the arm's configuration at ``X_WG_initial``), the moves across
+    are joint-space moves (``joint_move`` port) to configurations chosen by
+    rehearsing each path, and each path is run with the tool roll that rehearsal
+    chose (see :func:`plan_phases`).
+
     Input ports:
       force_reached (1,)      1 if the contact force has reached its setpoint, else 0
       planned_paths           (only with paths=None) list[SmoothPath] in W
@@ -244,6 +340,9 @@ class ToolTrajectorySource(LeafSystem):
       path_s_m (1,)           arc length reached along the current path [m]
       phase (1,)              ``Phase`` value (TRANSIT 0 … DONE 7)
       path_index (1,)         index of the current path in ``paths``
+      joint_move (9,)         [active (0/1), λ, dλ/dt, q_end (6)]: during a joint-space
+                              transit the arm goes q_start + λ (q_end − q_start), q_start
+                              being where the move found it [-, -, 1/s, rad]
     """
 
     def __init__(
@@ -251,10 +350,13 @@ class ToolTrajectorySource(LeafSystem):
         paths: Sequence[SmoothPath] | None,
         config: TrajectoryConfig | None = None,
         X_WG_initial: RigidTransform | None = None,
+        transit_planner=None,
+        q_initial: np.ndarray | None = None,
     ) -> None:
         super().__init__()
         self._config = config or TrajectoryConfig()
         self._X_WG_initial = X_WG_initial
+        self._transit = (transit_planner, q_initial)
         self._dynamic = paths is None
         if self._dynamic:
             if X_WG_initial is None:
@@ -262,7 +364,7 @@ class ToolTrajectorySource(LeafSystem):
             self._paths, self._plan = [], []
         else:
             self._paths = list(paths)
-            self._plan = plan_phases(self._paths, self._config, X_WG_initial)
+            self._plan = plan_phases(self._paths, self._config, X_WG_initial, *self._transit)
         self._plans: dict[int, tuple[list, list[PhaseSegment]]] = {}
         self._period = self._config.update_period_s
         self._cache_key: tuple | None = None
@@ -294,6 +396,7 @@ class ToolTrajectorySource(LeafSystem):
         self._declare_vector("path_s_m", 1, lambda s: [s.s_m], deps)
         self._declare_vector("phase", 1, lambda s: [float(s.phase)], deps)
         self._declare_vector("path_index", 1, lambda s: [float(s.path_index)], deps)
+        self._declare_vector("joint_move", 9, lambda s: s.joint_move, deps)
 
     def _declare_vector(self, name: str, size: int, getter, deps) -> None:
         def calc(context: Context, output: BasicVector) -> None:
@@ -317,7 +420,8 @@ class ToolTrajectorySource(LeafSystem):
             return [], []
         key = id(paths)
         if key not in self._plans:
-            self._plans[key] = (paths, plan_phases(paths, self._config, self._X_WG_initial))
+            self._plans[key] = (paths, plan_phases(paths, self._config, self._X_WG_initial,
+                                                   *self._transit))
         return self._plans[key]
 
     def nominal_duration_s(self) -> float:
@@ -380,6 +484,8 @@ class ToolTrajectorySource(LeafSystem):
             path = seg.path
             s, sdot = path.timing.at(tau)
             p, R, tangent, omega_s, force = path.lookup(s)
+            if seg.roll_rad != 0.0:
+                R = R @ RotationMatrix.MakeZRotation(seg.roll_rad).matrix()
             a = R[:, 2]
             r_tip = self._config.tool_tip_radius_m + self._config.contact_clearance_m
             w = omega_s * sdot
@@ -399,8 +505,12 @@ class ToolTrajectorySource(LeafSystem):
                 AngleAxis(lam * angle, seg.X_start.rotation().inverse() @ axis_W))
             X = RigidTransform(R, p0 + lam * (p1 - p0))
             V = np.concatenate([axis_W * angle * lam_dot, (p1 - p0) * lam_dot])
+            joint_move = _NO_JOINT_MOVE
+            if seg.q_end is not None:
+                joint_move = np.concatenate([[1.0, lam, lam_dot], seg.q_end])
             return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2],
-                           self._s_outside(seg, paths), int(seg.phase), seg.path_index)
+                           self._s_outside(seg, paths), int(seg.phase), seg.path_index,
+                           joint_move)
         # Holds: PRESS, DWELL, RELEASE, DONE.
         if seg.duration_s > 0 and math.isfinite(seg.duration_s):
             x = min(max(tau / seg.duration_s, 0.0), 1.0)

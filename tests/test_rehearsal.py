@@ -1,0 +1,85 @@
+"""Joint-space transits chosen by rehearsal (uuv_drake.planning.rehearsal)."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from uuv_drake.control.arm_controller import ArmControllerConfig, make_arm_model
+from uuv_drake.planning.paths import SmoothPath, make_model_path, transfer_path
+from uuv_drake.planning.rehearsal import TransitPlanner, wrist_flipped
+from uuv_drake.planning.trajectory import Phase, TrajectoryConfig, plan_phases
+from uuv_drake.scenarios import load_scenario
+
+SCENARIO = load_scenario("barrel_cleaning")
+X_WV = SCENARIO.vehicle.X_WV_station()
+BARREL = SCENARIO.objects[0]
+X_WO = RigidTransform(RollPitchYaw(BARREL.rpy_W_rad), BARREL.position_W_m)
+STOW = np.array(SCENARIO.arm.initial_q_rad)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return make_arm_model()
+
+
+@pytest.fixture(scope="module")
+def planner(model):
+    return TransitPlanner(model, X_WV, ArmControllerConfig(), roll_samples=6)
+
+
+def _paths() -> list[SmoothPath]:
+    config = TrajectoryConfig()
+    return [SmoothPath(transfer_path(make_model_path(c), X_WO), c, config.speed_mps,
+                       config.start_stop_ramp_s) for c in SCENARIO.paths]
+
+
+def _tool_pose_V(model, q) -> RigidTransform:
+    context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(context, q)
+    return model.tool_frame.CalcPoseInWorld(context)
+
+
+def test_wrist_flip_keeps_the_flange_pose(model):
+    q = np.array([0.3, -0.5, 0.4, -0.6, 0.7, 0.2])
+    flipped = wrist_flipped(q, model.q_lower, model.q_upper)
+    assert flipped is not None
+    assert not np.allclose(flipped, q)
+    X, X_flipped = _tool_pose_V(model, q), _tool_pose_V(model, flipped)
+    np.testing.assert_allclose(X_flipped.GetAsMatrix4(), X.GetAsMatrix4(), atol=1e-12)
+    # q4 = 0 has no flip inside the Puma's q4 range [-1.92, 2.97].
+    assert wrist_flipped(np.zeros(6), model.q_lower, model.q_upper) is None
+
+
+def test_ik_reaches_a_pose_within_the_limits(planner, model):
+    q_goal = np.array([0.2, -0.6, 0.2, 0.3, 0.6, 1.0])
+    X = _tool_pose_V(model, q_goal)
+    q, ok = planner.solve_ik(X, STOW)
+    assert ok
+    X_q = _tool_pose_V(model, q)
+    assert np.linalg.norm(X_q.translation() - X.translation()) < 1e-4
+    assert np.all(q >= planner.q_lower - 1e-12) and np.all(q <= planner.q_upper + 1e-12)
+
+
+def test_plan_moves_across_in_joint_space_to_a_configuration_at_the_waypoint(planner, model):
+    paths = _paths()
+    X_WG_initial = X_WV @ _tool_pose_V(model, STOW)
+    plan = plan_phases(paths, TrajectoryConfig(), X_WG_initial, planner, STOW)
+    joint_moves = [seg for seg in plan if seg.q_end is not None]
+    assert len(joint_moves) == len(paths)  # one move across per path
+    for seg in joint_moves:
+        assert seg.phase == Phase.TRANSIT
+        # The configuration is the pose the Cartesian plan goes through there
+        # (the end of the move across, with the path's roll) at the station.
+        X_VG = _tool_pose_V(model, seg.q_end)
+        run = next(s for s in plan if s.phase == Phase.RUN and s.path_index == seg.path_index)
+        X_W_expected = X_WV @ X_VG
+        assert np.linalg.norm(X_W_expected.translation() - seg.X_end.translation()) < 2e-4
+        a_expected = run.X_start.rotation().matrix()[:, 2]
+        assert np.degrees(np.arccos(np.clip(
+            X_W_expected.rotation().matrix()[:, 2] @ a_expected, -1, 1))) < 0.2
+    # The longitudinal path, rehearsed from its chosen start, is tracked within 1 mm.
+    first = joint_moves[0]
+    run = next(s for s in plan if s.phase == Phase.RUN and s.path_index == 0)
+    poses = [X_WV.inverse() @ run.X_start]
+    result = planner.rehearse(first.q_end, poses)
+    assert result.max_position_error_m < 1e-3

@@ -1,0 +1,212 @@
+"""Joint-space transits chosen by rehearsing the next path kinematically.
+
+Why. A hanging Puma that has cleaned the top of a barrel along its axis and is
+then sent, by a Cartesian move with slerped orientation, to the side of the
+barrel for the transverse arc swings its tool through the wrist singularity
+(q5 = 0): the differential IK whips q4 and q6 round by about π/2 in a second,
+runs them into their limits, and can then neither reach the orientation nor
+keep the tool off the object (measured: 130-200 N on the barrel top under
+position control for ≈ 8 s, the vehicle knocked 84 mm / 7.9° off station).
+Whether the wrist meets its limits or its singularity *during* a path depends
+on the configuration it starts the path in, and a sphere-tipped tool leaves the
+roll about its axis free, so there are many to choose from.
+
+What. For each path, :class:`TransitPlanner` solves the full-pose IK at the
+point above the path's standoff (where the joint-space move ends) for a ring
+of tool rolls and for both wrist branches (q4 ± π, −q5, q6 ∓ π), then
+*rehearses* each candidate: it runs the controller's own damped-least-squares
+IK (same roll weight, damping, limits) from there down to the standoff, in to
+the contact and along the whole path, with the vehicle at its station pose. The
+candidate whose rehearsal tracked every pose (≤ 1 mm, ≤ 1°) and kept the largest
+margin, the smallest over the samples of min(wrist-joint distance to a limit,
+|sin q5|), wins; ties go to the smaller tracking error, then the smaller joint
+motion. (The tool axis is the joint-6 axis, so the roll only moves q6; the
+branches that matter are the wrist flip and, through the margin, q6's limits.
+Where no candidate tracks a path, e.g. an arc whose top the wrist must cross at
+q5 = 0, the one that tracked it best is still the move's target: a joint-space
+move there beats a Cartesian one through the singularity.) The chosen configuration is the target of the joint-space move; the
+rehearsal's last configuration seeds the next path.
+
+Pure kinematics on the arm controller's private plant (world = V): no
+dynamics, no contact, no vehicle motion; the controller closes the residual
+(the real vehicle's few-mm offset) once it is back in Cartesian mode.
+"""
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from uuv_drake.control.arm_controller import (
+    ArmControllerConfig,
+    ArmModel,
+    damped_least_squares_with_limits,
+    rotation_error,
+)
+
+__all__ = ["Rehearsal", "TransitPlanner", "wrist_flipped"]
+
+WRIST = (3, 4, 5)
+"""Indices of the wrist joints q4, q5, q6."""
+
+
+def wrist_flipped(q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray) -> np.ndarray | None:
+    """The other wrist branch with the same flange pose: (q4 ± π, −q5, q6 ∓ π), or None
+    if neither sign fits the joint limits."""
+    for sign in (1.0, -1.0):
+        flipped = q.copy()
+        flipped[3] += sign * math.pi
+        flipped[4] = -q[4]
+        flipped[5] -= sign * math.pi
+        if np.all(flipped >= q_lower) and np.all(flipped <= q_upper):
+            return flipped
+    return None
+
+
+@dataclasses.dataclass
+class Rehearsal:
+    """One candidate start configuration and how the path went from it."""
+
+    q_start: np.ndarray
+    q_end: np.ndarray
+    margin: float
+    """Smallest over the samples of min(wrist joint distance to a limit [rad], |sin q5|)."""
+    tracked: bool
+    """Every sample within the pose tolerance."""
+    max_position_error_m: float
+    max_rotation_error_rad: float
+    roll_rad: float = 0.0
+    """Roll of the tool about its axis a, applied to the whole path [rad]."""
+
+
+class TransitPlanner:
+    """Chooses the joint configuration each joint-space transit goes to (module docstring).
+
+    Args:
+      arm_model: the arm controller's private plant (world = V).
+      X_WV_station: the vehicle's station pose (the rehearsal's vehicle pose).
+      controller: the arm controller's configuration (roll weight, damping, limit margin).
+      roll_samples: number of tool rolls about a tried at each path's start.
+    """
+
+    def __init__(self, arm_model: ArmModel, X_WV_station: RigidTransform,
+                 controller: ArmControllerConfig, roll_samples: int = 12):
+        self._model = arm_model
+        self._plant = arm_model.plant
+        self._context = self._plant.CreateDefaultContext()
+        self._X_VW = X_WV_station.inverse()
+        self._config = controller
+        margin = controller.joint_limit_margin_rad
+        self.q_lower = arm_model.q_lower + margin
+        self.q_upper = arm_model.q_upper - margin
+        self._roll_samples = max(1, int(roll_samples))
+        self._big = np.full(self._plant.num_velocities(), 1e3)
+
+    # -- kinematics --
+
+    def _pose_and_jacobian(self, q: np.ndarray):
+        plant, frame = self._plant, self._model.tool_frame
+        plant.SetPositions(self._context, q)
+        X = frame.CalcPoseInWorld(self._context)
+        J = plant.CalcJacobianSpatialVelocity(
+            self._context, JacobianWrtVariable.kV, frame, np.zeros(3),
+            plant.world_frame(), plant.world_frame())
+        return X, J
+
+    def _step(self, q: np.ndarray, X_target: RigidTransform, roll_weight: float):
+        """One damped Newton step toward X_target (V); returns (q, position err, angle err)."""
+        X, J = self._pose_and_jacobian(q)
+        R_target = X_target.rotation().matrix()
+        V = np.empty(6)
+        V[:3] = rotation_error(R_target, X.rotation().matrix())
+        V[3:] = X_target.translation() - X.translation()
+        if roll_weight < 1.0:
+            a = R_target[:, 2]
+            J = J.copy()
+            J[:3] -= (1.0 - roll_weight) * np.outer(a, a @ J[:3])
+            V[:3] -= (1.0 - roll_weight) * a * (a @ V[:3])
+        dq = damped_least_squares_with_limits(
+            J, V, self._config.ik_damping, self.q_lower - q, self.q_upper - q, self._big,
+            self._config.ik_max_locking_passes)
+        return q + dq, float(np.linalg.norm(V[3:])), float(np.linalg.norm(V[:3]))
+
+    def solve_ik(self, X_VG: RigidTransform, q_seed: np.ndarray, roll_weight: float = 1.0,
+                 iterations: int = 60) -> tuple[np.ndarray, bool]:
+        """Damped Newton IK from q_seed, within the limits; (q, converged to 0.1 mm / 0.1°)."""
+        q = np.asarray(q_seed, dtype=float).copy()
+        for _ in range(iterations):
+            q, e_p, e_r = self._step(q, X_VG, roll_weight)
+            if e_p < 1e-4 and e_r < math.radians(0.1):
+                return q, True
+        return q, False
+
+    def _margin(self, q: np.ndarray) -> float:
+        idx = list(WRIST)
+        limit = np.min(np.minimum(q[idx] - self.q_lower[idx], self.q_upper[idx] - q[idx]))
+        return float(min(limit, abs(math.sin(q[4]))))
+
+    def rehearse(self, q_start: np.ndarray, poses_V: Sequence[RigidTransform]) -> Rehearsal:
+        """Follow poses_V from q_start with the controller's IK (roll weighted as it is)."""
+        roll_weight = self._config.tool_roll_weight
+        q = q_start.copy()
+        margin = self._margin(q)
+        worst_p = worst_r = 0.0
+        for X in poses_V:
+            for _ in range(4):
+                q, e_p, e_r = self._step(q, X, roll_weight)
+            _, e_p, e_r = self._step(q, X, roll_weight)
+            worst_p, worst_r = max(worst_p, e_p), max(worst_r, e_r)
+            margin = min(margin, self._margin(q))
+        tracked = worst_p <= 1e-3 and worst_r <= math.radians(1.0)
+        return Rehearsal(q_start.copy(), q, margin, tracked, worst_p, worst_r)
+
+    # -- the choice --
+
+    def to_vehicle(self, X_WG: RigidTransform) -> RigidTransform:
+        """A world tool pose in V at the station pose."""
+        return self._X_VW @ X_WG
+
+    @property
+    def roll_weight(self) -> float:
+        """The controller's weight of the tool roll in its IK."""
+        return self._config.tool_roll_weight
+
+    def choose(self, q_previous: np.ndarray,
+               poses_for_roll: Callable[[float], tuple[RigidTransform, list[RigidTransform]]],
+               ) -> Rehearsal | None:
+        """The best start configuration, and tool roll, for a path.
+
+        poses_for_roll(roll) gives, for a roll of the tool about its axis a applied to
+        the whole path, the pose the joint-space move ends at and the poses that follow
+        it (all W). The key, in order: the rehearsal tracked every pose; the larger margin
+        (to 0.01); the smaller worst tracking error (m + 0.2 m/rad · rad, to 1 mm); the
+        smaller joint motion. Returns None if no candidate's IK converges within the
+        limits."""
+        seeds = [np.asarray(q_previous, dtype=float)]
+        flipped = wrist_flipped(seeds[0], self.q_lower, self.q_upper)
+        if flipped is not None:
+            seeds.append(flipped)
+        best: Rehearsal | None = None
+        best_key = None
+        for i in range(self._roll_samples):
+            roll = 2.0 * math.pi * i / self._roll_samples
+            if roll > math.pi:
+                roll -= 2.0 * math.pi
+            X_goal_W, poses_W = poses_for_roll(roll)
+            X_goal = self.to_vehicle(X_goal_W)
+            poses = [self.to_vehicle(X) for X in poses_W]
+            for start in seeds:
+                q, ok = self.solve_ik(X_goal, start)
+                if not ok:
+                    continue
+                result = self.rehearse(q, poses)
+                result.roll_rad = roll
+                motion = float(np.max(np.abs(q - q_previous)))
+                error = result.max_position_error_m + 0.2 * result.max_rotation_error_rad
+                key = (result.tracked, round(result.margin, 2), -round(error, 3), -motion)
+                if best_key is None or key > best_key:
+                    best, best_key = result, key
+        return best

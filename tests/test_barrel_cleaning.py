@@ -16,6 +16,9 @@ SHORT = [
     ("paths=[{name: longitudinal, kind: barrel_longitudinal, segment_forces_N: [60.0],"
      " line_length_m: 0.06}]"),
     "trajectory.approach_standoff_m=0.02",
+    # Start with the arm over the barrel (the scenario stows it out of the camera's
+    # view, which costs a 20 s transit): the 6 cm line at the path's start is in view.
+    "arm.initial_q_rad=[0.34, -0.689, 0.524, 0.0, 0.165, 2.80]",
     "trajectory.start_stop_ramp_s=1.0",
     "duration_s=30.0",
     "output.recording=false",
@@ -39,18 +42,18 @@ def test_identification_is_accepted_and_accurate(short_run):
 
 
 def test_one_segment_is_pressed_and_cleaned(short_run):
-    """A regression bound on what the loop achieves today, NOT the issue's targets
-    (≤ 1 % RMS in the full run; 5 % in this short one): those are measured and
-    reported by `uuv-drake run barrel_cleaning` (metrics.json), see the README."""
+    """The issue's CI bound: the force statistics within 5 % (true contact force).
+    The ≤ 1 % target of the full run is measured by `uuv-drake run barrel_cleaning`
+    (metrics.json), see the README."""
     result, _ = short_run
     (path,) = result.metrics["paths"]
     assert path["completed"], "the tool did not finish the path"
     (segment,) = path["segments"]
     assert segment["setpoint_N"] == pytest.approx(60.0)
-    assert abs(segment["mean_normal_N"] - 60.0) <= 0.10 * 60.0
-    assert segment["rms_error_N"] <= 0.15 * 60.0
+    assert abs(segment["mean_normal_N"] - 60.0) <= 0.05 * 60.0
+    assert segment["rms_error_N"] <= 0.05 * 60.0
     assert path["contact_fraction"] >= 0.95
-    # The sensorless estimate against the true contact force.
+    # The sensorless estimate against the true contact force (press-in transient included).
     assert path["force_estimate_rms_error_percent"] < 25.0
 
 

@@ -27,7 +27,7 @@ objects:
     dents:
       - {center_axial_m: 0.07, center_angle_rad: 0.0, depth_m: 0.008, radius_m: 0.07}
     fouling:
-      - {thickness_m: 0.006, center_axial_m: 0.0, center_angle_rad: 0.5,
+      - {thickness_m: 0.006, center_axial_m: -0.10, center_angle_rad: 0.5,
          extent_axial_m: 0.12, extent_angle_rad: 0.6}
 current:
   velocity_W_mps: [0.1, 0.0, 0.0]
@@ -64,7 +64,12 @@ paths:
   - name: transverse
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
-    axial_position_m: 0.0
-    arc_span_rad: 1.6  # ±46° over the top: the hanging arm keeps its wrist clear of the limits
+    # 10 cm toward the far hoop: rehearsing the arc (planning/rehearsal.py) at axial 0
+    # finds no start from which the wrist stays off q5 = 0 at the top (it crossed the
+    # singularity against its q4 limit: 18 mm off the path for 0.5 s); at -0.10 the
+    # forearm is inclined there and |sin q5| stays >= 0.2 over the whole arc. The
+    # fouling patch is moved with it, so the arc still crosses it.
+    axial_position_m: -0.10
+    arc_span_rad: 1.6  # ±46° over the top: at ±57° (2.0 rad) the wrist reaches its limits
 output:
   transient_s: 0.0

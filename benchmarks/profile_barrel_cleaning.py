@@ -2,12 +2,12 @@
 
     python benchmarks/profile_barrel_cleaning.py [--duration 20]
 
-Runs the default scenario (recording off) under cProfile and prints, for each of the
-Python systems' hot functions, its cumulative time per simulated millisecond, and
-the rest (the MultibodyPlant step with SAP and hydroelastic contact, the C++
-systems, the loggers and the pybind calls), so the next thing to move out of Python
-is chosen from figures. Python-side shares are inclusive: the arm controller's time
-contains its private plant's inverse dynamics.
+Runs the default scenario (recording off) under cProfile and prints the self time
+(no double counting) of each uuv_drake module per simulated 1 ms step, the time in
+pydrake and numpy functions called from Python, and the rest: the C++ side of
+``Simulator.AdvanceTo`` (the MultibodyPlant step with SAP and hydroelastic contact,
+the C++ systems, the loggers, the pybind dispatch into Python), so the next thing to
+move out of Python is chosen from figures.
 """
 
 import argparse
@@ -16,18 +16,6 @@ import pstats
 import tempfile
 import time
 from pathlib import Path
-
-HOT = [
-    ("arm controller (IK + servo)", "arm_controller.py", "_compute"),
-    ("force estimator", "force_estimator.py", "estimate"),
-    ("hydrodynamics", "hydrodynamics.py", "_calc_step"),
-    ("torque observer", "torque_observer.py", "_update_observer"),
-    ("trajectory outputs", "trajectory.py", "_sample"),
-    ("trajectory clock", "trajectory.py", "_advance"),
-    ("force PID", "force_pid.py", "_update"),
-    ("joint drives", "drives.py", "_actuation"),
-    ("tool-contact truth", "contact_truth.py", "_calc"),
-]
 
 
 def main() -> None:
@@ -52,17 +40,23 @@ def main() -> None:
     print(f"{args.duration:.0f} s simulated in {sim_wall:.1f} s "
           f"(real-time factor {args.duration / sim_wall:.2f}; {1e6 * sim_wall / steps:.0f} µs "
           f"per 1 ms step under the profiler; whole run incl. outputs {wall:.1f} s)")
-    accounted = 0.0
-    for label, filename, function in HOT:
-        cumulative = sum(v[3] for k, v in stats.items()
-                         if k[0].endswith(filename) and k[2] == function)
-        accounted += cumulative
-        print(f"  {label:30s} {1e6 * cumulative / steps:7.1f} µs/step "
-              f"{100 * cumulative / sim_wall:5.1f} %")
-    rest = sim_wall - accounted
-    print(f"  {'plant step, C++ systems, rest':30s} {1e6 * rest / steps:7.1f} µs/step "
-          f"{100 * rest / sim_wall:5.1f} %")
-
+    groups: dict[str, float] = {}
+    for (filename, _, function), row in stats.items():
+        self_s = row[2]
+        if "uuv_drake" in filename:
+            key = "uuv_drake/" + filename.split("uuv_drake/")[-1]
+        elif "AdvanceTo" in function:
+            key = "C++: Simulator.AdvanceTo itself (plant step, contact, C++ systems, dispatch)"
+        elif "pydrake" in function or "pydrake" in filename:
+            key = "pydrake functions called from Python"
+        elif "numpy" in filename or "numpy" in function:
+            key = "numpy"
+        else:
+            key = "other Python"
+        groups[key] = groups.get(key, 0.0) + self_s
+    total = sum(groups.values())
+    for key, seconds in sorted(groups.items(), key=lambda item: -item[1])[:16]:
+        print(f"  {1e6 * seconds / steps:7.1f} µs/step {100 * seconds / total:5.1f} %  {key}")
 
 if __name__ == "__main__":
     main()

@@ -306,7 +306,8 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         reflected_inertia_kgm2=scenario.drives.reflected_inertia_kgm2(),
         generalized_gravity=make_net_weight_gravity(
             arm_model, scene.hydro_model, plant.gravity_field().gravity_vector()),
-        arm_model=arm_model))
+        arm_model=arm_model,
+        p_GP_contact_m=np.asarray(scenario.force_estimator.p_GP_contact_m)))
     controller.set_name("arm_controller")
 
     arm_state = plant.get_state_output_port(scene.arm)

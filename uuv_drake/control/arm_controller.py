@@ -50,6 +50,7 @@ __all__ = [
     "friction_compensation",
     "make_arm_model",
     "rotation_error",
+    "weight_tool_roll",
 ]
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
@@ -122,9 +123,6 @@ class ArmControllerConfig:
     (the servo's Cartesian stiffness changes along the path) or of friction must be
     integrated out by the slow force loop. With the torque the drives push with F*
     from the start and k only trims the rest (parallel force/position control)."""
-    contact_point_G_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.025])
-    """Point P of the tool, in G, where the fed-forward force acts [m] (the tip sphere's
-    surface on its axis, as the force estimator's ``p_GP_contact_m``)."""
     acceleration_feedforward: bool = True
     """Feed forward v̇_d, the filtered rate of change of the IK's v_d."""
     acceleration_filter_time_constant_s: float = 0.01
@@ -219,6 +217,21 @@ def damped_least_squares_with_limits(
     if ratio > 1.0:
         v = v / ratio
     return np.minimum(np.maximum(v, lower), upper)
+
+
+def weight_tool_roll(J: np.ndarray, V: np.ndarray, a: np.ndarray, weight: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Scale the rotation about the tool axis a in the IK's rows by ``weight``.
+
+    J (6, n) and V (6,) are in [ω; v] order in one frame with a; returns new arrays.
+    A sphere-tipped tool does not care about its roll about its own axis: weighting
+    that task row down frees a DOF near the wrist singularity (a hanging Puma
+    pressing straight down sits next to q5 = 0)."""
+    J = J.copy()
+    V = V.copy()
+    J[:3] -= (1.0 - weight) * np.outer(a, a @ J[:3])
+    V[:3] -= (1.0 - weight) * a * (a @ V[:3])
+    return J, V
 
 
 def friction_compensation(
@@ -364,6 +377,9 @@ class ArmController(LeafSystem):
         ``gravity_W_mps2``.
       gravity_W_mps2: (3,) gravity in W for the default τ_g [m/s²].
       arm_model: the private plant (built from the model files if None).
+      p_GP_contact_m: (3,) point P of the tool, in G, where the fed-forward set force
+        acts [m]; the diagram passes the force estimator's ``p_GP_contact_m`` (default:
+        the tip sphere's surface on its axis, models/tool.sdf).
     """
 
     def __init__(
@@ -376,6 +392,7 @@ class ArmController(LeafSystem):
         generalized_gravity: GravityFunction | None = None,
         gravity_W_mps2: np.ndarray | None = None,
         arm_model: ArmModel | None = None,
+        p_GP_contact_m: np.ndarray | None = None,
     ):
         super().__init__()
         n = NUM_ARM_JOINTS
@@ -448,7 +465,8 @@ class ArmController(LeafSystem):
         self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * n)
         self._F_setpoint = self.DeclareVectorInputPort("F_setpoint_W", 3)
         self._joint_move = self.DeclareVectorInputPort("joint_move", 9)
-        self._p_GP = np.asarray(config.contact_point_G_m, dtype=float).reshape(3)
+        self._p_GP = np.asarray(p_GP_contact_m if p_GP_contact_m is not None
+                                else [0.0, 0.0, 0.025], dtype=float).reshape(3)
 
         # Discrete state: four output groups and the controller's memory.
         self._pose_filter_alpha = (
@@ -575,8 +593,8 @@ class ArmController(LeafSystem):
             v_d = move[2] * (q_end - q_start)
             q_d = q_start + move[1] * (q_end - q_start)
         else:
-            if move is not None:
-                discrete_state.set_value(self._move_index, np.zeros(n + 1))
+            if move is not None and previous.get_vector(self._move_index).GetAtIndex(0) > 0.5:
+                discrete_state.set_value(self._move_index, np.zeros(n + 1))  # move ended
             v_d, q_d = self._ik_step(context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW)
         return self._servo(context, discrete_state, x, q, v, q_d, v_d, v_d_previous, memory,
                            R_VW)
@@ -604,13 +622,7 @@ class ArmController(LeafSystem):
             V_VG[:3] -= w_V
             V_VG[3:] -= R_VW @ v_WV + np.cross(w_V, p_VG_star)
         if config.tool_roll_weight < 1.0:
-            # A sphere-tipped tool does not care about its roll about its own axis a:
-            # weight that task row down, which frees a DOF to steer the wrist clear of
-            # its singularity (a hanging Puma pressing straight down sits next to q5 = 0).
-            a_V = R_VG_star[:, 2]
-            J = J.copy()
-            J[:3] -= (1.0 - config.tool_roll_weight) * np.outer(a_V, a_V @ J[:3])
-            V_VG[:3] -= (1.0 - config.tool_roll_weight) * a_V * (a_V @ V_VG[:3])
+            J, V_VG = weight_tool_roll(J, V_VG, R_VG_star[:, 2], config.tool_roll_weight)
         v_d = damped_least_squares_with_limits(
             J, V_VG, config.ik_damping,
             (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,

@@ -45,6 +45,7 @@ from uuv_drake.control.arm_controller import (
     ArmModel,
     damped_least_squares_with_limits,
     rotation_error,
+    weight_tool_roll,
 )
 
 __all__ = ["Rehearsal", "TransitPlanner", "wrist_flipped"]
@@ -124,10 +125,7 @@ class TransitPlanner:
         V[:3] = rotation_error(R_target, X.rotation().matrix())
         V[3:] = X_target.translation() - X.translation()
         if roll_weight < 1.0:
-            a = R_target[:, 2]
-            J = J.copy()
-            J[:3] -= (1.0 - roll_weight) * np.outer(a, a @ J[:3])
-            V[:3] -= (1.0 - roll_weight) * a * (a @ V[:3])
+            J, V = weight_tool_roll(J, V, R_target[:, 2], roll_weight)
         dq = damped_least_squares_with_limits(
             J, V, self._config.ik_damping, self.q_lower - q, self.q_upper - q, self._big,
             self._config.ik_max_locking_passes)
@@ -148,8 +146,10 @@ class TransitPlanner:
         limit = np.min(np.minimum(q[idx] - self.q_lower[idx], self.q_upper[idx] - q[idx]))
         return float(min(limit, abs(math.sin(q[4]))))
 
-    def rehearse(self, q_start: np.ndarray, poses_V: Sequence[RigidTransform]) -> Rehearsal:
-        """Follow poses_V from q_start with the controller's IK (roll weighted as it is)."""
+    def rehearse(self, q_start: np.ndarray, poses_V: Sequence[RigidTransform],
+                 roll_rad: float = 0.0) -> Rehearsal:
+        """Follow poses_V from q_start with the controller's IK (roll weighted as it is);
+        roll_rad, the roll the poses carry, is recorded in the result."""
         roll_weight = self._config.tool_roll_weight
         q = q_start.copy()
         margin = self._margin(q)
@@ -161,7 +161,7 @@ class TransitPlanner:
             worst_p, worst_r = max(worst_p, e_p), max(worst_r, e_r)
             margin = min(margin, self._margin(q))
         tracked = worst_p <= 1e-3 and worst_r <= math.radians(1.0)
-        return Rehearsal(q_start.copy(), q, margin, tracked, worst_p, worst_r)
+        return Rehearsal(q_start.copy(), q, margin, tracked, worst_p, worst_r, roll_rad)
 
     # -- the choice --
 
@@ -202,8 +202,7 @@ class TransitPlanner:
                 q, ok = self.solve_ik(X_goal, start)
                 if not ok:
                     continue
-                result = self.rehearse(q, poses)
-                result.roll_rad = roll
+                result = self.rehearse(q, poses, roll)
                 motion = float(np.max(np.abs(q - q_previous)))
                 error = result.max_position_error_m + 0.2 * result.max_rotation_error_rad
                 key = (result.tracked, round(result.margin, 2), -round(error, 3), -motion)

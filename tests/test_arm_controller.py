@@ -19,6 +19,7 @@ from uuv_drake.control.arm_controller import (
     ArmController,
     ArmControllerConfig,
     _make_parser,
+    adaptive_damping,
     damped_least_squares_with_limits,
     friction_compensation,
     rotation_error,
@@ -507,3 +508,13 @@ def test_joint_move_interpolates_from_where_it_found_the_arm():
     simulator.AdvanceTo(0.02)
     np.testing.assert_allclose(controller.GetOutputPort("q_desired").Eval(context), q_end,
                                atol=1e-12)
+
+
+def test_adaptive_damping_grows_only_near_a_singularity():
+    J = np.diag([1.0, 1.0, 1.0, 0.5, 0.5, 0.2])
+    assert adaptive_damping(J, 1e-3, 0.08, 0.05) == 1e-3  # σ_min 0.2: far from singular
+    J[5, 5] = 0.04  # σ_min = threshold / 2
+    expected = np.sqrt(1e-6 + (1 - 0.25) * 0.05**2)
+    assert adaptive_damping(J, 1e-3, 0.08, 0.05) == pytest.approx(expected, rel=1e-12)
+    J[5, 5] = 0.0
+    assert adaptive_damping(J, 1e-3, 0.08, 0.05) == pytest.approx(np.sqrt(1e-6 + 0.05**2))

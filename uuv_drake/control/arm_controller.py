@@ -46,6 +46,7 @@ __all__ = [
     "ArmController",
     "ArmControllerConfig",
     "ArmModel",
+    "adaptive_damping",
     "damped_least_squares_with_limits",
     "friction_compensation",
     "make_arm_model",
@@ -95,6 +96,16 @@ class ArmControllerConfig:
     small = the roll is nearly free, as it may be for a sphere-tipped tool) [-]."""
     ik_damping: float = 1e-3
     """Damping λ of the damped least squares, in the Jacobian's units (m, rad)."""
+    ik_singular_value_threshold: float = 0.08
+    """Below this smallest singular value of the tool Jacobian the damping grows [-].
+    Along the barrel's top line the hanging Puma's forearm sweeps through the tool
+    axis (q5 = 0, σ_min ≈ 0.01 against ≈ 0.2 elsewhere); with λ = 1e-3 the IK whipped
+    q4 by 1.5 rad and q6 into its limit in 0.5 s there, and the jolt lost the contact
+    (a 0 → 125 N spike at 90 N)."""
+    ik_max_damping: float = 0.05
+    """Damping added at σ_min = 0: λ² = λ₀² + (1 − (σ_min/threshold)²) λ_max² below the
+    threshold [-]. The tool axis then lags by a fraction of a degree in the one
+    direction the wrist cannot turn instantaneously, instead of the wrist whipping."""
     joint_limit_margin_rad: float = 0.02
     """Commanded joint positions stay this far inside the model's joint limits [rad]."""
     joint_speed_limit_rad_per_s: list[float] = dataclasses.field(default_factory=list)
@@ -217,6 +228,17 @@ def damped_least_squares_with_limits(
     if ratio > 1.0:
         v = v / ratio
     return np.minimum(np.maximum(v, lower), upper)
+
+
+def adaptive_damping(J: np.ndarray, damping: float, threshold: float, maximum: float) -> float:
+    """Damping λ for J: ``damping``, raised near a singularity (σ_min < threshold) as
+    λ² = damping² + (1 − (σ_min/threshold)²) maximum²."""
+    if maximum <= 0.0 or threshold <= 0.0:
+        return damping
+    sigma_min = float(np.linalg.svd(J, compute_uv=False)[-1])
+    if sigma_min >= threshold:
+        return damping
+    return float(np.sqrt(damping**2 + (1.0 - (sigma_min / threshold) ** 2) * maximum**2))
 
 
 def weight_tool_roll(J: np.ndarray, V: np.ndarray, a: np.ndarray, weight: float
@@ -621,10 +643,13 @@ class ArmController(LeafSystem):
             w_V = R_VW @ rotation_error(R_WV, old[15:24].reshape(3, 3)) / dt
             V_VG[:3] -= w_V
             V_VG[3:] -= R_VW @ v_WV + np.cross(w_V, p_VG_star)
+        # The singularity measure is the full pose Jacobian's (before the roll weighting).
+        damping = adaptive_damping(J, config.ik_damping, config.ik_singular_value_threshold,
+                                   config.ik_max_damping)
         if config.tool_roll_weight < 1.0:
             J, V_VG = weight_tool_roll(J, V_VG, R_VG_star[:, 2], config.tool_roll_weight)
         v_d = damped_least_squares_with_limits(
-            J, V_VG, config.ik_damping,
+            J, V_VG, damping,
             (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,
             self._speed_limit, config.ik_max_locking_passes,
         )

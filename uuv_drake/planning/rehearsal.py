@@ -43,6 +43,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from uuv_drake.control.arm_controller import (
     ArmControllerConfig,
     ArmModel,
+    adaptive_damping,
     damped_least_squares_with_limits,
     rotation_error,
     weight_tool_roll,
@@ -124,10 +125,14 @@ class TransitPlanner:
         V = np.empty(6)
         V[:3] = rotation_error(R_target, X.rotation().matrix())
         V[3:] = X_target.translation() - X.translation()
+        c = self._config
+        # The singularity measure is the full pose Jacobian's (before the roll weighting).
+        damping = adaptive_damping(J, c.ik_damping, c.ik_singular_value_threshold,
+                                   c.ik_max_damping)
         if roll_weight < 1.0:
             J, V = weight_tool_roll(J, V, R_target[:, 2], roll_weight)
         dq = damped_least_squares_with_limits(
-            J, V, self._config.ik_damping, self.q_lower - q, self.q_upper - q, self._big,
+            J, V, damping, self.q_lower - q, self.q_upper - q, self._big,
             self._config.ik_max_locking_passes)
         return q + dq, float(np.linalg.norm(V[3:])), float(np.linalg.norm(V[:3]))
 

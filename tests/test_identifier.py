@@ -116,7 +116,8 @@ def test_identifier_answers_not_found_without_the_object(barrel_cloud, barrel_mo
     assert block["accepted"] is False and block["position_error_mm"] is None
 
 
-def _simulate(name, overrides, t_end):
+def _build(name, overrides):
+    """Scene + identification stages of ``name`` in zero gravity, arm held; a Simulator."""
     scenario = load_scenario(name, ["plant.gravity_mps2=0.0", *overrides])
     builder = DiagramBuilder()
     scene = add_scene(builder, scenario)
@@ -128,6 +129,11 @@ def _simulate(name, overrides, t_end):
     scene.plant.get_desired_state_input_port(scene.arm).FixValue(plant_context,
                                                                  np.concatenate([q, 0 * q]))
     scene.plant.get_actuation_input_port(scene.arm).FixValue(plant_context, 0 * q)
+    return scenario, scene, systems, simulator
+
+
+def _simulate(name, overrides, t_end):
+    scenario, _, systems, simulator = _build(name, overrides)
     simulator.AdvanceTo(t_end)
     return scenario, systems, simulator
 
@@ -180,3 +186,25 @@ def test_starfish_among_rocks_identified():
     assert block["accepted"], block["reason"]
     assert block["position_error_mm"] < 6.0
     assert block["rotation_error_deg"] < 2.0
+
+
+def test_renderer_released_after_the_last_capture():
+    """After camera.stop_after_s the VTK renderer is dropped from the context; the run goes on."""
+    from uuv_drake.perception.camera import RENDERER_NAME, release_renderer
+
+    _, scene, systems, simulator = _build("barrel_identification", ["camera.stop_after_s=0.0"])
+    context = simulator.get_mutable_context()
+    try:
+        simulator.AdvanceTo(0.3)
+    except RuntimeError as error:
+        if "Vtk" not in str(error) and "EGL" not in str(error):
+            raise
+        pytest.skip(f"RenderEngineVtk unavailable: {error}")
+    sg_context = scene.scene_graph.GetMyContextFromRoot(context)
+    assert scene.scene_graph.HasRenderer(sg_context, RENDERER_NAME)
+    assert release_renderer(scene, context) is True
+    assert not scene.scene_graph.HasRenderer(sg_context, RENDERER_NAME)
+    assert release_renderer(scene, context) is False
+    simulator.AdvanceTo(1.2)  # the 0.5 and 1.0 s capture events come and do nothing
+    assert systems["camera"].capture_count == 1
+    assert systems["identifier"].identification_count == 1

@@ -79,11 +79,19 @@ def simulate(diagram, scenario, *, progress: bool = True, meshcat: Meshcat | Non
     if meshcat is not None:
         meshcat.StartRecording(frames_per_second=1.0 / scenario.output.publish_period_s)
     bar = _progress(scenario.duration_s, progress)
+    # After the camera's last capture its renderer only costs pose updates: drop it.
+    renderer_done_s = (scenario.camera.stop_after_s
+                       if "camera" in scenario.stages and scenario.camera.render else math.inf)
     start = time.perf_counter()
     t = 0.0
     while t < scenario.duration_s - 1e-9:
         t = min(t + chunk_s, scenario.duration_s)
         simulator.AdvanceTo(t)
+        if t > renderer_done_s:
+            from uuv_drake.perception.camera import release_renderer
+
+            release_renderer(diagram.scene, context)
+            renderer_done_s = math.inf
         bar.update(round(t - bar.n, 3))
     wall_s = time.perf_counter() - start
     bar.close()

@@ -475,6 +475,23 @@ def _add_rgbd_sensor(builder: DiagramBuilder, scene, config: StereoCameraConfig)
     return sensor
 
 
+def release_renderer(scene, root_context) -> bool:
+    """Remove the camera's VTK renderer from ``root_context`` once no capture is left.
+
+    A RenderEngine's geometry poses are updated with every pose update of SceneGraph,
+    i.e. every plant step, whether or not anyone renders: with the barrel scene that is
+    ≈ 60 µs per 1 ms step (measured by timing ``QueryObject.GetPoseInWorld`` after a
+    state change: 72 µs with the renderer, 13 µs without). Call this once the camera's
+    ``stop_after_s`` has passed; ``simulate`` does. Returns True when it removed it.
+    """
+    scene_graph = scene.scene_graph
+    context = scene_graph.GetMyMutableContextFromRoot(root_context)
+    if not scene_graph.HasRenderer(context, RENDERER_NAME):
+        return False
+    scene_graph.RemoveRenderer(context, RENDERER_NAME)
+    return True
+
+
 def add_identification_stages(builder: DiagramBuilder, scene, scenario) -> dict:
     """The camera and identifier stages; see ``identifier.add_identification_stages``."""
     from uuv_drake.perception.identifier import add_identification_stages as add
@@ -493,5 +510,6 @@ __all__ = [
     "correlated_unit_noise",
     "depth_to_points",
     "pixel_rays",
+    "release_renderer",
     "stereo_cloud",
 ]

@@ -55,6 +55,12 @@ def test_one_segment_is_pressed_and_cleaned(short_run):
     assert path["contact_fraction"] >= 0.95
     # The sensorless estimate against the true contact force (press-in transient included).
     assert path["force_estimate_rms_error_percent"] < 25.0
+    # The vehicle while the segment was pressed: within the whole run's figures.
+    whole = result.metrics["vehicle"]
+    assert 0.0 < segment["vehicle_max_position_deviation_mm"] \
+        <= whole["whole_run_max_position_deviation_mm"]
+    assert 0.0 < segment["vehicle_max_attitude_deviation_deg"] \
+        <= whole["whole_run_max_attitude_deviation_deg"]
 
 
 def test_outputs_are_written(short_run):

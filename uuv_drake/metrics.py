@@ -64,9 +64,12 @@ def vehicle_block(diagram, scenario, logs, after_s: float = 0.0) -> dict:
     }
 
 
-def vehicle_block_where(diagram, scenario, logs, times: np.ndarray) -> dict:
-    """The vehicle block over the logged samples at ``times`` (e.g. while the tool presses)."""
-    t, dp, dtheta = vehicle_deviation(diagram, scenario, logs)
+def vehicle_block_where(diagram, scenario, logs, times: np.ndarray, deviation=None) -> dict:
+    """The vehicle block over the logged samples at ``times`` (e.g. while the tool presses).
+
+    deviation: ``vehicle_deviation(diagram, scenario, logs)`` if already computed."""
+    t, dp, dtheta = deviation if deviation is not None else vehicle_deviation(
+        diagram, scenario, logs)
     sel = np.isin(np.round(t, 6), np.round(times, 6))
     if not np.any(sel):
         return {"max_position_deviation_mm": None, "max_attitude_deviation_deg": None,
@@ -75,6 +78,18 @@ def vehicle_block_where(diagram, scenario, logs, times: np.ndarray) -> dict:
             "max_attitude_deviation_deg": float(np.degrees(dtheta[sel].max())),
             "rms_position_deviation_mm": float(1e3 * np.sqrt(np.mean(dp[sel] ** 2))),
             "samples": int(np.count_nonzero(sel))}
+
+
+def _rms_percent(error: np.ndarray, setpoint: float) -> float | None:
+    """RMS of ``error`` in % of ``setpoint``; None for no samples."""
+    if not len(error):
+        return None
+    return float(100 * np.sqrt(np.mean(error ** 2)) / setpoint)
+
+
+def _prefixed(block: dict, prefix: str) -> dict:
+    """``block``'s deviation figures with ``prefix`` on their keys (no sample count)."""
+    return {prefix + key: value for key, value in block.items() if key != "samples"}
 
 
 def compute_metrics(diagram, scenario, logs, wall_s: float) -> dict:
@@ -200,6 +215,7 @@ def paths_block(diagram, scenario, logs, context, series: ContactSeries | None =
     planned = planner.planned(planner.GetMyContextFromRoot(context))
     series = series or contact_series(diagram, logs)
     band_fraction = scenario.output.settle_band_fraction
+    vehicle = vehicle_deviation(diagram, scenario, logs)
     blocks = []
     for k, plan in enumerate(planned):
         smooth = plan.smooth
@@ -241,6 +257,12 @@ def paths_block(diagram, scenario, logs, context, series: ContactSeries | None =
                 "rms_error_percent": float(100 * np.sqrt(np.mean(error[steady] ** 2)) / setpoint),
                 "mean_tangential_N": float(np.mean(series.tangential_N[sel][steady])),
                 "duration_s": float(t_seg[-1] - t_seg[0]),
+                # The issue's reading of the target: settled within 2 s, then ≤ 1 % RMS.
+                "rms_error_percent_from_2s": _rms_percent(error[t_seg >= t_seg[0] + 2.0],
+                                                          setpoint),
+                # Over the whole segment, settling included: the issue's "while pressing".
+                **_prefixed(vehicle_block_where(diagram, scenario, logs, t_seg, vehicle),
+                            "vehicle_"),
             })
         deviation = path_deviation(smooth, scenario.trajectory.tool_tip_radius_m,
                                    series.p_WG[run], series.s_m[run])

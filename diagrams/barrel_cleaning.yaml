@@ -45,6 +45,11 @@ arm_controller:
   # Stiffer joint servo (still below the ~40 rad/s where contact chatter starts):
   # the tool follows the path against 20-30 N of friction (lateral rms ~0.8 mm, max ~2 mm).
   servo_natural_frequency_rad_per_s: [38.0, 38.0, 38.0, 38.0, 38.0, 38.0]
+  # Along the barrel's top line the hanging arm's wrist sits near q5 = 0 for ~0.15 m
+  # (the forearm nearly along the vertical tool axis): twice the default damping there
+  # lets the tool axis lag a fraction of a degree instead of the wrist swinging
+  # (longitudinal max deviation 3.3 -> 2.4 mm, estimate 3.8 -> 3.5 %; 0.2 was worse).
+  ik_max_damping: 0.1
 stabiliser:
   feedforward: true
   feedforward_filter_s: 0.05

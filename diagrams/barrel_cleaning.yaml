@@ -52,7 +52,12 @@ arm_controller:
   ik_max_damping: 0.1
 stabiliser:
   feedforward: true
-  feedforward_filter_s: 0.05
+  # The estimated arm wrench is fed forward through this low-pass; its lag is what the
+  # roll-soft vehicle feels while the force ramps (0.05 s: 8.1 mm / 1.38 deg while in
+  # contact; 0.03 s: 6.7 mm / 1.10 deg, the transverse path's deviation 3.25 -> 2.6 mm
+  # max, but the longitudinal one's RMS 0.98 -> 1.08 mm from the noise it lets through;
+  # 0.02 s, with ik_max_damping 0.05: 5.7 mm / 0.94 deg, longitudinal 1.19 / 4.8 mm).
+  feedforward_filter_s: 0.03
   feedforward_lead_s: 0.1
 camera:
   rate_hz: 2.0

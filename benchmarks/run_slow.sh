@@ -6,3 +6,4 @@ cd "$ROOT"
 python -m pytest -q -m slow "$@" || [ $? -eq 5 ]
 python benchmarks/hover_rtf.py --duration 60
 python benchmarks/identification.py --quick
+python benchmarks/plant_step_cost.py

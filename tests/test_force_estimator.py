@@ -213,3 +213,44 @@ def test_seed_closed_form_known_force():
     tau = B0 @ (R_0G.T @ np.array([0.0, 0.0, 10.0]))
     assert tau[0] == pytest.approx(0.0, abs=1e-12)
     assert abs(tau[1]) == pytest.approx(10.0 * (0.4318 + 0.0203), rel=1e-9)
+
+
+def test_predicted_contact_wrench_is_the_lagged_setpoint_pushed_back_at_the_tool():
+    """wrench_contact_predicted_C: the setpoint through setpoint_lag_s, applied as −F at
+    the contact point P, taken about the vehicle's C in V (computed here by hand)."""
+    _diagram, plant, vehicle, arm, tool, _weld, hydro, _drives = _underwater_rig()
+    config = ForceEstimatorConfig(setpoint_lag_s=0.05)
+    estimator = ForceEstimator(plant, config,
+                               link_hydrodynamics_from(hydro, plant, ["puma560", "tool"]))
+    plant_context = plant.CreateDefaultContext()
+    q = np.array([0.2, -0.6, 0.5, 0.4, 0.9, 0.1])
+    plant.SetPositions(plant_context, arm, q)
+    X_WV = RigidTransform(RollPitchYaw(0.05, -0.03, 0.4), [0.3, -0.2, 0.1])
+    plant.SetFreeBodyPose(plant_context, plant.GetBodyByName("hull", vehicle), X_WV)
+    context = estimator.CreateDefaultContext()
+    estimator.GetInputPort("state").FixValue(
+        context, plant.GetPositionsAndVelocities(plant_context))
+    estimator.GetInputPort("tau_load_observed").FixValue(context, np.zeros(6))
+    F_W = np.array([10.0, -20.0, -60.0])
+    estimator.GetInputPort("F_setpoint_W").FixValue(context, F_W)
+    simulator = Simulator(estimator, context)
+    t = 0.05
+    simulator.AdvanceTo(t)
+    steps = round(t / config.period_s)  # updates at 0, 1, …, 49 ms (50 ms is the next step)
+    fraction = 1.0 - np.exp(-config.period_s / config.setpoint_lag_s)
+    F_pred = F_W * (1.0 - (1.0 - fraction) ** steps)
+    # By hand: −F_pred at P, about C (= V's origin), in V.
+    G = plant.GetFrameByName("tool_tip", tool)
+    p_WP = plant.CalcPointsPositions(plant_context, G, np.array(config.p_GP_contact_m),
+                                     plant.world_frame()).ravel()
+    R_VW = X_WV.rotation().inverse()
+    f_V = R_VW @ -F_pred
+    m_V = np.cross(R_VW @ (p_WP - X_WV.translation()), f_V)
+    predicted = estimator.GetOutputPort("wrench_contact_predicted_C").Eval(context)
+    np.testing.assert_allclose(predicted, np.concatenate([m_V, f_V]), atol=1e-9)
+    # Unconnected setpoint: zero.
+    bare = estimator.CreateDefaultContext()
+    estimator.GetInputPort("state").FixValue(bare, plant.GetPositionsAndVelocities(plant_context))
+    estimator.GetInputPort("tau_load_observed").FixValue(bare, np.zeros(6))
+    Simulator(estimator, bare).AdvanceTo(0.01)
+    assert not estimator.GetOutputPort("wrench_contact_predicted_C").Eval(bare).any()

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
 
 from uuv_drake.analysis.linearize import build_minimal_hover_loop
 from uuv_drake.control.allocation import ThrustAllocator, allocation_matrix_from_geometry
@@ -178,3 +179,30 @@ def test_feedforward_lead_inverts_the_rotor_lag_for_the_feedforward_only():
     expected = thrust + lead * (thrust - (before + integral_step))
     np.testing.assert_allclose(state.get_vector(3).CopyToVector(), expected, atol=1e-9)
     np.testing.assert_allclose(B @ thrust - B @ (before + integral_step), -w_arm, atol=1e-9)
+
+
+def test_complementary_feedforward_filter_passes_the_prediction_without_lag():
+    """y = f + LPF(u − f): u = f (a ramp) passes with no lag; with f = 0 it is the
+    plain first-order low-pass of u."""
+    from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from uuv_drake.diagram import _add_discrete_low_pass
+
+    def run(u_source, f_source, t_end):
+        builder = DiagramBuilder()
+        u = builder.AddSystem(u_source)
+        f = builder.AddSystem(f_source)
+        out = _add_discrete_low_pass(builder, u.get_output_port(), 0.05, 100.0, "ff",
+                                     fast_port=f.get_output_port())
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        simulator.AdvanceTo(t_end)
+        return out.Eval(out.get_system().GetMyContextFromRoot(simulator.get_context()))
+
+    ramp = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.array([[0.0, 90.0], [0.0, -30.0]]))
+    y = run(TrajectorySource(ramp), TrajectorySource(ramp), 0.5)
+    np.testing.assert_allclose(y, [45.0, -15.0], atol=1e-9)
+    # f = 0: after 0.2 s (20 samples of 10 ms) the low-pass has 1 − e^(−20·0.01/0.05).
+    y = run(ConstantVectorSource([10.0, 0.0]), ConstantVectorSource([0.0, 0.0]), 0.2)
+    assert y[0] == pytest.approx(10.0 * (1.0 - np.exp(-20 * 0.01 / 0.05)), rel=1e-9)

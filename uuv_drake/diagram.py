@@ -318,6 +318,7 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     builder.Connect(navigation.GetOutputPort("R_WV_measured"), controller.GetInputPort("R_WV_measured"))
     builder.Connect(arm_state, controller.GetInputPort("arm_state"))
     builder.Connect(trajectory.GetOutputPort("F_setpoint_W"), controller.GetInputPort("F_setpoint_W"))
+    builder.Connect(trajectory.GetOutputPort("F_setpoint_W"), estimator.GetInputPort("F_setpoint_W"))
     builder.Connect(trajectory.GetOutputPort("joint_move"), controller.GetInputPort("joint_move"))
     # Controller → drives → plant.
     builder.Connect(controller.GetOutputPort("motor_torque_command"),
@@ -350,10 +351,12 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     if scenario.stabiliser.feedforward:
         wrench = estimator.GetOutputPort("wrench_arm_on_vehicle_C")
         tau_f = scenario.stabiliser.feedforward_filter_s
+        predicted = (estimator.GetOutputPort("wrench_contact_predicted_C")
+                     if scenario.stabiliser.feedforward_from_setpoint else None)
         if tau_f > 0:
             wrench = _add_discrete_low_pass(builder, wrench, tau_f,
                                             scenario.stabiliser.update_rate_hz,
-                                            "feedforward_filter")
+                                            "feedforward_filter", fast_port=predicted)
         builder.Connect(wrench, stabiliser.GetInputPort("wrench_arm_on_vehicle_C"))
 
     # Ground truth and logs.
@@ -389,18 +392,33 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
 
 
 def _add_discrete_low_pass(builder: DiagramBuilder, port, time_constant_s: float,
-                           rate_hz: float, name: str):
+                           rate_hz: float, name: str, fast_port=None):
     """A first-order low-pass (Drake C++ discrete LinearSystem) on ``port``; returns its
-    output port."""
-    from pydrake.systems.primitives import LinearSystem
+    output port.
+
+    With ``fast_port`` (same size) it is a complementary filter: y = f + LPF(u − f), the
+    slow part of u and the fast part of f (u = f passes with no lag at all). The
+    feed-forward uses it with u the estimated arm wrench (noisy, lagged) and f the one
+    predicted from the force setpoint (smooth, knows the ramps)."""
+    from pydrake.systems.primitives import LinearSystem, Multiplexer
 
     n = port.size()
     h = 1.0 / rate_hz
     a = float(np.exp(-h / time_constant_s))
-    low_pass = builder.AddSystem(LinearSystem(a * np.eye(n), (1 - a) * np.eye(n), np.eye(n),
-                                              np.zeros((n, n)), h))
+    eye, zero = np.eye(n), np.zeros((n, n))
+    if fast_port is None:
+        low_pass = builder.AddSystem(LinearSystem(a * eye, (1 - a) * eye, eye, zero, h))
+        low_pass.set_name(name)
+        builder.Connect(port, low_pass.get_input_port())
+        return low_pass.get_output_port()
+    mux = builder.AddSystem(Multiplexer([n, n]))
+    mux.set_name(f"{name}_inputs")
+    low_pass = builder.AddSystem(LinearSystem(
+        a * eye, np.hstack([(1 - a) * eye, -(1 - a) * eye]), eye, np.hstack([zero, eye]), h))
     low_pass.set_name(name)
-    builder.Connect(port, low_pass.get_input_port())
+    builder.Connect(port, mux.get_input_port(0))
+    builder.Connect(fast_port, mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(), low_pass.get_input_port())
     return low_pass.get_output_port()
 
 

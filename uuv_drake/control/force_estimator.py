@@ -95,6 +95,11 @@ class ForceEstimatorConfig:
     p_VC_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     """Centre of buoyancy C in the vehicle body frame V [m] (V's origin is at C by
     the conventions; nonzero only for a hull whose frame is elsewhere)."""
+    setpoint_lag_s: float = 0.05
+    """The force loop's lag behind its setpoint, as a first-order time constant [s]: the
+    contact force predicted from ``F_setpoint_W`` (for ``wrench_contact_predicted_C``)
+    is the setpoint through this lag. 0.05–0.08 s fits the barrel runs' press and
+    release ramps best (3.1 N RMS against 3.8 N for the bare setpoint)."""
 
 
 def damped_pseudo_inverse_solve(
@@ -164,12 +169,21 @@ class ForceEstimator(LeafSystem):
                                 connected
       vehicle_acceleration (6,) vehicle's spatial acceleration [alpha_WV_W; a_WV_W]
                                 [rad/s², m/s²] (zero, hover, if unconnected)
+      F_setpoint_W (3,)         the force the tool is to exert on the object, W [N]
+                                (optional; zero if unconnected)
     Output ports (discrete, updated every ``period_s``):
       F_G_estimated (3,)            force of the tool ON THE OBJECT, tool frame G [N]
                                     (a tool pressing along its +z gives F_z > 0)
       F_W_estimated (3,)            the same force in world W [N]
       wrench_arm_on_vehicle_C (6,)  wrench the arm (contact included) exerts on the
                                     vehicle, [M_M; F_M] about C, in V [N m, N]
+      wrench_contact_predicted_C (6,)  the contact's part of it predicted from the
+                                    setpoint: the setpoint through ``setpoint_lag_s``,
+                                    carried to C like the estimate's contact part. It
+                                    knows the force ramps ahead of the torques, without
+                                    their noise: the stabiliser's feed-forward takes its
+                                    fast part from it (``diagram.py``, complementary
+                                    filter)
     """
 
     def __init__(
@@ -218,9 +232,16 @@ class ForceEstimator(LeafSystem):
         self._vehicle_acceleration = self.DeclareVectorInputPort(
             name="vehicle_acceleration", size=6
         )
+        self.last_predicted_wrench_C = np.zeros(6)
+        self._F_setpoint = self.DeclareVectorInputPort(name="F_setpoint_W", size=3)
         self._F_G = self.DeclareDiscreteState(3)
         self._F_W = self.DeclareDiscreteState(3)
         self._wrench = self.DeclareDiscreteState(6)
+        self._F_predicted = self.DeclareDiscreteState(3)
+        self._wrench_predicted = self.DeclareDiscreteState(6)
+        self._setpoint_alpha = (
+            1.0 if config.setpoint_lag_s <= 0 else
+            1.0 - np.exp(-config.period_s / config.setpoint_lag_s))
         self._tau_hydro = self.DeclareDiscreteState(nv)
         self._tau_id_filtered = self.DeclareDiscreteState(nv)
         self._filter_alpha = (
@@ -232,6 +253,7 @@ class ForceEstimator(LeafSystem):
         self.DeclareStateOutputPort("F_G_estimated", self._F_G)
         self.DeclareStateOutputPort("F_W_estimated", self._F_W)
         self.DeclareStateOutputPort("wrench_arm_on_vehicle_C", self._wrench)
+        self.DeclareStateOutputPort("wrench_contact_predicted_C", self._wrench_predicted)
 
     def _find_vehicle_body(self, plant, arm, tool):
         """The floating body the arm base is welded to, with the vehicle made massless.
@@ -266,13 +288,16 @@ class ForceEstimator(LeafSystem):
         vehicle_acceleration: np.ndarray | None = None,
         tau_hydro: np.ndarray | None = None,
         tau_id_filter=None,
+        F_predicted_W: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One estimate: (F_G, F_W, wrench_arm_on_vehicle_C, M_ez, tau_hydro).
 
         ``tau_hydro`` (nv,): the links' hydrodynamic generalized forces to use; None:
         compute them now (and return them, for holding). ``tau_id_filter``: applied to
         the model torques (nv,) before the subtraction (the system's matched lag; None
-        for an instantaneous estimate). See the class docstring.
+        for an instantaneous estimate). ``F_predicted_W``: a force at P whose wrench on
+        the vehicle is wanted too (``self.last_predicted_wrench_C``, zeros if None).
+        See the class docstring.
         """
         plant, context, forces = self._plant, self._context, self._forces
         plant.SetPositionsAndVelocities(context, state)
@@ -315,21 +340,33 @@ class ForceEstimator(LeafSystem):
         F_G = R_WG.T @ F_W
 
         wrench_C = np.zeros(6)
+        self.last_predicted_wrench_C = np.zeros(6)
         if self._vehicle is not None:
             # Vehicle on arm = tau_id's floating-joint rows (massless vehicle, contact
             # not applied); arm on vehicle is minus that, plus the tool's push on the
             # object carried back to the vehicle (minus J_Vᵀ F_imp). [m; f] about Vo, in W.
-            w_W = -tau_id[self._vehicle_v] - J[:, self._vehicle_v].T @ w_imp
+            J_V = J[:, self._vehicle_v]
             R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
-            m_V = R_WV.T @ w_W[:3]
-            f_V = R_WV.T @ w_W[3:]
-            p = self._p_VC
-            # p x f by hand: np.cross costs ~20 us per call.
-            wrench_C[0] = m_V[0] - (p[1] * f_V[2] - p[2] * f_V[1])
-            wrench_C[1] = m_V[1] - (p[2] * f_V[0] - p[0] * f_V[2])
-            wrench_C[2] = m_V[2] - (p[0] * f_V[1] - p[1] * f_V[0])
-            wrench_C[3:] = f_V
+            wrench_C = self._about_C(-tau_id[self._vehicle_v] - J_V.T @ w_imp, R_WV)
+            if F_predicted_W is not None:
+                w_pred = np.asarray(F_predicted_W, dtype=float)
+                if cfg.model == "wrench":
+                    w_pred = np.concatenate([np.zeros(3), w_pred])
+                self.last_predicted_wrench_C = self._about_C(-J_V.T @ w_pred, R_WV)
         return F_G, F_W, wrench_C, M_ez, tau_hydro
+
+    def _about_C(self, w_W: np.ndarray, R_WV: np.ndarray) -> np.ndarray:
+        """[m; f] about Vo in W → [m; f] about C in V."""
+        m_V = R_WV.T @ w_W[:3]
+        f_V = R_WV.T @ w_W[3:]
+        p = self._p_VC
+        wrench_C = np.empty(6)
+        # p x f by hand: np.cross costs ~20 us per call.
+        wrench_C[0] = m_V[0] - (p[1] * f_V[2] - p[2] * f_V[1])
+        wrench_C[1] = m_V[1] - (p[2] * f_V[0] - p[0] * f_V[2])
+        wrench_C[2] = m_V[2] - (p[0] * f_V[1] - p[1] * f_V[0])
+        wrench_C[3:] = f_V
+        return wrench_C
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         if not self._config.enabled:
@@ -363,10 +400,17 @@ class ForceEstimator(LeafSystem):
             filtered["tau_id"] = out
             return out
 
+        F_predicted = None
+        if self._F_setpoint.HasValue(context):
+            F_predicted = context.get_discrete_state(self._F_predicted).get_value()
+            F_predicted = F_predicted + self._setpoint_alpha * (
+                self._F_setpoint.Eval(context) - F_predicted)
+            state.set_value(self._F_predicted, F_predicted)
         F_G, F_W, wrench_C, _, tau_hydro = self.estimate(
             self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc, held,
-            tau_id_filter=matched_lag,
+            tau_id_filter=matched_lag, F_predicted_W=F_predicted,
         )
+        state.set_value(self._wrench_predicted, self.last_predicted_wrench_C)
         state.set_value(self._tau_id_filtered, filtered["tau_id"])
         state.set_value(self._tau_hydro, tau_hydro)
         state.set_value(self._F_G, F_G)

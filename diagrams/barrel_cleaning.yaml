@@ -52,12 +52,16 @@ arm_controller:
   ik_max_damping: 0.1
 stabiliser:
   feedforward: true
-  # The estimated arm wrench is fed forward through this low-pass; its lag is what the
-  # roll-soft vehicle feels while the force ramps (0.05 s: 8.1 mm / 1.38 deg while in
-  # contact; 0.03 s: 6.7 mm / 1.10 deg, the transverse path's deviation 3.25 -> 2.6 mm
-  # max, but the longitudinal one's RMS 0.98 -> 1.08 mm from the noise it lets through;
-  # 0.02 s, with ik_max_damping 0.05: 5.7 mm / 0.94 deg, longitudinal 1.19 / 4.8 mm).
-  feedforward_filter_s: 0.03
+  # The arm's wrench is fed forward as y = w_pred + LPF(w_est - w_pred): the fast part
+  # from the contact wrench predicted from the force setpoint (force_estimator
+  # .setpoint_lag_s), the slow part from the torque-based estimate. With the estimate
+  # alone its low-pass lag was what the roll-soft vehicle felt in the force ramps, and a
+  # faster low-pass let its noise through to the tool (vehicle over all contact / tool
+  # deviation longitudinal RMS: 0.05 s 8.1 mm, 1.38 deg / 0.98 mm; 0.03 s 6.7 mm,
+  # 1.10 deg / 1.08 mm); complementary, 0.05 s: 4.7 mm, 0.45 deg / 1.19 mm (0.08 s:
+  # 4.9 mm, 0.64 deg).
+  feedforward_from_setpoint: true
+  feedforward_filter_s: 0.05
   feedforward_lead_s: 0.1
 camera:
   rate_hz: 2.0

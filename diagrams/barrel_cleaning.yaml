@@ -58,10 +58,11 @@ stabiliser:
   # alone its low-pass lag was what the roll-soft vehicle felt in the force ramps, and a
   # faster low-pass let its noise through to the tool (vehicle over all contact / tool
   # deviation longitudinal RMS: 0.05 s 8.1 mm, 1.38 deg / 0.98 mm; 0.03 s 6.7 mm,
-  # 1.10 deg / 1.08 mm); complementary, 0.05 s: 4.7 mm, 0.45 deg / 1.19 mm (0.08 s:
-  # 4.9 mm, 0.64 deg).
+  # 1.10 deg / 1.08 mm); complementary: 0.03 s 4.8 mm, 0.38 deg / 1.20 mm, at the 90 N
+  # segments 0.31 / 0.30 deg (0.04 s: 0.33 / 0.33 deg; 0.05 s: 4.7 mm, 0.45 deg, at
+  # 90 N 0.35 / 0.36 deg; 0.08 s: 4.9 mm, 0.64 deg).
   feedforward_from_setpoint: true
-  feedforward_filter_s: 0.05
+  feedforward_filter_s: 0.03
   feedforward_lead_s: 0.1
 camera:
   rate_hz: 2.0

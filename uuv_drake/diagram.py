@@ -318,7 +318,6 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     builder.Connect(navigation.GetOutputPort("R_WV_measured"), controller.GetInputPort("R_WV_measured"))
     builder.Connect(arm_state, controller.GetInputPort("arm_state"))
     builder.Connect(trajectory.GetOutputPort("F_setpoint_W"), controller.GetInputPort("F_setpoint_W"))
-    builder.Connect(trajectory.GetOutputPort("F_setpoint_W"), estimator.GetInputPort("F_setpoint_W"))
     builder.Connect(trajectory.GetOutputPort("joint_move"), controller.GetInputPort("joint_move"))
     # Controller → drives → plant.
     builder.Connect(controller.GetOutputPort("motor_torque_command"),
@@ -351,8 +350,11 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     if scenario.stabiliser.feedforward:
         wrench = estimator.GetOutputPort("wrench_arm_on_vehicle_C")
         tau_f = scenario.stabiliser.feedforward_filter_s
-        predicted = (estimator.GetOutputPort("wrench_contact_predicted_C")
-                     if scenario.stabiliser.feedforward_from_setpoint else None)
+        predicted = None
+        if scenario.stabiliser.feedforward_from_setpoint:
+            builder.Connect(trajectory.GetOutputPort("F_setpoint_W"),
+                            estimator.GetInputPort("F_setpoint_W"))
+            predicted = estimator.GetOutputPort("wrench_contact_predicted_C")
         if tau_f > 0:
             wrench = _add_discrete_low_pass(builder, wrench, tau_f,
                                             scenario.stabiliser.update_rate_hz,

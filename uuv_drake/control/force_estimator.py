@@ -232,7 +232,6 @@ class ForceEstimator(LeafSystem):
         self._vehicle_acceleration = self.DeclareVectorInputPort(
             name="vehicle_acceleration", size=6
         )
-        self.last_predicted_wrench_C = np.zeros(6)
         self._F_setpoint = self.DeclareVectorInputPort(name="F_setpoint_W", size=3)
         self._F_G = self.DeclareDiscreteState(3)
         self._F_W = self.DeclareDiscreteState(3)
@@ -288,16 +287,13 @@ class ForceEstimator(LeafSystem):
         vehicle_acceleration: np.ndarray | None = None,
         tau_hydro: np.ndarray | None = None,
         tau_id_filter=None,
-        F_predicted_W: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One estimate: (F_G, F_W, wrench_arm_on_vehicle_C, M_ez, tau_hydro).
 
         ``tau_hydro`` (nv,): the links' hydrodynamic generalized forces to use; None:
         compute them now (and return them, for holding). ``tau_id_filter``: applied to
         the model torques (nv,) before the subtraction (the system's matched lag; None
-        for an instantaneous estimate). ``F_predicted_W``: a force at P whose wrench on
-        the vehicle is wanted too (``self.last_predicted_wrench_C``, zeros if None).
-        See the class docstring.
+        for an instantaneous estimate). See the class docstring.
         """
         plant, context, forces = self._plant, self._context, self._forces
         plant.SetPositionsAndVelocities(context, state)
@@ -340,20 +336,26 @@ class ForceEstimator(LeafSystem):
         F_G = R_WG.T @ F_W
 
         wrench_C = np.zeros(6)
-        self.last_predicted_wrench_C = np.zeros(6)
         if self._vehicle is not None:
             # Vehicle on arm = tau_id's floating-joint rows (massless vehicle, contact
             # not applied); arm on vehicle is minus that, plus the tool's push on the
             # object carried back to the vehicle (minus J_Vᵀ F_imp). [m; f] about Vo, in W.
-            J_V = J[:, self._vehicle_v]
             R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
-            wrench_C = self._about_C(-tau_id[self._vehicle_v] - J_V.T @ w_imp, R_WV)
-            if F_predicted_W is not None:
-                w_pred = np.asarray(F_predicted_W, dtype=float)
-                if cfg.model == "wrench":
-                    w_pred = np.concatenate([np.zeros(3), w_pred])
-                self.last_predicted_wrench_C = self._about_C(-J_V.T @ w_pred, R_WV)
+            wrench_C = self._about_C(-tau_id[self._vehicle_v] - J[:, self._vehicle_v].T @ w_imp,
+                                     R_WV)
         return F_G, F_W, wrench_C, M_ez, tau_hydro
+
+    def contact_wrench_on_vehicle_C(self, F_W: np.ndarray) -> np.ndarray:
+        """The wrench on the vehicle, [m; f] about C in V, of the tool pushing F_W at P,
+        in the configuration of the last ``estimate`` (zeros with the base welded)."""
+        if self._vehicle is None:
+            return np.zeros(6)
+        plant, context = self._plant, self._context
+        J_V = plant.CalcJacobianTranslationalVelocity(
+            context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
+        )[:, self._vehicle_v]
+        R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
+        return self._about_C(-J_V.T @ np.asarray(F_W, dtype=float), R_WV)
 
     def _about_C(self, w_W: np.ndarray, R_WV: np.ndarray) -> np.ndarray:
         """[m; f] about Vo in W → [m; f] about C in V."""
@@ -400,17 +402,16 @@ class ForceEstimator(LeafSystem):
             filtered["tau_id"] = out
             return out
 
-        F_predicted = None
+        F_G, F_W, wrench_C, _, tau_hydro = self.estimate(
+            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc, held,
+            tau_id_filter=matched_lag,
+        )
         if self._F_setpoint.HasValue(context):
             F_predicted = context.get_discrete_state(self._F_predicted).get_value()
             F_predicted = F_predicted + self._setpoint_alpha * (
                 self._F_setpoint.Eval(context) - F_predicted)
             state.set_value(self._F_predicted, F_predicted)
-        F_G, F_W, wrench_C, _, tau_hydro = self.estimate(
-            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc, held,
-            tau_id_filter=matched_lag, F_predicted_W=F_predicted,
-        )
-        state.set_value(self._wrench_predicted, self.last_predicted_wrench_C)
+            state.set_value(self._wrench_predicted, self.contact_wrench_on_vehicle_C(F_predicted))
         state.set_value(self._tau_id_filtered, filtered["tau_id"])
         state.set_value(self._tau_hydro, tau_hydro)
         state.set_value(self._F_G, F_G)

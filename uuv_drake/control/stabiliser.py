@@ -99,8 +99,8 @@ class StabiliserConfig:
     feedforward_from_setpoint: bool = False
     """The feed-forward's fast part from the contact wrench predicted from the force
     setpoint (the force estimator's ``wrench_contact_predicted_C``), its slow part from
-    the estimate: y = w_pred + LPF(w_est − w_pred), LPF of ``feedforward_filter_s`` (which
-    must then be > 0). The estimate's low-pass then costs no lag in the force ramps."""
+    the estimate: y = w_pred + LPF(w_est − w_pred), LPF of ``feedforward_filter_s`` (at 0,
+    the limit, y = w_est). The estimate's low-pass then costs no lag in the force ramps."""
     feedforward_lead_s: float = 0.1
     """Lead on the feed-forward's rotor commands that cancels the rotor lag [s]: the
     thrusters' ``time_constant_s``; 0 = no lead (see the module docstring)."""

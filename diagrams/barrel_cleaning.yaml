@@ -19,6 +19,13 @@ arm:
   # which was then left unprojected. The joint-space transit (planning/rehearsal.py)
   # takes the arm from here to each path's start.
   initial_q_rad: [1.57, -0.5, 0.0, 0.0, 0.5, 0.0]
+  # The cleaning head is cranked by 0.4 rad (models/tool_cranked.sdf). With the straight
+  # tool.sdf the tool axis is joint 6's axis and, hanging over the barrel's top line, the
+  # forearm lines up with it: q5 crossed 0 on the longitudinal path (min |sin q5| 0.015
+  # in the rehearsal; force estimate 3.4 % RMS, from-2 s force error 2.3 / 4.3 / 4.1 %,
+  # path deviation 1.20 / 2.3 mm). With the crank the tool's free roll moves the wrist
+  # and the rehearsal keeps |sin q5| >= 0.32 on both paths.
+  tool_model: tool_cranked.sdf
 objects:
   - kind: barrel
     name: barrel
@@ -27,7 +34,7 @@ objects:
     dents:
       - {center_axial_m: 0.07, center_angle_rad: 0.0, depth_m: 0.008, radius_m: 0.07}
     fouling:
-      - {thickness_m: 0.006, center_axial_m: -0.10, center_angle_rad: 0.5,
+      - {thickness_m: 0.006, center_axial_m: -0.05, center_angle_rad: 0.5,
          extent_axial_m: 0.12, extent_angle_rad: 0.6}
 current:
   velocity_W_mps: [0.1, 0.0, 0.0]
@@ -79,12 +86,11 @@ paths:
   - name: transverse
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
-    # 10 cm toward the far hoop: rehearsing the arc (planning/rehearsal.py) at axial 0
-    # finds no start from which the wrist stays off q5 = 0 at the top (it crossed the
-    # singularity against its q4 limit: 18 mm off the path for 0.5 s); at -0.10 the
-    # forearm is inclined there and |sin q5| stays >= 0.2 over the whole arc. The
-    # fouling patch is moved with it, so the arc still crosses it.
-    axial_position_m: -0.10
+    # 5 cm toward the far hoop, clear of the dent (axial 0 ... 0.14 m): there the
+    # rehearsal keeps |sin q5| >= 0.5 and the wrist joints 0.33 rad off their limits
+    # over the whole arc (planning/rehearsal.py). The fouling patch is centred on it, so the arc
+    # crosses it.
+    axial_position_m: -0.05
     arc_span_rad: 1.6  # ±46° over the top: at ±57° (2.0 rad) the wrist reaches its limits
 output:
   transient_s: 0.0

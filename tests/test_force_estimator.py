@@ -44,10 +44,11 @@ from uuv_drake.plant.puma import PUMA560_QLIM_rad
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 P_6G_m = np.array([0.0, 0.0, 0.175])  # tool_tip in the flange frame (models/tool.sdf)
+TOOL_NAMES = ["tool.sdf", "tool_cranked.sdf"]
 N_CASES = 20
 
 
-def _underwater_rig():
+def _underwater_rig(tool_name: str = "tool.sdf"):
     """uuv (floating) + Puma under arm_mount + tool, hydrodynamics on everything, no contact."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
@@ -55,7 +56,7 @@ def _underwater_rig():
     parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
     (vehicle,) = parser.AddModels(str(MODELS_DIR / "uuv.sdf"))
     (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
-    (tool,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
+    (tool,) = parser.AddModels(str(MODELS_DIR / tool_name))
     weld = plant.WeldFrames(
         plant.GetFrameByName("arm_mount", vehicle), plant.GetFrameByName("puma_base", arm)
     )
@@ -101,8 +102,9 @@ def _forward(plant, context, arm, tool, hydro, u, F_e_W, p_tool_P):
     raise AssertionError("added-mass fixed point did not converge")
 
 
-def test_recovers_tool_force_underwater_20_random_configurations():
-    diagram, plant, vehicle, arm, tool, weld, hydro, drives = _underwater_rig()
+@pytest.mark.parametrize("tool_name", TOOL_NAMES)
+def test_recovers_tool_force_underwater_20_random_configurations(tool_name):
+    diagram, plant, vehicle, arm, tool, weld, hydro, drives = _underwater_rig(tool_name)
     root = diagram.CreateDefaultContext()
     context = plant.GetMyMutableContextFromRoot(root)
     config = ForceEstimatorConfig()
@@ -112,7 +114,10 @@ def test_recovers_tool_force_underwater_20_random_configurations():
     hull = plant.GetBodyByName("hull", vehicle)
     arm_v = [plant.GetJointByName(n, arm).velocity_start() for n in ARM_JOINT_NAMES]
     reflected = drives.reflected_inertia_kgm2()
-    p_tool_P = P_6G_m + np.asarray(config.p_GP_contact_m)
+    # The tool point P in the flange frame 6 (= tool_body): G's pose there, then p_GP.
+    X_6G = plant.GetFrameByName("tool_tip").GetFixedPoseInBodyFrame()
+    R_6G = X_6G.rotation().matrix()
+    p_tool_P = X_6G.translation() + R_6G @ np.asarray(config.p_GP_contact_m)
     X_V0 = plant.GetFrameByName("arm_mount", vehicle).GetFixedPoseInBodyFrame()
     rng = np.random.default_rng(20240601)
     worst_force, worst_wrench, worst_seed = 0.0, 0.0, 0.0
@@ -142,8 +147,8 @@ def test_recovers_tool_force_underwater_20_random_configurations():
         worst_force = max(worst_force, np.linalg.norm(F_W - F_imp_W) / np.linalg.norm(F_imp_W))
 
         # The seed's closed form (joints 1-4) agrees with the pseudo-inverse over all six.
-        F_seed_G = seed_tool_force_first_four_joints(q, M_ez, p_tool_P)
-        if np.linalg.cond(puma_first_four_torque_map(q, p_tool_P)) < 50.0:
+        F_seed_G = seed_tool_force_first_four_joints(q, M_ez, p_tool_P, R_6G)
+        if np.linalg.cond(puma_first_four_torque_map(q, p_tool_P, R_6G)) < 50.0:
             assert np.linalg.norm(F_seed_G - F_G) < 0.02 * np.linalg.norm(F_G)
             worst_seed = max(worst_seed, np.linalg.norm(F_seed_G - F_G) / np.linalg.norm(F_G))
 

@@ -30,7 +30,8 @@ from uuv_drake.plant.objects import (
 from uuv_drake.plant.puma import PUMA560_QLIM_rad, puma_fk, puma_gravity_torques_dh
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-SDF_NAMES = ["uuv.sdf", "puma560.sdf", "tool.sdf", "barrel.sdf"]
+SDF_NAMES = ["uuv.sdf", "puma560.sdf", "tool.sdf", "tool_cranked.sdf", "barrel.sdf"]
+TOOL_NAMES = ["tool.sdf", "tool_cranked.sdf"]
 ARM_JOINTS = [f"puma_joint_{i}" for i in range(1, 7)]
 
 
@@ -86,6 +87,32 @@ def test_sdf_parses_with_valid_inertias(name):
         M = body.CalcSpatialInertiaInBodyFrame(context)
         assert M.IsPhysicallyValid(), body.name()
         assert M.get_mass() > 0, body.name()
+
+
+@pytest.mark.parametrize("tool_name, crank_rad", [("tool.sdf", 0.0), ("tool_cranked.sdf", 0.4)])
+def test_tool_tip_frame_sits_on_the_tip_sphere_at_the_crank_angle(tool_name, crank_rad):
+    from pydrake.geometry import Role
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    _parser(plant).AddModels(url=f"package://uuv_drake/{tool_name}")
+    plant.Finalize()
+    X_FG = plant.GetFrameByName("tool_tip").GetFixedPoseInBodyFrame()  # F = tool_body = flange
+    z_G = X_FG.rotation().matrix()[:, 2]
+    assert np.degrees(np.arccos(z_G[2])) == pytest.approx(np.degrees(crank_rad), abs=0.01)
+    assert 0.17 < np.linalg.norm(X_FG.translation()) < 0.18  # reach from the wrist centre
+    # The only collision geometry is the tip sphere, centred on G.
+    body = plant.GetBodyByName("tool_body")
+    inspector = scene_graph.model_inspector()
+    (geometry,) = inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(body.index()),
+                                          Role.kProximity)
+    np.testing.assert_allclose(inspector.GetPoseInFrame(geometry).translation(),
+                               X_FG.translation(), atol=1e-4)
+    # 1.2 kg, its centre of mass between the flange and the tip.
+    spatial = body.default_spatial_inertia()
+    assert spatial.get_mass() == pytest.approx(1.2)
+    along = spatial.get_com() @ X_FG.translation() / np.linalg.norm(X_FG.translation())
+    assert 0.0 < along < np.linalg.norm(X_FG.translation())
 
 
 def test_named_frames_exist():
@@ -263,13 +290,14 @@ def test_add_object_and_seabed(tmp_path):
     np.testing.assert_allclose(X_WO.translation(), [0.75, 0.0, -1.45])
 
 
-def test_tool_tip_makes_hydroelastic_contact_in_a_dent(tmp_path):
+@pytest.mark.parametrize("tool_name", TOOL_NAMES)
+def test_tool_tip_makes_hydroelastic_contact_in_a_dent(tmp_path, tool_name):
     from pydrake.geometry import HydroelasticContactRepresentation
     from pydrake.math import RotationMatrix
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
-    _parser(plant).AddModels(url="package://uuv_drake/tool.sdf")
+    _parser(plant).AddModels(url=f"package://uuv_drake/{tool_name}")
     dent = Dent(center_axial_m=0.0, center_angle_rad=0.0, depth_m=0.02, radius_m=0.08)
     add_object(plant, ObjectConfig(name="drum", position_W_m=[0.75, 0.0, -1.45], dents=[dent]),
                tmp_path)

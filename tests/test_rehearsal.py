@@ -19,7 +19,7 @@ STOW = np.array(SCENARIO.arm.initial_q_rad)
 
 @pytest.fixture(scope="module")
 def model():
-    return make_arm_model()
+    return make_arm_model(tool_model=SCENARIO.arm.tool_model_path())
 
 
 @pytest.fixture(scope="module")
@@ -83,3 +83,40 @@ def test_plan_moves_across_in_joint_space_to_a_configuration_at_the_waypoint(pla
     poses = [X_WV.inverse() @ run.X_start]
     result = planner.rehearse(first.q_end, poses)
     assert result.max_position_error_m < 1e-3
+
+
+class _RecordingPlanner(TransitPlanner):
+    """A TransitPlanner that keeps what each choice found."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.chosen = []
+
+    def choose(self, q_previous, poses_for_roll):
+        result = super().choose(q_previous, poses_for_roll)
+        self.chosen.append(result)
+        return result
+
+
+def _rehearsed_margins(tool_model: str) -> list:
+    model = make_arm_model(tool_model=tool_model)
+    planner = _RecordingPlanner(model, X_WV, SCENARIO.arm_controller,
+                                roll_samples=SCENARIO.trajectory.rehearsal_roll_samples)
+    X_WG_initial = X_WV @ _tool_pose_V(model, STOW)
+    plan_phases(_paths(), SCENARIO.trajectory, X_WG_initial, planner, STOW)
+    return planner.chosen
+
+
+def test_cranked_tool_keeps_the_wrist_off_its_singularity_on_both_barrel_paths():
+    # Straight tool: its axis is joint 6's, perpendicular to the barrel's top, and the
+    # hanging forearm lines up with it somewhere along the longitudinal path (q5 = 0).
+    straight = _rehearsed_margins("tool.sdf")
+    assert straight[0].margin < 0.05
+    # Cranked by 0.4 rad (the scenario's tool): the chosen roll keeps |sin q5| and the
+    # wrist's distance to its limits above 0.25 all along both paths, tracked.
+    assert SCENARIO.arm.tool_model == "tool_cranked.sdf"
+    cranked = _rehearsed_margins(SCENARIO.arm.tool_model)
+    assert len(cranked) == len(SCENARIO.paths)
+    for result in cranked:
+        assert result.tracked
+        assert result.margin > 0.25

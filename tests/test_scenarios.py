@@ -52,3 +52,13 @@ def test_unknown_scenario_name():
 def test_inline_yaml():
     scenario = scenario_from_yaml("duration_s: 2.5\nseed: 3\n")
     assert scenario.duration_s == 2.5 and scenario.seed == 3
+
+
+def test_unknown_tool_model_is_a_scenario_error_naming_the_key():
+    with pytest.raises(ScenarioError, match="arm.tool_model: 'no_such_tool.sdf'"):
+        load_scenario("barrel_cleaning", ["arm.tool_model=no_such_tool.sdf"])
+    # A file in models/ and a path both resolve.
+    path = load_scenario("barrel_cleaning").arm.tool_model_path()
+    assert path.name == "tool_cranked.sdf"
+    scenario = load_scenario("barrel_cleaning", [f"arm.tool_model={path}"])
+    assert scenario.arm.tool_model_path() == path

@@ -271,7 +271,7 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         builder.Connect(identifier.GetOutputPort(name), planner.GetInputPort(name))
     if "X_WC" in perception:
         builder.Connect(perception["X_WC"], planner.GetInputPort("X_WC"))
-    arm_model = make_arm_model()
+    arm_model = make_arm_model(tool_model=scenario.arm.tool_model_path())
     from uuv_drake.planning.rehearsal import TransitPlanner
 
     transit = TransitPlanner(arm_model, scenario.vehicle.X_WV_station(), scenario.arm_controller,
@@ -428,7 +428,7 @@ def _reachability_check(scene: Scene, scenario):
     """A callable(list[SmoothPath]) raising UnreachablePathError from the station pose."""
     from uuv_drake.planning.reachability import ArmIkModel, check_reachable, path_tool_poses
 
-    arm = ArmIkModel.from_models()
+    arm = ArmIkModel.from_models(tool_sdf=scenario.arm.tool_model_path())
     X_VB = scene.plant.GetFrameByName("arm_mount", scene.vehicle).GetFixedPoseInBodyFrame()
     X_WV = scenario.vehicle.X_WV_station()
 

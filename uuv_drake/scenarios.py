@@ -219,11 +219,22 @@ def load_scenario(
         _apply_override(tree, assignment)
     _check_keys(tree, Scenario, "", str(path))
     try:
-        return yaml_load_typed(
+        scenario = yaml_load_typed(
             schema=Scenario, data=yaml.safe_dump(tree), retain_map_defaults=True
         )
     except RuntimeError as e:
         raise ScenarioError(f"{path}: {str(e).splitlines()[0]}")
+    return _checked(scenario, str(path))
+
+
+def _checked(scenario: Scenario, source: str) -> Scenario:
+    """``scenario`` once the files it names exist (ScenarioError naming ``source`` if not)."""
+    if scenario.arm.tool:
+        try:
+            scenario.arm.tool_model_path()
+        except ScenarioError as e:
+            raise ScenarioError(f"{source}: {e}")
+    return scenario
 
 
 def scenario_from_yaml(text: str, name: str = "inline") -> Scenario:
@@ -232,11 +243,12 @@ def scenario_from_yaml(text: str, name: str = "inline") -> Scenario:
     tree.setdefault("name", name)
     _check_keys(tree, Scenario, "", name)
     try:
-        return yaml_load_typed(
+        scenario = yaml_load_typed(
             schema=Scenario, data=yaml.safe_dump(tree), retain_map_defaults=True
         )
     except RuntimeError as e:
         raise ScenarioError(f"{name}: {str(e).splitlines()[0]}")
+    return _checked(scenario, name)
 
 
 def with_overrides(scenario: Scenario, overrides: typing.Sequence[str]) -> Scenario:
@@ -247,4 +259,5 @@ def with_overrides(scenario: Scenario, overrides: typing.Sequence[str]) -> Scena
     for assignment in overrides:
         _apply_override(tree, assignment)
     _check_keys(tree, Scenario, "", scenario.name)
-    return yaml_load_typed(schema=Scenario, data=yaml.safe_dump(tree), retain_map_defaults=True)
+    return _checked(yaml_load_typed(schema=Scenario, data=yaml.safe_dump(tree),
+                                    retain_map_defaults=True), scenario.name)

@@ -42,6 +42,8 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, Uniform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 from scipy.linalg.lapack import dposv
 
+from uuv_drake.plant.scene import ARM_JOINTS, resolve_tool_model
+
 __all__ = [
     "ArmController",
     "ArmControllerConfig",
@@ -55,10 +57,6 @@ __all__ = [
 ]
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
-# Kept here rather than imported from plant/scene.py so that the scenario schema
-# (which imports this module's config) does not pull in the whole scene.
-ARM_JOINTS = tuple(f"puma_joint_{i}" for i in range(1, 7))
-"""The arm's joints, in the order of q, v and the ports."""
 NUM_ARM_JOINTS = len(ARM_JOINTS)
 
 
@@ -312,8 +310,10 @@ class ArmModel:
         return self.moving_mass_kg * (J_cm.T @ g_V)
 
 
-def make_arm_model(tool: bool = True) -> ArmModel:
-    """Build the private plant: puma560 (+ tool) welded to its world at X_V,arm_mount."""
+def make_arm_model(tool: bool = True, tool_model: str | Path = "tool.sdf") -> ArmModel:
+    """Build the private plant: puma560 (+ tool) welded to its world at X_V,arm_mount.
+
+    tool_model: the tool's SDF, a file in ``models/`` or a path (``ArmConfig.tool_model``)."""
     mount_plant = MultibodyPlant(0.0)
     (vehicle,) = _make_parser(mount_plant).AddModels(str(MODELS_DIR / "uuv.sdf"))
     mount_plant.Finalize()
@@ -325,7 +325,7 @@ def make_arm_model(tool: bool = True) -> ArmModel:
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("puma_base", arm), X_V_mount)
     instances = [arm]
     if tool:
-        (tool_instance,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
+        (tool_instance,) = parser.AddModels(str(resolve_tool_model(tool_model)))
         plant.WeldFrames(
             plant.GetFrameByName("puma_flange", arm),
             plant.GetFrameByName("tool_body", tool_instance),
@@ -401,7 +401,7 @@ class ArmController(LeafSystem):
       arm_model: the private plant (built from the model files if None).
       p_GP_contact_m: (3,) point P of the tool, in G, where the fed-forward set force
         acts [m]; the diagram passes the force estimator's ``p_GP_contact_m`` (default:
-        the tip sphere's surface on its axis, models/tool.sdf).
+        the tip sphere's surface on its axis, models/tool*.sdf).
     """
 
     def __init__(

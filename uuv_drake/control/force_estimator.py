@@ -66,7 +66,7 @@ class ForceEstimatorConfig:
     """The tool frame G (centre of the tip sphere, +z = approach direction)."""
     p_GP_contact_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.025])
     """Point P of the tool where the contact force is taken to act, in G [m]; default: the
-    tip sphere's surface on its axis (tip radius of models/tool.sdf), where a tool held
+    tip sphere's surface on its axis (tip radius of models/tool*.sdf), where a tool held
     normal to the surface touches it."""
     model: str = "force"
     """'force' (pure force at P, least squares over the 6 joints) or 'wrench' (force +

@@ -78,7 +78,7 @@ class ArmIkModel:
         puma_sdf: str | Path | None = None,
         tool_sdf: str | Path | None = None,
     ) -> ArmIkModel:
-        """Arm-only plant from models/puma560.sdf and models/tool.sdf (tool on the flange).
+        """Arm-only plant from models/puma560.sdf and a tool (default models/tool.sdf) on the flange.
 
         Without a tool model the target frame is ``puma_flange``.
         """

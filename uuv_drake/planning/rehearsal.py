@@ -20,12 +20,16 @@ the contact and along the whole path, with the vehicle at its station pose. The
 candidate whose rehearsal tracked every pose (≤ 1 mm, ≤ 1°) and kept the largest
 margin, the smallest over the samples of min(wrist-joint distance to a limit,
 |sin q5|), wins; ties go to the smaller tracking error, then the smaller joint
-motion. (The tool axis is the joint-6 axis, so the roll only moves q6; the
-branches that matter are the wrist flip and, through the margin, q6's limits.
-Where no candidate tracks a path, e.g. an arc whose top the wrist must cross at
-q5 = 0, the one that tracked it best is still the move's target: a joint-space
-move there beats a Cartesian one through the singularity.) The chosen configuration is the target of the joint-space move; the
-rehearsal's last configuration seeds the next path.
+motion. (With a straight tool, ``models/tool.sdf``, the tool axis is the joint-6
+axis, so the roll only moves q6; the branches that matter are the wrist flip and,
+through the margin, q6's limits. With a cranked one, ``models/tool_cranked.sdf``,
+joint 6's axis lies on a cone about the tool axis and the roll moves the whole
+wrist: the ring of rolls is then the choice of how far q5 stays from 0. Where
+no candidate tracks a path, e.g. an arc whose top the wrist must cross at q5 = 0,
+the one that tracked it best is still the move's target: a joint-space move there
+beats a Cartesian one through the singularity.) The chosen configuration is the
+target of the joint-space move; the rehearsal's last configuration seeds the next
+path.
 
 Pure kinematics on the arm controller's private plant (world = V): no
 dynamics, no contact, no vehicle motion; the controller closes the residual

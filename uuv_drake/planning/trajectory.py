@@ -59,7 +59,7 @@ class TrajectoryConfig:
     move_ramp_s: float = 1.0
     """Smooth start/stop duration of approach, retract and transit moves [s]."""
     tool_tip_radius_m: float = 0.025
-    """Radius of the tool's tip sphere [m] (models/tool.sdf: 0.025): the commanded G
+    """Radius of the tool's tip sphere [m] (models/tool*.sdf: 0.025): the commanded G
     (the sphere's centre) is this far off the surface along −a, so the sphere just
     touches the path point."""
     contact_clearance_m: float = 0.003

@@ -23,6 +23,7 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 
+from uuv_drake.errors import ScenarioError
 from uuv_drake.plant.objects import ObjectConfig, add_object, add_seabed
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
@@ -39,6 +40,7 @@ __all__ = [
     "VehicleConfig",
     "add_scene",
     "make_parser",
+    "resolve_tool_model",
 ]
 
 
@@ -94,6 +96,30 @@ class ArmConfig:
         default_factory=lambda: [200.0, 400.0, 150.0, 10.0, 10.0, 5.0]
     )
     tool: bool = True
+    tool_model: str = "tool.sdf"
+    """The tool welded on the flange: a file in ``models/`` or a path to an SDF whose
+    model has a body ``tool_body`` (welded at the flange frame) and a frame ``tool_tip``
+    (G, +z the approach direction). ``tool.sdf`` is straight (G on joint 6's axis);
+    ``tool_cranked.sdf`` is bent by 0.4 rad, which keeps the wrist off q5 = 0 where
+    the tool and the forearm would otherwise line up (see that file)."""
+
+    def tool_model_path(self) -> Path:
+        """The tool model's file; ScenarioError if there is none."""
+        return resolve_tool_model(self.tool_model)
+
+
+def resolve_tool_model(name: str | Path) -> Path:
+    """A tool model's SDF: ``name`` in ``models/``, else ``name`` as a path.
+
+    Raises:
+      ScenarioError: no such file.
+    """
+    for path in (MODELS_DIR / str(name), Path(name)):
+        if path.is_file():
+            return path
+    known = ", ".join(sorted(p.name for p in MODELS_DIR.glob("tool*.sdf")))
+    raise ScenarioError(f"arm.tool_model: '{name}' is neither a file in models/ ({known}) "
+                        "nor an existing path")
 
 
 @dataclasses.dataclass
@@ -141,7 +167,7 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -
     )
     tool = None
     if scenario.arm.tool:
-        (tool,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
+        (tool,) = parser.AddModels(str(scenario.arm.tool_model_path()))
         plant.WeldFrames(
             plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body", tool)
         )

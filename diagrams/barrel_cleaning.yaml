@@ -52,11 +52,6 @@ arm_controller:
   # Stiffer joint servo (still below the ~40 rad/s where contact chatter starts):
   # the tool follows the path against 20-30 N of friction (lateral rms ~0.8 mm, max ~2 mm).
   servo_natural_frequency_rad_per_s: [38.0, 38.0, 38.0, 38.0, 38.0, 38.0]
-  # Along the barrel's top line the hanging arm's wrist sits near q5 = 0 for ~0.15 m
-  # (the forearm nearly along the vertical tool axis): twice the default damping there
-  # lets the tool axis lag a fraction of a degree instead of the wrist swinging
-  # (longitudinal max deviation 3.3 -> 2.4 mm, estimate 3.8 -> 3.5 %; 0.2 was worse).
-  ik_max_damping: 0.1
 stabiliser:
   feedforward: true
   # The arm's wrench is fed forward as y = w_pred + LPF(w_est - w_pred): the fast part
@@ -83,6 +78,18 @@ paths:
     segment_forces_N: [60.0, 90.0, 60.0]
     force_ramp_s: 0.1  # short blend: little of the next level leaks into a segment's end
     line_length_m: 0.30  # the tip sphere (r 25 mm) stays clear of the hoops' flanks
+    # The stereo scan's noise, followed point by point, put ±1 mm of ripple into the
+    # commanded path on the plain barrel (against a contact stiffness of ~75 N/mm at
+    # 90 N) and 1.6 deg RMS into the tool axis. Each hit is moved onto a quadric fitted
+    # to the scan within 20 mm, the normal is averaged over 20 mm, and the B-spline may
+    # leave the points by 0.5 mm RMS (2 mm at most, so the fouling's edges stay).
+    # Measured on the full run against the point-by-point path (fit 0, 10 mm normals,
+    # 0.05 / 0.15 mm spline): longitudinal deviation 0.83 / 2.0 -> 0.58 / 1.2 mm,
+    # transverse 1.04 / 2.2 -> 0.93 / 2.0 mm, force estimate 1.9 / 1.2 -> 1.5 / 0.9 %.
+    surface_fit_radius_m: 0.02
+    normal_smoothing_radius_m: 0.02
+    smoothing_rms_m: 5.0e-4
+    smoothing_max_error_m: 2.0e-3
   - name: transverse
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
@@ -92,5 +99,9 @@ paths:
     # crosses it.
     axial_position_m: -0.05
     arc_span_rad: 1.6  # ±46° over the top: at ±57° (2.0 rad) the wrist reaches its limits
+    surface_fit_radius_m: 0.02  # as for the longitudinal path
+    normal_smoothing_radius_m: 0.02
+    smoothing_rms_m: 5.0e-4
+    smoothing_max_error_m: 2.0e-3
 output:
   transient_s: 0.0

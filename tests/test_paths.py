@@ -300,3 +300,38 @@ def test_reversed_transverse_arc_is_the_same_arc_travelled_backwards():
     np.testing.assert_allclose(backward.along, -forward.along[::-1], atol=1e-12)
     # The force levels follow the travel order: 60 N first, then 90 N.
     assert backward.force_N[0] == 60.0 and backward.force_N[-1] == 90.0
+
+
+def test_surface_fit_averages_the_scan_noise_and_keeps_the_dent():
+    import dataclasses
+
+    # The upper half of the real barrel, triangulated at 4 mm (a stereo cloud is denser
+    # still), every vertex off by 1 mm of Gaussian noise.
+    real = real_barrel(0.004)
+    scan = real_barrel(0.004, keep=lambda c: c[:, 2] > -0.05)
+    rng = np.random.default_rng(7)
+    noisy = TriangleSurface(scan.vertices + rng.normal(0.0, 1e-3, scan.vertices.shape),
+                            scan.triangles, "W")
+    path_W = transfer_path(make_model_path(LONGITUDINAL), X_WO)
+    fit = dataclasses.replace(LONGITUDINAL, surface_fit_radius_m=0.02)
+    raw, fitted = project_path(path_W, noisy, LONGITUDINAL), project_path(path_W, noisy, fit)
+    on = raw.projected & fitted.projected
+    assert on.sum() > 0.8 * len(path_W)
+    e_raw, e_fit = distance_to(real, raw.points[on]), distance_to(real, fitted.points[on])
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))
+    print(f"projection error RMS: raw hit {1e3 * rms(e_raw):.2f} mm, "
+          f"fitted {1e3 * rms(e_fit):.2f} mm")
+    # The raw hits follow the noise; the quadric over a 20 mm patch averages it.
+    assert rms(e_raw) > 0.4e-3
+    assert rms(e_fit) < 0.6 * rms(e_raw)
+    # The dent (20 mm deep, 60 mm radius) is still followed: at its centre the fitted
+    # points lie on the real (dented) surface within the fit's error, not on the model's.
+    x_O = np.array([X_WO.inverse() @ p for p in fitted.points])[:, 0]
+    centre = on & (np.abs(x_O - DENT.center_axial_m) < 0.01)
+    assert centre.any()
+    assert distance_to(real, fitted.points[centre]).max() < 1.5e-3
+    # On the noise-free scan the fit moves nothing off the surface (the quadric takes
+    # the barrel's curvature: no bias toward its axis).
+    clean = project_path(path_W, scan, fit)
+    plain = clean.projected & (np.abs(x_O - DENT.center_axial_m) > DENT.radius_m + 0.02)
+    assert np.median(distance_to(real, clean.points[plain])) < 0.2e-3

@@ -200,3 +200,32 @@ def test_reachable_path_solves_and_unreachable_point_raises():
     # A SmoothPath's sampled poses go straight in.
     s, path_poses = path_tool_poses(short_paths()[0], 0.02, tip_radius_m=0.025)
     assert len(path_poses) == len(s) >= 3
+
+
+def test_reachability_leaves_the_tool_roll_free_by_default():
+    from pydrake.math import RotationMatrix
+
+    from uuv_drake.planning.reachability import (
+        ArmIkModel,
+        ReachabilityConfig,
+        check_reachable,
+        pose_error,
+    )
+    from uuv_drake.plant.scene import resolve_tool_model
+
+    X = RigidTransform(RollPitchYaw(0.3, -0.2, 0.1), [0.4, 0.1, -0.2])
+    rolled = X @ RigidTransform(RotationMatrix.MakeZRotation(1.0))
+    assert pose_error(rolled, X)[1] == pytest.approx(1.0)
+    assert pose_error(rolled, X, roll_free=True) == pytest.approx((0.0, 0.0), abs=1e-7)
+
+    # A cranked tool: the same tip position and axis at another roll is another wrist
+    # configuration; the check finds one and reaches position and axis.
+    arm = ArmIkModel.from_models(tool_sdf=resolve_tool_model("tool_cranked.sdf"))
+    q_home = np.array([0.0, 0.8, -2.2, 0.0, -0.6, 0.0])
+    X_BG = arm.fk(q_home) @ RigidTransform(RotationMatrix.MakeZRotation(np.pi))
+    config = ReachabilityConfig()
+    assert config.tool_roll_free
+    (q,) = check_reachable(arm, RigidTransform(), RigidTransform(), [X_BG], config=config,
+                           q_start=q_home)
+    e_p, e_axis = pose_error(arm.fk(q), X_BG, roll_free=True)
+    assert e_p <= config.position_tolerance_m and e_axis <= config.orientation_tolerance_rad

@@ -113,6 +113,12 @@ class PathConfig:
     normal_smoothing_radius_m: float = 0.01
     """Scan triangles within this radius of T_j are averaged (area-weighted) into
     the surface normal that gives a_j [m]."""
+    surface_fit_radius_m: float = 0.0
+    """Where > 0, each hit T_j is moved onto a quadric fitted (least squares) to the
+    scan's vertices within this radius of it, in the frame of its smoothed normal:
+    the scan's noise is averaged over the patch instead of followed point by point,
+    while features wider than the radius (dents, fouling) stay [m]. 0: the raw hit on
+    the triangulated scan."""
     smoothing_rms_m: float = 5e-5
     """RMS distance allowed between the B-spline and the points T_j [m]
     (make_splprep's s = N · smoothing_rms_m²); 0 interpolates."""
@@ -492,6 +498,9 @@ def project_path(
         normals = _smoothed_inward_normals(scan, T[hit], path_W.approach[hit],
                                            config.normal_smoothing_radius_m)
         approach[hit] = normals
+        if config.surface_fit_radius_m > 0.0:
+            T[hit] = _onto_fitted_surface(scan, T[hit], normals, d[hit],
+                                          config.surface_fit_radius_m)
     along = _orthonormalise(approach, path_W.along)
     return path_W.replace(points=T, approach=approach, along=along, projected=hit)
 
@@ -520,6 +529,40 @@ def _smoothed_inward_normals(
         mean = n_k.sum(axis=0)
         norm = np.linalg.norm(mean)
         out[k] = mean / norm if norm > 1e-12 else a_ref
+    return out
+
+
+MIN_FIT_VERTICES = 12
+"""Fewer scan vertices than this within ``surface_fit_radius_m``: the raw hit is kept."""
+
+
+def _onto_fitted_surface(scan, points: np.ndarray, normals: np.ndarray,
+                         directions: np.ndarray, radius_m: float) -> np.ndarray:
+    """Each point moved along ±its direction onto h(u, v) = c·[1, u, v, u², uv, v²], the
+    quadric least-squares fitted to the scan vertices within radius_m, with (u, v, h)
+    the point's tangent-plane coordinates and height along its normal."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(scan.vertices)
+    out = points.copy()
+    for k, (p, n, d) in enumerate(zip(points, normals, directions)):
+        near = tree.query_ball_point(p, radius_m)
+        d_n = float(d @ n)
+        if len(near) < MIN_FIT_VERTICES or abs(d_n) < 0.5:
+            continue
+        e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        r = scan.vertices[near] - p
+        u, v = r @ e1, r @ e2
+        basis = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=1)
+        c, *_ = np.linalg.lstsq(basis, r @ n, rcond=None)
+        # p + t d on the quadric: (t d)·n = h(t d·e1, t d·e2), by fixed point (d ≈ ±n).
+        t = c[0] / d_n
+        for _ in range(3):
+            uu, vv = t * float(d @ e1), t * float(d @ e2)
+            t = float(c @ [1.0, uu, vv, uu * uu, uu * vv, vv * vv]) / d_n
+        out[k] = p + t * d
     return out
 
 

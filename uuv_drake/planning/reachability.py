@@ -39,6 +39,12 @@ class ReachabilityConfig:
     """A pose counts as reached if G is within this distance of it [m]."""
     orientation_tolerance_rad: float = 0.02
     """… and the tool frame within this angle of it [rad]."""
+    tool_roll_free: bool = True
+    """Leave the tool's roll about its axis (z of G) free, as the arm controller's IK
+    does for a sphere-tipped tool (``tool_roll_weight``) and the rehearsal chooses it:
+    the orientation tolerance is then on the axis alone. With a cranked tool the roll
+    moves the wrist, so a path out of reach at its model roll may be reachable at
+    another."""
     check_spacing_m: float = 0.01
     """Path poses are checked every this much arc length (ends always) [m]."""
     restarts: int = 6
@@ -112,7 +118,7 @@ class ArmIkModel:
         return self.plant.CalcRelativeTransform(
             self.context, self.plant.world_frame(), self.tool_frame)
 
-    def _ik(self, X_BG: RigidTransform, q_lower, q_upper, tol_p, tol_R):
+    def _ik(self, X_BG: RigidTransform, q_lower, q_upper, tol_p, tol_R, roll_free=False):
         ik = InverseKinematics(self.plant, with_joint_limits=False)
         q = ik.q()
         ik.prog().AddBoundingBoxConstraint(q_lower, q_upper, q[self._q_index])
@@ -123,17 +129,24 @@ class ArmIkModel:
         else:
             ik.AddPositionConstraint(self.tool_frame, np.zeros(3), world,
                                      X_BG.translation() - tol_p, X_BG.translation() + tol_p)
-            ik.AddOrientationConstraint(world, X_BG.rotation(), self.tool_frame,
-                                        RigidTransform().rotation(), tol_R)
+            if roll_free:
+                ik.AddAngleBetweenVectorsConstraint(
+                    world, X_BG.rotation().matrix()[:, 2], self.tool_frame,
+                    np.array([0.0, 0.0, 1.0]), 0.0, tol_R)
+            else:
+                ik.AddOrientationConstraint(world, X_BG.rotation(), self.tool_frame,
+                                            RigidTransform().rotation(), tol_R)
         return ik, q
 
     def solve(
         self, X_BG: RigidTransform, q_guess: np.ndarray, q_lower, q_upper,
-        tol_p: float, tol_R: float,
+        tol_p: float, tol_R: float, roll_free: bool = False,
     ) -> np.ndarray | None:
-        """Joint angles placing G at X_BG within the tolerances, or None."""
+        """Joint angles placing G at X_BG within the tolerances (with roll_free, G's
+        position and z axis only), or None."""
         # Constrain to half the tolerance: the solver stops on the constraint's edge.
-        ik, q = self._ik(X_BG, q_lower, q_upper, 0.5 * tol_p / np.sqrt(3.0), 0.5 * tol_R)
+        ik, q = self._ik(X_BG, q_lower, q_upper, 0.5 * tol_p / np.sqrt(3.0), 0.5 * tol_R,
+                         roll_free)
         x0 = self.plant.GetPositions(self.context).copy()
         x0[self._q_index] = q_guess
         result = Solve(ik.prog(), x0)
@@ -141,33 +154,46 @@ class ArmIkModel:
             return None
         q_sol = result.GetSolution(q)[self._q_index]
         # Check the answer ourselves: a solver's "success" is not the pose we asked for.
-        e_p, e_R = pose_error(self.fk(q_sol), X_BG)
+        e_p, e_R = pose_error(self.fk(q_sol), X_BG, roll_free)
         return q_sol if e_p <= tol_p and e_R <= tol_R else None
 
     def best_effort(
         self, X_BG: RigidTransform, q_guesses: Sequence[np.ndarray], q_lower, q_upper,
-        orientation_weight_m_per_rad: float,
+        orientation_weight_m_per_rad: float, roll_free: bool = False,
     ) -> tuple[np.ndarray, float, float]:
-        """Joint angles (within limits) closest to X_BG: (q, position error [m], angle [rad])."""
+        """Joint angles (within limits) closest to X_BG: (q, position error [m], angle [rad];
+        with roll_free the angle between the z axes)."""
         best = None
         for q_guess in q_guesses:
             ik, q = self._ik(X_BG, q_lower, q_upper, None, None)
-            ik.AddOrientationCost(self.plant.world_frame(), X_BG.rotation(), self.tool_frame,
-                                  RigidTransform().rotation(), orientation_weight_m_per_rad**2)
+            if roll_free:
+                # 2(1 − cos θ) ≈ θ²: the same weight as the full orientation cost's.
+                ik.AddAngleBetweenVectorsCost(
+                    self.plant.world_frame(), X_BG.rotation().matrix()[:, 2], self.tool_frame,
+                    np.array([0.0, 0.0, 1.0]), 2.0 * orientation_weight_m_per_rad**2)
+            else:
+                ik.AddOrientationCost(self.plant.world_frame(), X_BG.rotation(),
+                                      self.tool_frame, RigidTransform().rotation(),
+                                      orientation_weight_m_per_rad**2)
             x0 = self.plant.GetPositions(self.context).copy()
             x0[self._q_index] = q_guess
             result = Solve(ik.prog(), x0)
             q_sol = np.clip(result.GetSolution(q)[self._q_index], q_lower, q_upper)
-            e_p, e_R = pose_error(self.fk(q_sol), X_BG)
+            e_p, e_R = pose_error(self.fk(q_sol), X_BG, roll_free)
             score = e_p + orientation_weight_m_per_rad * e_R
             if best is None or score < best[0]:
                 best = (score, q_sol, e_p, e_R)
         return best[1], best[2], best[3]
 
 
-def pose_error(X_actual: RigidTransform, X_desired: RigidTransform) -> tuple[float, float]:
-    """(distance [m], rotation angle [rad]) between two poses."""
+def pose_error(X_actual: RigidTransform, X_desired: RigidTransform,
+               roll_free: bool = False) -> tuple[float, float]:
+    """(distance [m], rotation angle [rad]) between two poses; with roll_free the angle
+    between their z axes (the roll about z left out)."""
     e_p = float(np.linalg.norm(X_actual.translation() - X_desired.translation()))
+    if roll_free:
+        cos = X_actual.rotation().matrix()[:, 2] @ X_desired.rotation().matrix()[:, 2]
+        return e_p, float(np.arccos(np.clip(cos, -1.0, 1.0)))
     e_R = float((X_actual.rotation().inverse() @ X_desired.rotation()).ToAngleAxis().angle())
     return e_p, e_R
 
@@ -224,13 +250,14 @@ def check_reachable(
         X_BG = X_BW @ X_WG
         q_sol = None
         for guess in [q_prev, *restarts]:
-            q_sol = arm.solve(X_BG, guess, q_lower, q_upper,
-                              config.position_tolerance_m, config.orientation_tolerance_rad)
+            q_sol = arm.solve(X_BG, guess, q_lower, q_upper, config.position_tolerance_m,
+                              config.orientation_tolerance_rad, config.tool_roll_free)
             if q_sol is not None:
                 break
         if q_sol is None:
             _, e_p, e_R = arm.best_effort(X_BG, [q_prev, *restarts], q_lower, q_upper,
-                                          config.orientation_cost_m_per_rad)
+                                          config.orientation_cost_m_per_rad,
+                                          config.tool_roll_free)
             where = f" (s = {s_m[j]:.3f} m)" if s_m is not None else ""
             p = X_WG.translation()
             error = UnreachablePathError(

@@ -24,7 +24,7 @@ arm:
   # forearm lines up with it: q5 crossed 0 on the longitudinal path (min |sin q5| 0.015
   # in the rehearsal; force estimate 3.4 % RMS, from-2 s force error 2.3 / 4.3 / 4.1 %,
   # path deviation 1.20 / 2.3 mm). With the crank the tool's free roll moves the wrist
-  # and the rehearsal keeps |sin q5| >= 0.32 on both paths.
+  # and the rehearsal keeps |sin q5| >= 0.37 on the longitudinal path.
   tool_model: tool_cranked.sdf
 objects:
   - kind: barrel
@@ -34,7 +34,7 @@ objects:
     dents:
       - {center_axial_m: 0.07, center_angle_rad: 0.0, depth_m: 0.008, radius_m: 0.07}
     fouling:
-      - {thickness_m: 0.006, center_axial_m: -0.05, center_angle_rad: 0.5,
+      - {thickness_m: 0.006, center_axial_m: 0.0, center_angle_rad: 0.5,
          extent_axial_m: 0.12, extent_angle_rad: 0.6}
 current:
   velocity_W_mps: [0.1, 0.0, 0.0]
@@ -93,11 +93,14 @@ paths:
   - name: transverse
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
-    # 5 cm toward the far hoop, clear of the dent (axial 0 ... 0.14 m): there the
-    # rehearsal keeps |sin q5| >= 0.5 and the wrist joints 0.33 rad off their limits
-    # over the whole arc (planning/rehearsal.py). The fouling patch is centred on it, so the arc
-    # crosses it.
-    axial_position_m: -0.05
+    # Across the middle. The rehearsal (planning/rehearsal.py, converged at every
+    # sample as the controller is) finds no roll of the cranked tool for which the
+    # wrist stays off q5 = 0 over the whole arc, so it picks the start from which the
+    # wrist passes near it smoothly (largest joint step 0.12 rad per 5 mm). At axial
+    # -0.05 m the same rehearsal whips q4 and q6 round by 1.8 rad per 5 mm against
+    # q6's limit: the default run survived it (deviation 0.89 / 2.03 mm), a run with
+    # noise-free navigation lost the path by 14 cm. The fouling patch is centred on it.
+    axial_position_m: 0.0
     arc_span_rad: 1.6  # ±46° over the top: at ±57° (2.0 rad) the wrist reaches its limits
     surface_fit_radius_m: 0.02  # as for the longitudinal path
     normal_smoothing_radius_m: 0.02

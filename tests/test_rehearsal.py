@@ -101,22 +101,37 @@ class _RecordingPlanner(TransitPlanner):
 def _rehearsed_margins(tool_model: str) -> list:
     model = make_arm_model(tool_model=tool_model)
     planner = _RecordingPlanner(model, X_WV, SCENARIO.arm_controller,
-                                roll_samples=SCENARIO.trajectory.rehearsal_roll_samples)
+                                roll_samples=SCENARIO.trajectory.rehearsal_roll_samples,
+                                newton_steps=SCENARIO.trajectory.rehearsal_newton_steps)
     X_WG_initial = X_WV @ _tool_pose_V(model, STOW)
     plan_phases(_paths(), SCENARIO.trajectory, X_WG_initial, planner, STOW)
     return planner.chosen
 
 
-def test_cranked_tool_keeps_the_wrist_off_its_singularity_on_both_barrel_paths():
+def test_cranked_tool_keeps_the_wrist_off_its_singularity_on_the_barrel_top():
     # Straight tool: its axis is joint 6's, perpendicular to the barrel's top, and the
     # hanging forearm lines up with it somewhere along the longitudinal path (q5 = 0).
     straight = _rehearsed_margins("tool.sdf")
     assert straight[0].margin < 0.05
     # Cranked by 0.4 rad (the scenario's tool): the chosen roll keeps |sin q5| and the
-    # wrist's distance to its limits above 0.25 all along both paths, tracked.
+    # wrist's distance to its limits above 0.3 all along the longitudinal path, and the
+    # transverse arc is tracked with the wrist moving smoothly (no joint turns more
+    # than 0.2 rad between 5 mm samples), though it passes near q5 = 0.
     assert SCENARIO.arm.tool_model == "tool_cranked.sdf"
-    cranked = _rehearsed_margins(SCENARIO.arm.tool_model)
-    assert len(cranked) == len(SCENARIO.paths)
-    for result in cranked:
-        assert result.tracked
-        assert result.margin > 0.25
+    longitudinal, transverse = _rehearsed_margins(SCENARIO.arm.tool_model)
+    assert longitudinal.tracked and longitudinal.margin > 0.3
+    assert longitudinal.max_joint_step_rad < 0.2
+    assert transverse.tracked and transverse.max_joint_step_rad < 0.2
+
+
+def test_rehearsal_converges_each_sample_and_reports_the_largest_joint_step(planner, model):
+    # Poses 5 mm apart along a line the arm reaches: every sample is met to 10 µm.
+    q0 = np.array([0.2, -0.6, 0.2, 0.3, 0.6, 1.0])
+    X0 = _tool_pose_V(model, q0)
+    poses = [RigidTransform(X0.rotation(), X0.translation() + [0.005 * k, 0.0, 0.0])
+             for k in range(10)]
+    result = planner.rehearse(q0, poses)
+    assert result.tracked and result.max_position_error_m < 1e-5
+    X_end = _tool_pose_V(model, result.q_end)
+    assert np.linalg.norm(X_end.translation() - poses[-1].translation()) < 1e-5
+    assert 0.0 < result.max_joint_step_rad < 0.1

@@ -275,7 +275,8 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     from uuv_drake.planning.rehearsal import TransitPlanner
 
     transit = TransitPlanner(arm_model, scenario.vehicle.X_WV_station(), scenario.arm_controller,
-                             roll_samples=scenario.trajectory.rehearsal_roll_samples)
+                             roll_samples=scenario.trajectory.rehearsal_roll_samples,
+                             newton_steps=scenario.trajectory.rehearsal_newton_steps)
     q_initial = plant.GetPositions(context, scene.arm)
     trajectory = builder.AddSystem(ToolTrajectorySource(
         None, scenario.trajectory, X_WG_initial, transit_planner=transit, q_initial=q_initial))

@@ -15,12 +15,14 @@ What. For each path, :class:`TransitPlanner` solves the full-pose IK at the
 point above the path's standoff (where the joint-space move ends) for a ring
 of tool rolls and for both wrist branches (q4 ± π, −q5, q6 ∓ π), then
 *rehearses* each candidate: it runs the controller's own damped-least-squares
-IK (same roll weight, damping, limits) from there down to the standoff, in to
-the contact and along the whole path, with the vehicle at its station pose. The
-candidate whose rehearsal tracked every pose (≤ 1 mm, ≤ 1°) and kept the largest
-margin, the smallest over the samples of min(wrist-joint distance to a limit,
-|sin q5|), wins; ties go to the smaller tracking error, then the smaller joint
-motion. (With a straight tool, ``models/tool.sdf``, the tool axis is the joint-6
+IK (same roll weight, damping, limits), converged at every 5 mm sample as the
+1 kHz controller is, from there down to the standoff, in to the contact and along
+the whole path, with the vehicle at its station pose. The candidate whose
+rehearsal tracked every pose (≤ 1 mm, ≤ 1°) and kept the largest margin, the
+smallest over the samples of min(wrist-joint distance to a limit, |sin q5|), wins;
+ties go to the smaller largest joint step between samples (a smooth pass near
+q5 = 0 over a wrist that whips round), then the smaller tracking error, then the
+smaller joint motion. (With a straight tool, ``models/tool.sdf``, the tool axis is the joint-6
 axis, so the roll only moves q6; the branches that matter are the wrist flip and,
 through the margin, q6's limits. With a cranked one, ``models/tool_cranked.sdf``,
 joint 6's axis lies on a cone about the tool axis and the roll moves the whole
@@ -86,6 +88,9 @@ class Rehearsal:
     max_rotation_error_rad: float
     roll_rad: float = 0.0
     """Roll of the tool about its axis a, applied to the whole path [rad]."""
+    max_joint_step_rad: float = 0.0
+    """Largest change of any joint between consecutive samples [rad]: a wrist that
+    whips round (through or near q5 = 0) shows here even where it stays on the path."""
 
 
 class TransitPlanner:
@@ -96,10 +101,16 @@ class TransitPlanner:
       X_WV_station: the vehicle's station pose (the rehearsal's vehicle pose).
       controller: the arm controller's configuration (roll weight, damping, limit margin).
       roll_samples: number of tool rolls about a tried at each path's start.
+      newton_steps: the most damped Newton steps per sample; the rehearsal converges
+        each sample (to 10 µm, 0.1 mrad) within them, as the 1 kHz controller does
+        between 5 mm samples. (Four fixed steps, as before, let the rehearsal lag
+        12–19 mm behind the path near the wrist singularity, where it then avoided a
+        wrist flip that the controller made.)
     """
 
     def __init__(self, arm_model: ArmModel, X_WV_station: RigidTransform,
-                 controller: ArmControllerConfig, roll_samples: int = 12):
+                 controller: ArmControllerConfig, roll_samples: int = 12,
+                 newton_steps: int = 10):
         self._model = arm_model
         self._plant = arm_model.plant
         self._context = self._plant.CreateDefaultContext()
@@ -109,6 +120,7 @@ class TransitPlanner:
         self.q_lower = arm_model.q_lower + margin
         self.q_upper = arm_model.q_upper - margin
         self._roll_samples = max(1, int(roll_samples))
+        self._newton_steps = max(1, int(newton_steps))
         self._big = np.full(self._plant.num_velocities(), 1e3)
 
     # -- kinematics --
@@ -162,15 +174,19 @@ class TransitPlanner:
         roll_weight = self._config.tool_roll_weight
         q = q_start.copy()
         margin = self._margin(q)
-        worst_p = worst_r = 0.0
+        worst_p = worst_r = step = 0.0
         for X in poses_V:
-            for _ in range(4):
+            q_before = q
+            for _ in range(self._newton_steps):
                 q, e_p, e_r = self._step(q, X, roll_weight)
+                if e_p < 1e-5 and e_r < 1e-4:
+                    break
             _, e_p, e_r = self._step(q, X, roll_weight)
             worst_p, worst_r = max(worst_p, e_p), max(worst_r, e_r)
             margin = min(margin, self._margin(q))
+            step = max(step, float(np.max(np.abs(q - q_before))))
         tracked = worst_p <= 1e-3 and worst_r <= math.radians(1.0)
-        return Rehearsal(q_start.copy(), q, margin, tracked, worst_p, worst_r, roll_rad)
+        return Rehearsal(q_start.copy(), q, margin, tracked, worst_p, worst_r, roll_rad, step)
 
     # -- the choice --
 
@@ -191,8 +207,8 @@ class TransitPlanner:
         poses_for_roll(roll) gives, for a roll of the tool about its axis a applied to
         the whole path, the pose the joint-space move ends at and the poses that follow
         it (all W). The key, in order: the rehearsal tracked every pose; the larger margin
-        (to 0.01); the smaller worst tracking error (m + 0.2 m/rad · rad, to 1 mm); the
-        smaller joint motion. Returns None if no candidate's IK converges within the
+        (to 0.01); the smaller largest joint step between samples (to 0.1 rad); the smaller
+        worst tracking error (m + 0.2 m/rad · rad, to 1 mm); the smaller joint motion. Returns None if no candidate's IK converges within the
         limits."""
         seeds = [np.asarray(q_previous, dtype=float)]
         flipped = wrist_flipped(seeds[0], self.q_lower, self.q_upper)
@@ -214,7 +230,8 @@ class TransitPlanner:
                 result = self.rehearse(q, poses, roll)
                 motion = float(np.max(np.abs(q - q_previous)))
                 error = result.max_position_error_m + 0.2 * result.max_rotation_error_rad
-                key = (result.tracked, round(result.margin, 2), -round(error, 3), -motion)
+                key = (result.tracked, round(result.margin, 2),
+                       -round(result.max_joint_step_rad, 1), -round(error, 3), -motion)
                 if best_key is None or key > best_key:
                     best, best_key = result, key
         return best

@@ -78,6 +78,8 @@ class TrajectoryConfig:
     """Tool rolls about a tried for each path's start configuration [-]."""
     rehearsal_sample_m: float = 0.005
     """Spacing of the poses the rehearsal follows along a path [m]."""
+    rehearsal_newton_steps: int = 10
+    """Most damped Newton steps the rehearsal takes to converge each sample [-]."""
     update_period_s: float = 0.001
     """Period of the discrete update that advances the phase clock [s]."""
     pause_run_on_force_loss: bool = False

@@ -45,10 +45,17 @@ navigation:
 force_pid:
   # Tuned (see the tuning log): a stronger integral halves the steady error while the
   # force loop tracks the surface's ramps (error ~ ramp rate / ki); a smaller kp keeps
-  # less estimate noise in k. ki 4e-3 limit-cycles (0.3 Hz) against the estimate's lag.
+  # less estimate noise in k. ki 4e-3 limit-cycles (0.3 Hz) against the estimate's lag;
+  # with the cranked tool ki 3e-3 or kp 2e-5 already make the longitudinal 90 N
+  # segment oscillate (26 % / 16 % RMS).
   kp_m_per_N: 1.0e-5
   ki_m_per_Ns: 2.0e-3
 arm_controller:
+  # Measured, not adopted: double_correction_axial_filter_s 3.0 (the correction along
+  # the tool axis through a slow filter, leaving that direction to the force loop):
+  # longitudinal from-2 s force 1.5 / 1.3 / 2.2 -> 1.1 / 1.0 / 2.1 %, but the
+  # transverse 90 N segment 3.1 -> 3.4 % (its last second, the stop at the arc's end,
+  # 1.6 -> 3.4 %); 1.0 s: 1.3 / 1.1 / 2.3 %, 1.8 / 3.4 %.
   # Stiffer joint servo (still below the ~40 rad/s where contact chatter starts):
   # the tool follows the path against 20-30 N of friction (lateral rms ~0.8 mm, max ~2 mm).
   servo_natural_frequency_rad_per_s: [38.0, 38.0, 38.0, 38.0, 38.0, 38.0]

@@ -518,3 +518,29 @@ def test_adaptive_damping_grows_only_near_a_singularity():
     assert adaptive_damping(J, 1e-3, 0.08, 0.05) == pytest.approx(expected, rel=1e-12)
     J[5, 5] = 0.0
     assert adaptive_damping(J, 1e-3, 0.08, 0.05) == pytest.approx(np.sqrt(1e-6 + 0.05**2))
+
+
+def test_axial_filter_leaves_the_correction_along_the_tool_axis_slow():
+    # The drift of the test above, with the correction along a through a 0.3 s filter:
+    # across a the tool holds as before; along a it lags the drift (that part is the
+    # force loop's in contact) and catches up once the vehicle is still.
+    X_WG_target = _X_VG_nominal()
+    a_W = X_WG_target.rotation().matrix()[:, 2]
+    config = ArmControllerConfig(double_correction=True, vehicle_pose_filter_time_constant_s=0.0,
+                                 double_correction_axial_filter_s=0.3)
+    diagram, context, plant, plant_context, G, _ = _build(config, None, X_WG_target)
+    simulator = Simulator(diagram, context)
+    across = along = 0.0
+    t, sample, t_end = 0.0, 0.01, DRIFT_START_s + DRIFT_DURATION_s + 3.0
+    while t < t_end - 1e-9:
+        t += sample
+        simulator.AdvanceTo(t)
+        e = plant.CalcRelativeTransform(plant_context, plant.world_frame(), G).translation() \
+            - X_WG_target.translation()
+        along = max(along, abs(float(e @ a_W)))
+        across = max(across, float(np.linalg.norm(e - (e @ a_W) * a_W)))
+    print(f"axial filter: max error across a {across * 1e3:.3f} mm, along a {along * 1e3:.2f} mm, "
+          f"final {np.linalg.norm(e) * 1e3:.3f} mm")
+    assert across < TOLERANCE_m
+    assert along > 2 * TOLERANCE_m
+    assert np.linalg.norm(e) < TOLERANCE_m

@@ -83,6 +83,13 @@ class ArmControllerConfig:
     steps; fed raw (or through one first-order stage, whose output *rate* still jumps)
     into a 200/s IK gain, each step is a torque-saturating jolt of the arm. Two stages
     make the corrected target's velocity continuous. 0 = no filter."""
+    double_correction_axial_filter_s: float = 0.0
+    """Along the tool axis a, the double correction takes the vehicle pose through two
+    further first-order stages of this time constant [s]. Along a the force loop holds
+    the tool on the surface; what the correction adds there above its bandwidth is the
+    navigation's noise and a 100 ms-old copy of the vehicle's motion, both of which the
+    force loop then has to reject (measured: with the correction off the force error is
+    lower, the path deviation twice as large). 0 = along a as across it."""
 
     # Inverse kinematics.
     task_position_gain_per_s: float = 60.0
@@ -507,6 +514,14 @@ class ArmController(LeafSystem):
         )
         # [joint move active (0/1), q_start (6)]
         self._move_index = self.DeclareDiscreteState(n + 1)
+        # The slower pose filter for the correction along a (two more stages, as above).
+        tau_axial = config.double_correction_axial_filter_s
+        self._axial_filter_alpha = (
+            None if tau_axial <= 0 or not config.double_correction else
+            1.0 - np.exp(-self._dt / tau_axial))
+        self._vehicle_axial_index = (
+            self.DeclareDiscreteState(BasicVector(np.tile(station, 2)))
+            if self._axial_filter_alpha is not None else None)
         self._n = n
 
         self.DeclareStateOutputPort("motor_torque_command", self._tau_index)
@@ -529,14 +544,16 @@ class ArmController(LeafSystem):
         p_VG_star, R_VG_star, _ = self._target(context)
         return p_VG_star, R_VG_star
 
-    def _filtered_vehicle_pose(self, context: Context, previous):
-        """One step of the two-stage filter on the measured vehicle pose.
+    def _filtered_vehicle_pose(self, context: Context, previous, index=None, alpha=None):
+        """One step of the two-stage filter on the measured vehicle pose (the state group
+        ``index``, default the double correction's, with its ``alpha``).
 
         Returns (p_WV, R_WV) of the second stage and the new filter memory (24,)."""
-        memory = previous.get_vector(self._vehicle_index).get_value()
+        index = self._vehicle_index if index is None else index
+        memory = previous.get_vector(index).get_value()
         p_in = self._p_WV_measured.Eval(context)
         R_in = self._R_WV_measured.Eval(context).reshape(3, 3)
-        a = self._pose_filter_alpha
+        a = self._pose_filter_alpha if alpha is None else alpha
         out = np.empty(24)
         for stage in range(2):
             p_f = memory[12 * stage:12 * stage + 3]
@@ -580,6 +597,9 @@ class ArmController(LeafSystem):
         q_d = np.minimum(np.maximum(q, self._q_lower), self._q_upper)
         discrete_state.set_value(self._vehicle_index, np.tile(np.concatenate([
             self._p_WV_measured.Eval(context), self._R_WV_measured.Eval(context)]), 2))
+        if self._vehicle_axial_index is not None:
+            discrete_state.set_value(self._vehicle_axial_index,
+                                     discrete_state.get_vector(self._vehicle_index).get_value())
         discrete_state.set_value(self._q_d_index, q_d)
         discrete_state.set_value(self._v_d_index, np.zeros(n))
         memory = np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal])
@@ -598,6 +618,14 @@ class ArmController(LeafSystem):
         old = previous.get_vector(self._vehicle_index).get_value()
         discrete_state.set_value(self._vehicle_index, filter_memory)
         p_VG_star, R_VG_star, R_VW = self._target(context, (p_WV, R_WV))
+        if self._vehicle_axial_index is not None:
+            # Along a, the target from the slower-filtered vehicle pose.
+            p_s, R_s, axial_memory = self._filtered_vehicle_pose(
+                context, previous, self._vehicle_axial_index, self._axial_filter_alpha)
+            discrete_state.set_value(self._vehicle_axial_index, axial_memory)
+            p_slow = self._target(context, (p_s, R_s))[0]
+            a_V = R_VG_star[:, 2]
+            p_VG_star = p_VG_star + float((p_slow - p_VG_star) @ a_V) * a_V
         x = self._arm_state.Eval(context)
         q, v = x[:n], x[n:]
         q_d = previous.get_vector(self._q_d_index).get_value().copy()
@@ -642,7 +670,11 @@ class ArmController(LeafSystem):
             v_WV = (p_WV - old[12:15]) / dt
             w_V = R_VW @ rotation_error(R_WV, old[15:24].reshape(3, 3)) / dt
             V_VG[:3] -= w_V
-            V_VG[3:] -= R_VW @ v_WV + np.cross(w_V, p_VG_star)
+            v_correction = R_VW @ v_WV + np.cross(w_V, p_VG_star)
+            if self._vehicle_axial_index is not None:
+                a_V = R_VG_star[:, 2]  # along a the slow pose's motion: negligible
+                v_correction -= float(v_correction @ a_V) * a_V
+            V_VG[3:] -= v_correction
         # The singularity measure is the full pose Jacobian's (before the roll weighting).
         damping = adaptive_damping(J, config.ik_damping, config.ik_singular_value_threshold,
                                    config.ik_max_damping)

@@ -7,3 +7,4 @@ python -m pytest -q -m slow "$@" || [ $? -eq 5 ]
 python benchmarks/hover_rtf.py --duration 60
 python benchmarks/identification.py --quick
 python benchmarks/plant_step_cost.py
+python benchmarks/force_error_sources.py

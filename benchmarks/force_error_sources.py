@@ -22,16 +22,6 @@ import itertools
 import numpy as np
 
 
-def _logs(diagram, context) -> dict:
-    logs = {}
-    for system in diagram.GetSystems():
-        name = system.get_name()
-        if name.startswith("log_"):
-            log = system.FindLog(context)
-            logs[name[4:]] = (log.sample_times(), log.data())
-    return logs
-
-
 def _band_pass(x: np.ndarray, rate_hz: float) -> np.ndarray:
     from scipy.signal import butter, filtfilt
 
@@ -49,9 +39,8 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="scenario override, as for uuv-drake run")
     args = parser.parse_args()
-    from scipy.spatial.transform import Rotation
-
     from uuv_drake.diagram import make_diagram
+    from uuv_drake.metrics import collect_logs, vehicle_poses
     from uuv_drake.planning.trajectory import Phase
     from uuv_drake.run import simulate
     from uuv_drake.scenarios import load_scenario
@@ -59,7 +48,7 @@ def main() -> None:
     scenario = load_scenario(args.scenario, ["output.recording=false", *args.set])
     diagram = make_diagram(scenario)
     simulator, wall_s = simulate(diagram, scenario)
-    logs = _logs(diagram, simulator.get_context())
+    logs = collect_logs(diagram, simulator.get_context())
     t, contact = logs["tool_contact_W"]
     setpoint = logs["force_setpoint_N"][1][0]
     estimate = logs["F_W_estimated"][1]
@@ -67,14 +56,14 @@ def main() -> None:
     a = np.stack([R[2], R[5], R[8]])  # z column of the row-major R_WG
     phase, path_index = logs["phase"][1][0], logs["path_index"][1][0]
     p_WG = logs["p_WG_desired"][1]
-    x = logs["plant_state"][1]
     rate_hz = 1.0 / float(np.median(np.diff(t)))
 
     true_N = np.abs(np.einsum("ik,ik->k", contact[:3], a))
     est_N = np.abs(np.einsum("ik,ik->k", estimate, a))
     # A point fixed in V at the tool, moved by the vehicle's pose: p_WV + (R_WV − I) p_WG.
-    q_wxyz, p_WV = x[0:4], x[4:7]
-    R_WV = Rotation.from_quat(np.stack([q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]], 1)).as_matrix()
+    _, X_WV = vehicle_poses(diagram, logs)  # at the same log times
+    p_WV = np.array([X.translation() for X in X_WV]).T
+    R_WV = np.array([X.rotation().matrix() for X in X_WV])
     moved = p_WV + np.einsum("kij,jk->ik", R_WV - np.eye(3), p_WG)
     along_a = np.einsum("ik,ik->k", moved, a)
 

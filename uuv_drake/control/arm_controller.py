@@ -623,7 +623,8 @@ class ArmController(LeafSystem):
             p_s, R_s, axial_memory = self._filtered_vehicle_pose(
                 context, previous, self._vehicle_axial_index, self._axial_filter_alpha)
             discrete_state.set_value(self._vehicle_axial_index, axial_memory)
-            p_slow = self._target(context, (p_s, R_s))[0]
+            p_WG = R_VW.T @ p_VG_star + p_WV  # the world target (k included) once more
+            p_slow = R_s.T @ (p_WG - p_s)
             a_V = R_VG_star[:, 2]
             p_VG_star = p_VG_star + float((p_slow - p_VG_star) @ a_V) * a_V
         x = self._arm_state.Eval(context)

@@ -42,6 +42,21 @@ navigation:
   delay_s: 0.1
   position_noise_m: 0.0005
   attitude_noise_rad: 0.0005
+# navigation_filter (control/navigation_filter.py, off here): a steady-state Kalman
+# filter on each 10 Hz sample (pose and velocity), dead-reckoned through the 100 ms
+# delay to the present. Measured on this run (from-2 s force L 60/90/60; T 60/90 %,
+# deviation L; T mm RMS/max, vehicle over all contact max/RMS mm, T 90 N max attitude):
+#   off (as here)            1.48/1.28/2.24; 1.79/3.08  0.57/1.27; 0.77/1.80  3.8/2.1  0.295 deg
+#   feed_stabiliser: true,   1.41/1.25/2.06; 1.65/3.14  0.65/1.23; 0.63/1.63  2.8/1.2  0.364 deg
+#     feed_arm_controller: false (filter_attitude: false: the same to 0.05; angular
+#     acceleration noise 0.02 / 0.2 instead of 0.05: the same, 0.41 / 0.35 deg)
+#   both fed                 1.30/1.19/2.18; 1.82/2.96  1.31/3.84; 0.75/1.89  2.7/1.3  0.335 deg
+#   arm controller only      1.50/1.38/2.37; 2.08/2.95  0.63/1.28; 0.98/3.34  3.9/2.1
+#     (acceleration noise 0.05; its pose filter at 0.08-0.1 s instead of 0.15, with
+#     0.01: worse, 1.8-2.1 % on L 60 N)
+# The vehicle holds station 40 % tighter with it, but the transverse 90 N segment's
+# attitude peak (the tool climbing the fouling patch's edge at 93-94 s) passes the
+# 0.3 deg target, so it stays off by default.
 force_pid:
   # Tuned (see the tuning log): a stronger integral halves the steady error while the
   # force loop tracks the surface's ramps (error ~ ramp rate / ki); a smaller kp keeps
@@ -51,6 +66,12 @@ force_pid:
   kp_m_per_N: 1.0e-5
   ki_m_per_Ns: 2.0e-3
 arm_controller:
+  # Measured, not adopted: servo_axial_fraction 0.4 (the servo's stiffness along the
+  # tool axis at 40 %, hybrid position/force): with the same force gains about the
+  # same run (from-2 s 1.49 / 1.26 / 2.27; 1.90 / 3.14 % against 1.48 / 1.28 / 2.24;
+  # 1.79 / 3.08 %); with
+  # force_pid.ki_m_per_Ns 2.8e-3 the transverse path gains (1.44 / 2.83 %) but the
+  # longitudinal 90 N segment rings at ≈ 25 Hz (14 %), as ki 3e-3 does without it.
   # Measured, not adopted: double_correction_axial_filter_s 3.0 (the correction along
   # the tool axis through a slow filter, leaving that direction to the force loop):
   # longitudinal from-2 s force 1.5 / 1.3 / 2.2 -> 1.1 / 1.0 / 2.1 %, but the

@@ -23,6 +23,7 @@ from uuv_drake.control.arm_controller import (
     damped_least_squares_with_limits,
     friction_compensation,
     rotation_error,
+    soften_along_axis,
 )
 from uuv_drake.control.drives import JointDrives, JointDrivesConfig
 
@@ -544,3 +545,64 @@ def test_axial_filter_leaves_the_correction_along_the_tool_axis_slow():
     assert across < TOLERANCE_m
     assert along > 2 * TOLERANCE_m
     assert np.linalg.norm(e) < TOLERANCE_m
+
+
+def test_soften_along_axis_scales_only_the_tool_translation_along_the_axis():
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(6, 6))
+    a = rng.normal(size=3)
+    a /= np.linalg.norm(a)
+    qdd = rng.normal(size=6)
+    softened = soften_along_axis(J, qdd, a, 0.3, damping=0.0)
+    V, V_soft = J @ qdd, J @ softened
+    np.testing.assert_allclose(a @ V_soft[3:], 0.3 * (a @ V[3:]), rtol=1e-12)
+    # Rotation and the translation across a are unchanged.
+    np.testing.assert_allclose(V_soft[:3], V[:3], atol=1e-12)
+    across = np.eye(3) - np.outer(a, a)
+    np.testing.assert_allclose(across @ V_soft[3:], across @ V[3:], atol=1e-12)
+    np.testing.assert_array_equal(soften_along_axis(J, qdd, a, 1.0), qdd)
+
+
+def test_servo_axial_fraction_softens_the_servo_along_the_tool_axis_while_pressing():
+    """With the arm displaced from its commanded configuration along a and across it, the
+    servo's commanded tool acceleration along a is the fraction of the full servo's
+    while a force is set; across a, and with no force set, it is the full servo's."""
+    X_WG = _X_VG_nominal()
+    a = X_WG.rotation().matrix()[:, 2]
+    across = X_WG.rotation().matrix()[:, 0]
+
+    def tool_acceleration(fraction, F_W):
+        config = ArmControllerConfig(servo_axial_fraction=fraction,
+                                     force_feedforward_fraction=0.0,
+                                     acceleration_feedforward=False,
+                                     task_position_gain_per_s=0.0,
+                                     task_orientation_gain_per_s=0.0)
+        model = ArmController(config).arm_model
+        plant_context = model.plant.CreateDefaultContext()
+        model.plant.SetPositions(plant_context, Q_NOMINAL)
+        J = model.plant.CalcJacobianSpatialVelocity(
+            plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
+            model.plant.world_frame(), model.plant.world_frame())
+        # The arm stands 2 mm along a and 1 mm across from where it is commanded.
+        dq = np.linalg.solve(J, np.concatenate([np.zeros(3), -2e-3 * a - 1e-3 * across]))
+        controller, context = _controller_alone(config, Q_NOMINAL + dq, X_WG)
+        controller.GetInputPort("F_setpoint_W").FixValue(context, F_W)
+        context.SetDiscreteState(controller._q_d_index, Q_NOMINAL)
+        update = controller.AllocateDiscreteVariables()
+        controller._update(context, update)  # one servo period from this state
+        vdot = update.get_vector(controller._vdot_index).value()
+        model.plant.SetPositions(plant_context, Q_NOMINAL + dq)
+        J = model.plant.CalcJacobianSpatialVelocity(
+            plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
+            model.plant.world_frame(), model.plant.world_frame())
+        return (J @ vdot)[3:]
+
+    pressing = -60.0 * a
+    full = tool_acceleration(1.0, pressing)
+    soft = tool_acceleration(0.25, pressing)
+    assert a @ full > 1.0  # the servo pulls the tool back toward where it is commanded
+    # To within what the pseudo-inverse's damping (λ = 0.01) leaves, here < 1 %.
+    np.testing.assert_allclose(a @ soft, 0.25 * (a @ full), rtol=1e-2)
+    np.testing.assert_allclose(across @ soft, across @ full, rtol=1e-2)
+    # Free motion (no force set): the full servo.
+    np.testing.assert_allclose(tool_acceleration(0.25, np.zeros(3)), full, rtol=1e-9)

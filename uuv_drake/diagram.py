@@ -154,8 +154,9 @@ def effective_vehicle_inertia_V(scene: Scene) -> np.ndarray:
 
 
 def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thrusters):
-    """Navigation (delayed, noisy pose) + VehicleStabiliser (pose PID, feed-forward,
-    saturation-aware allocation) driving the thrusters."""
+    """Navigation (delayed, noisy pose), optionally its NavigationFilter, and the
+    VehicleStabiliser (pose PID, feed-forward, saturation-aware allocation) driving the
+    thrusters. Returns (what the arm controller reads its vehicle pose from, stabiliser)."""
     from uuv_drake.control.allocation import (
         ThrustAllocator,
         allocation_matrix_from_plant,
@@ -171,6 +172,22 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
                                               scenario.navigation, seed=scenario.seed))
     navigation.set_name("navigation")
     _connect_plant_kinematics(builder, plant, navigation)
+    # The vehicle's own estimate of its pose now (optional): a delay-compensating Kalman
+    # filter on the navigation samples, for the stabiliser and/or the arm's correction.
+    filter_config = scenario.navigation_filter
+    navigation_for = {"stabiliser": navigation, "arm_controller": navigation}
+    if filter_config.enabled:
+        from uuv_drake.control.navigation_filter import NavigationFilter
+
+        nav_filter = builder.AddSystem(NavigationFilter(
+            scenario.vehicle.X_WV_station(), scenario.navigation, filter_config))
+        nav_filter.set_name("navigation_filter")
+        for name in ("p_WV_measured", "R_WV_measured", "V_V_measured"):
+            builder.Connect(navigation.GetOutputPort(name), nav_filter.GetInputPort(name))
+        if filter_config.feed_stabiliser:
+            navigation_for["stabiliser"] = nav_filter
+        if filter_config.feed_arm_controller:
+            navigation_for["arm_controller"] = nav_filter
     frames = scenario.thrusters.frame_names
     B = allocation_matrix_from_plant(plant, scene.vehicle, frames, config.geometry)
     allocator = ThrustAllocator(B, *thrust_limits_N(scenario.thrusters, len(frames)),
@@ -184,16 +201,16 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
                                           with_arm=not arm_fed_forward),
         rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T, scenario.thrusters)))
     stabiliser.set_name("stabiliser")
-    builder.Connect(navigation.GetOutputPort("pose_error_V"),
+    builder.Connect(navigation_for["stabiliser"].GetOutputPort("pose_error_V"),
                     stabiliser.GetInputPort("pose_error_V"))
-    builder.Connect(navigation.GetOutputPort("V_V_measured"),
+    builder.Connect(navigation_for["stabiliser"].GetOutputPort("V_V_measured"),
                     stabiliser.GetInputPort("V_V_measured"))
     builder.Connect(stabiliser.GetOutputPort("thrust_commands"),
                     thrusters.GetInputPort("rotor_speed_commands"))
     log = LogVectorOutput(stabiliser.GetOutputPort("wrench_command_V"), builder,
                           scenario.output.log_period_s)
     log.set_name("log_wrench_command_V")
-    return navigation, stabiliser
+    return navigation_for["arm_controller"], stabiliser
 
 
 def make_net_weight_gravity(arm_model, hydro_model, gravity_W: np.ndarray):

@@ -1,4 +1,4 @@
-"""Small geometric types shared by perception and planning."""
+"""Small geometric types and rotation helpers shared by perception, planning and control."""
 
 from __future__ import annotations
 
@@ -63,3 +63,23 @@ class TriangleSurface:
         )
         mesh.compute_vertex_normals()
         return mesh
+
+
+def so3_exp(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([w]×) of a rotation vector w (3,) (Rodrigues)."""
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = w / angle
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of R (3, 3), angle below π."""
+    s = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sin_theta = float(np.sqrt(s @ s))
+    cos_theta = 0.5 * (np.trace(R) - 1.0)
+    if sin_theta < 1e-12:
+        return s
+    return s * (np.arctan2(sin_theta, cos_theta) / sin_theta)

@@ -23,6 +23,7 @@ from uuv_drake.control.drives import JointDrivesConfig
 from uuv_drake.control.force_estimator import ForceEstimatorConfig
 from uuv_drake.control.force_pid import ForcePidConfig
 from uuv_drake.control.navigation import NavigationConfig
+from uuv_drake.control.navigation_filter import NavigationFilterConfig
 from uuv_drake.control.stabiliser import StabiliserConfig
 from uuv_drake.control.torque_observer import TorqueObserverConfig
 from uuv_drake.errors import ScenarioError
@@ -96,6 +97,8 @@ class Scenario:
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
     navigation: NavigationConfig = dataclasses.field(default_factory=NavigationConfig)
+    navigation_filter: NavigationFilterConfig = dataclasses.field(
+        default_factory=NavigationFilterConfig)
     stabiliser: StabiliserConfig = dataclasses.field(default_factory=StabiliserConfig)
     drives: JointDrivesConfig = dataclasses.field(default_factory=JointDrivesConfig)
     observer: TorqueObserverConfig = dataclasses.field(default_factory=TorqueObserverConfig)

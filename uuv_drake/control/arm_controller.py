@@ -42,6 +42,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, Uniform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 from scipy.linalg.lapack import dposv
 
+from uuv_drake.geometry import so3_exp, so3_log
 from uuv_drake.plant.scene import ARM_JOINTS, resolve_tool_model
 
 __all__ = [
@@ -53,6 +54,7 @@ __all__ = [
     "friction_compensation",
     "make_arm_model",
     "rotation_error",
+    "soften_along_axis",
     "weight_tool_roll",
 ]
 
@@ -128,6 +130,16 @@ class ArmControllerConfig:
     joints), which ruined the torque-based force estimate; 30 rad/s does not."""
     servo_damping_ratio: float = 1.0
     """Damping ratio ζ of each joint's servo, Kd = 2 ζ ω [-]."""
+    servo_axial_fraction: float = 1.0
+    """Fraction of the joint servo's stiffness that acts along the tool axis a (hybrid
+    position/force control): the servo's proportional + integral acceleration is split
+    in task space, its component along a (the tool's translation along a, at the tip)
+    scaled by this, the other five directions untouched, while a force is set (free
+    motion keeps the full servo). The damping term is not scaled: it damps the tool's
+    mass on the contact's stiffness (≈ 25 Hz; softened with the rest, that mode rang
+    at ±2 N). Below 1 the arm is softer along a only, so the vehicle's motion along a
+    presses the surface with less force while the force loop (its gains scaled to
+    match) and the set-force feed-forward hold it there [-]."""
     servo_integral_rate_per_s: float = 5.0
     """Integral action Ki = rate · Kp [1/s]; 0 disables it."""
     servo_integral_limit_rad: float = 0.01
@@ -169,16 +181,9 @@ def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
     """Rotation vector θ·u of R_target R_currentᵀ (the rotation still to go), (3,) [rad].
 
     Both matrices are expressed in the same frame; so is the result. Exact for
-    angles below π (the log map), no trigonometric branch for small angles.
+    angles below π (the log map, :func:`uuv_drake.geometry.so3_log`).
     """
-    R = R_target @ R_current.T
-    s = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    sin_theta = np.sqrt(s @ s)
-    cos_theta = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
-    theta = np.arctan2(sin_theta, cos_theta)
-    if sin_theta < 1e-12:
-        return s
-    return s * (theta / sin_theta)
+    return so3_log(R_target @ R_current.T)
 
 
 def damped_least_squares_with_limits(
@@ -233,6 +238,20 @@ def damped_least_squares_with_limits(
     if ratio > 1.0:
         v = v / ratio
     return np.minimum(np.maximum(v, lower), upper)
+
+
+def soften_along_axis(J: np.ndarray, qdd: np.ndarray, a: np.ndarray, fraction: float,
+                      damping: float = 1e-2) -> np.ndarray:
+    """Joint accelerations qdd (n,) whose tool translation along the unit axis a is
+    ``fraction`` of what qdd gives, the other five task directions unchanged.
+
+    J (6, n) is the tool's spatial Jacobian [ω; v] (the tool point's translational
+    rows last); the correction is −(1 − fraction)(aᵀ J_v qdd) J⁺ [0; a], with J⁺ the
+    damped pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹ (bounded near a singularity)."""
+    u = np.zeros(6)
+    u[3:] = a
+    direction = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), u)
+    return qdd - (1.0 - fraction) * float(a @ (J[3:] @ qdd)) * direction
 
 
 def adaptive_damping(J: np.ndarray, damping: float, threshold: float, maximum: float) -> float:
@@ -559,14 +578,8 @@ class ArmController(LeafSystem):
             p_f = memory[12 * stage:12 * stage + 3]
             R_f = memory[12 * stage + 3:12 * stage + 12].reshape(3, 3)
             p = p_f + a * (p_in - p_f)
-            w = a * rotation_error(R_in, R_f)  # rotation vector from R_f toward R_in, in W
-            angle = np.linalg.norm(w)
-            if angle > 1e-12:
-                k = w / angle
-                K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-                R = (np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K) @ R_f
-            else:
-                R = R_f
+            # A fraction a of the rotation from R_f toward R_in (in W).
+            R = so3_exp(a * rotation_error(R_in, R_f)) @ R_f
             out[12 * stage:12 * stage + 3] = p
             out[12 * stage + 3:12 * stage + 12] = R.reshape(9)
             p_in, R_in = p, R
@@ -648,7 +661,7 @@ class ArmController(LeafSystem):
                 discrete_state.set_value(self._move_index, np.zeros(n + 1))  # move ended
             v_d, q_d = self._ik_step(context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW)
         return self._servo(context, discrete_state, x, q, v, q_d, v_d, v_d_previous, memory,
-                           R_VW)
+                           R_VW, R_VG_star)
 
     def _ik_step(self, context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW):
         """Differential IK at the commanded configuration q_d; returns (v_d, q_d + dt v_d)."""
@@ -688,7 +701,17 @@ class ArmController(LeafSystem):
         )
         return v_d, q_d + dt * v_d
 
-    def _servo(self, context, discrete_state, x, q, v, q_d, v_d, v_d_previous, memory, R_VW):
+    def _soften_along_tool_axis(self, feedback: np.ndarray, a_V: np.ndarray) -> np.ndarray:
+        """The servo's stiffness acceleration (6,) with its tool-tip translation along a_V
+        scaled by ``servo_axial_fraction`` (at the measured configuration, in the dynamics
+        context)."""
+        J = self._plant.CalcJacobianSpatialVelocity(
+            self._dynamics_context, JacobianWrtVariable.kV, self._tool_frame, self._zeros3,
+            self._world, self._world)
+        return soften_along_axis(J, feedback, a_V, self._config.servo_axial_fraction)
+
+    def _servo(self, context, discrete_state, x, q, v, q_d, v_d, v_d_previous, memory, R_VW,
+               R_VG_star):
         """Computed-torque servo toward (q_d, v_d); writes the output and memory states."""
         n, dt, config, plant = self._n, self._dt, self._config, self._plant
         vdot_ff, integral = memory[:n], memory[n:2 * n]
@@ -698,9 +721,13 @@ class ArmController(LeafSystem):
             vdot_ff += self._vdot_filter_alpha * ((v_d - v_d_previous) / dt - vdot_ff)
         e = q_d - q
         edot = v_d - v
-        vdot_cmd = vdot_ff + self._kp * e + self._kd * edot + self._ki * integral
-
+        stiffness = self._kp * e + self._ki * integral
         plant.SetPositionsAndVelocities(self._dynamics_context, x)
+        pressing = self._F_setpoint.HasValue(context) and self._F_setpoint.Eval(context).any()
+        if config.servo_axial_fraction != 1.0 and pressing:
+            stiffness = self._soften_along_tool_axis(stiffness, R_VG_star[:, 2])
+        vdot_cmd = vdot_ff + stiffness + self._kd * edot
+
         tau = plant.CalcInverseDynamics(self._dynamics_context, vdot_cmd, self._no_forces)
         tau += self._reflected_inertia * vdot_cmd
         if self._gravity_fn is not None:

@@ -1,0 +1,210 @@
+"""Navigation filter: delay-compensated, noise-averaged pose of the vehicle now."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Sine
+
+from uuv_drake.analysis.linearize import MinimalVehicleConfig, build_minimal_plant_side
+from uuv_drake.control.navigation import Navigation, NavigationConfig
+from uuv_drake.control.navigation_filter import (
+    NavigationFilter,
+    NavigationFilterConfig,
+    steady_state_gain,
+)
+from uuv_drake.geometry import so3_exp, so3_log
+
+PLANT_STEP_S = MinimalVehicleConfig().time_step_s
+NOISE_FREE = {"position_noise_m": 0.0, "attitude_noise_rad": 0.0,
+              "linear_velocity_noise_mps": 0.0, "angular_velocity_noise_radps": 0.0}
+
+
+def _vehicle_with_filter(navigation: NavigationConfig, config: NavigationFilterConfig,
+                         V0=None, wrench_amplitude=None, frequency_hz=0.7):
+    """The minimal (undamped) vehicle, its Navigation and a NavigationFilter on it; the
+    hull starts at V0 ([ω; v]) and is pushed by a sinusoidal wrench (6,) if given."""
+    side = build_minimal_plant_side(MinimalVehicleConfig(linear_damping=[0.0] * 6))
+    builder = DiagramBuilder()
+    plant_side = builder.AddSystem(side.system)
+    nav = builder.AddSystem(Navigation(side.plant, side.body, RigidTransform(), navigation,
+                                       seed=3))
+    builder.Connect(plant_side.GetOutputPort("body_poses"), nav.GetInputPort("body_poses"))
+    builder.Connect(plant_side.GetOutputPort("body_spatial_velocities"),
+                    nav.GetInputPort("body_spatial_velocities"))
+    nav_filter = builder.AddSystem(NavigationFilter(RigidTransform(), navigation, config))
+    for name in ("p_WV_measured", "R_WV_measured", "V_V_measured"):
+        builder.Connect(nav.GetOutputPort(name), nav_filter.GetInputPort(name))
+    amplitude = np.zeros(6) if wrench_amplitude is None else np.asarray(wrench_amplitude)
+    sine = builder.AddSystem(Sine(amplitude, np.full(6, 2 * np.pi * frequency_hz),
+                                  np.zeros(6), 6))
+    builder.Connect(sine.get_output_port(0), plant_side.GetInputPort("wrench_V"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    if V0 is not None:
+        side.plant.SetVelocities(side.plant.GetMyMutableContextFromRoot(context),
+                                 np.asarray(V0, dtype=float))
+    return diagram, context, side, nav, nav_filter
+
+
+def _errors(diagram, context, side, nav, nav_filter, times):
+    """Position [m] and attitude [rad] errors against the truth now, of the raw
+    navigation and of the filter, at each of ``times``."""
+    simulator = Simulator(diagram, context)
+    plant_context = side.plant.GetMyContextFromRoot(context)
+    out = {"raw": ([], []), "filter": ([], [])}
+    for t in times:
+        simulator.AdvanceTo(t)
+        X_WV = side.plant.EvalBodyPoseInWorld(plant_context, side.body)
+        for key, system in (("raw", nav), ("filter", nav_filter)):
+            sys_context = system.GetMyContextFromRoot(context)
+            p = system.GetOutputPort("p_WV_measured").Eval(sys_context)
+            R = system.GetOutputPort("R_WV_measured").Eval(sys_context).reshape(3, 3)
+            out[key][0].append(p - X_WV.translation())
+            out[key][1].append(so3_log(R @ X_WV.rotation().matrix().T))
+    return {k: (np.array(v[0]), np.array(v[1])) for k, v in out.items()}
+
+
+def test_so3_exp_and_log_invert_each_other():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        w = axis / np.linalg.norm(axis) * rng.uniform(1e-6, 3.0)
+        R = so3_exp(w)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(so3_log(R), w, atol=1e-9)
+
+
+def test_steady_state_gain_is_the_riccati_fixed_point():
+    T, sx, sv, sa = 0.1, 5e-4, 3e-3, 0.05
+    K = steady_state_gain(T, sx, sv, sa)
+    # Iterate the filter's covariance recursion from far away; it must land on K.
+    F = np.array([[1.0, T], [0.0, 1.0]])
+    Q = sa**2 * T * np.array([[T**3 / 3, T**2 / 2], [T**2 / 2, T]])
+    R = np.diag([sx**2, sv**2])
+    P = np.eye(2)
+    for _ in range(2000):
+        gain = P @ np.linalg.inv(P + R)
+        P = F @ ((np.eye(2) - gain) @ P) @ F.T + Q
+    np.testing.assert_allclose(K, P @ np.linalg.inv(P + R), rtol=1e-6)
+    # Trusting a measurement more moves the gain toward it.
+    assert steady_state_gain(T, sx / 10, sv, sa)[0, 0] > K[0, 0]
+    assert steady_state_gain(T, sx, sv, 10 * sa)[0, 0] > K[0, 0]
+
+
+@pytest.mark.parametrize("speed, turn", [(0.5, 0.0), (0.0, 0.02)])
+def test_noise_free_constant_motion_is_reproduced_now_delay_and_all(speed, turn):
+    navigation = NavigationConfig(**NOISE_FREE)
+    parts = _vehicle_with_filter(navigation, NavigationFilterConfig(enabled=True),
+                                 V0=[0.0, 0.0, turn, speed, 0.0, 0.0])
+    errors = _errors(*parts, np.arange(0.5, 2.0, 0.0137))
+    raw_p, raw_theta = errors["raw"]
+    filter_p, filter_theta = errors["filter"]
+    # The raw navigation is a delay (plus its hold) behind ...
+    assert np.abs(raw_p[:, 0]).min() >= 0.9 * speed * navigation.delay_s
+    assert np.abs(raw_theta[:, 2]).min() >= 0.9 * turn * navigation.delay_s
+    # ... the filter is at the truth now, to within the plant step at which the
+    # navigation samples it.
+    assert np.abs(filter_p).max() < speed * PLANT_STEP_S + 1e-9
+    assert np.abs(filter_theta).max() < turn * PLANT_STEP_S + 1e-9
+
+
+def test_without_prediction_the_output_is_the_sample_time_estimate():
+    navigation = NavigationConfig(**NOISE_FREE)
+    speed = 0.5
+    parts = _vehicle_with_filter(
+        navigation, NavigationFilterConfig(enabled=True, predict_through_delay=False),
+        V0=[0, 0, 0, speed, 0, 0])
+    # Between the filter's updates (1 ms after each of the navigation's).
+    times = (np.arange(5, 20)[:, None] * 0.1 + np.array([0.005, 0.05, 0.095])).ravel()
+    errors = _errors(*parts, times)
+    # As late as the raw samples (it is the same motion, smoothed), never ahead.
+    np.testing.assert_allclose(errors["filter"][0][:, 0], errors["raw"][0][:, 0],
+                               atol=speed * PLANT_STEP_S + 1e-6)
+
+
+@pytest.mark.parametrize("frequency_hz", [0.3, 1.0])
+def test_noisy_swaying_vehicle_is_tracked_better_than_by_the_raw_samples(frequency_hz):
+    navigation = NavigationConfig(position_noise_m=5e-4, attitude_noise_rad=5e-4,
+                                  linear_velocity_noise_mps=3e-3,
+                                  angular_velocity_noise_radps=2e-3)
+    # A sway of a few mm and a few tenths of a degree (the hull under the arm's push).
+    parts = _vehicle_with_filter(navigation, NavigationFilterConfig(enabled=True),
+                                 wrench_amplitude=[20.0, 20.0, 10.0, 100.0, 100.0, 100.0],
+                                 frequency_hz=frequency_hz)
+    errors = _errors(*parts, np.arange(1.0, 12.0, 0.01))
+    for i in range(2):  # position, attitude
+        raw = np.sqrt(np.mean(np.sum(errors["raw"][i] ** 2, axis=1)))
+        filtered = np.sqrt(np.mean(np.sum(errors["filter"][i] ** 2, axis=1)))
+        assert filtered < 0.7 * raw, (i, filtered, raw)
+
+
+def test_pose_error_and_velocity_outputs_agree_with_the_pose():
+    navigation = NavigationConfig(**NOISE_FREE)
+    diagram, context, side, _, nav_filter = _vehicle_with_filter(
+        navigation, NavigationFilterConfig(enabled=True), V0=[0.0, 0.0, 0.0, 0.1, 0.2, -0.1])
+    Simulator(diagram, context).AdvanceTo(1.234)
+    c = nav_filter.GetMyContextFromRoot(context)
+    p = nav_filter.GetOutputPort("p_WV_measured").Eval(c)
+    R = nav_filter.GetOutputPort("R_WV_measured").Eval(c).reshape(3, 3)
+    error = nav_filter.GetOutputPort("pose_error_V").Eval(c)
+    np.testing.assert_allclose(error[3:], R.T @ p, atol=1e-12)
+    np.testing.assert_allclose(so3_exp(error[:3]), R, atol=1e-12)
+    V_true = side.plant.GetVelocities(side.plant.GetMyContextFromRoot(context))
+    X_WV = side.plant.EvalBodyPoseInWorld(side.plant.GetMyContextFromRoot(context), side.body)
+    R_true = X_WV.rotation().matrix()
+    V_V = nav_filter.GetOutputPort("V_V_measured").Eval(c)
+    # Undamped, unforced: the hull keeps its velocity.
+    np.testing.assert_allclose(np.concatenate([R @ V_V[:3], R @ V_V[3:]]), V_true, atol=1e-9)
+    np.testing.assert_allclose(R, R_true, atol=1e-12)
+
+
+def _hover(overrides, duration_s=40.0):
+    """The hover scenario for ``duration_s``: (diagram, vehicle |Δp| [m], angle [rad])
+    after its own transient (the integrators taking up the current)."""
+    from uuv_drake.diagram import make_diagram
+    from uuv_drake.metrics import collect_logs, vehicle_deviation
+    from uuv_drake.scenarios import load_scenario
+
+    scenario = load_scenario("hover", ["output.recording=false", *overrides])
+    diagram = make_diagram(scenario)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(duration_s)
+    logs = collect_logs(diagram, simulator.get_context())
+    t, dp, dtheta = vehicle_deviation(diagram, scenario, logs)
+    steady = t > scenario.output.transient_s
+    return diagram, dp[steady], dtheta[steady]
+
+
+def test_filter_feeding_the_stabiliser_is_wired_and_holds_station():
+    diagram, dp, dtheta = _hover(["navigation_filter.enabled=true",
+                                  "navigation_filter.feed_stabiliser=true"])
+    sources = {(s_in.get_name(), s_in.get_input_port(i).get_name()): s_out.get_name()
+               for (s_in, i), (s_out, _) in diagram.connection_map().items()}
+    assert sources[("stabiliser", "pose_error_V")] == "navigation_filter"
+    assert sources[("stabiliser", "V_V_measured")] == "navigation_filter"
+    assert sources[("navigation_filter", "p_WV_measured")] == "navigation"
+    # The hover scenario's own target (10 mm, 0.5 deg) in its 0.2 m/s current.
+    assert dp.max() < 0.010
+    assert np.degrees(dtheta.max()) < 0.5
+
+
+def test_position_only_filter_passes_the_attitude_through():
+    navigation = NavigationConfig(**NOISE_FREE)
+    speed, turn = 0.5, 0.02
+    diagram, context, _, nav, nav_filter = _vehicle_with_filter(
+        navigation, NavigationFilterConfig(enabled=True, filter_attitude=False),
+        V0=[0.0, 0.0, turn, 0.0, 0.0, 0.0])
+    Simulator(diagram, context).AdvanceTo(1.0537)
+    raw, filtered = nav.GetMyContextFromRoot(context), nav_filter.GetMyContextFromRoot(context)
+    np.testing.assert_array_equal(nav_filter.GetOutputPort("R_WV_measured").Eval(filtered),
+                                  nav.GetOutputPort("R_WV_measured").Eval(raw))
+    np.testing.assert_allclose(nav_filter.GetOutputPort("V_V_measured").Eval(filtered)[:3],
+                               nav.GetOutputPort("V_V_measured").Eval(raw)[:3], atol=1e-15)
+    # The position is still the filter's, now: a straight run, delay and all.
+    errors = _errors(*_vehicle_with_filter(
+        navigation, NavigationFilterConfig(enabled=True, filter_attitude=False),
+        V0=[0.0, 0.0, 0.0, speed, 0.0, 0.0]), np.arange(0.5, 1.5, 0.0137))
+    assert np.abs(errors["filter"][0]).max() < speed * PLANT_STEP_S + 1e-9
+    assert np.abs(errors["raw"][0][:, 0]).min() >= 0.9 * speed * navigation.delay_s

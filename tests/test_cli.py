@@ -71,3 +71,13 @@ def test_identify_bad_input_is_one_line_exit_2(tmp_path):
                   str(tmp_path / "missing.ply"))
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_analyze_says_when_the_navigation_filter_is_not_in_its_model():
+    plain = _cli("analyze", "hover")
+    assert plain.returncode == 0, plain.stderr
+    assert "navigation_filter" not in plain.stdout
+    filtered = _cli("analyze", "hover", "--set", "navigation_filter.enabled=true",
+                    "--set", "navigation_filter.feed_stabiliser=true")
+    assert filtered.returncode == 0, filtered.stderr
+    assert "navigation_filter" in filtered.stdout.strip().splitlines()[-1]

@@ -750,4 +750,8 @@ def analyze_main(scenario_name: str, overrides) -> int:
     scenario = load_scenario(scenario_name, list(overrides))
     report = linearize_hover(scenario)
     print(format_report(report))
+    nav_filter = scenario.navigation_filter
+    if nav_filter.enabled and nav_filter.feed_stabiliser:
+        print("note: the loop above is linearised with the raw (delayed) navigation; the "
+              "scenario's navigation_filter, which feeds its stabiliser, is not modelled")
     return 0 if report.stable else 1

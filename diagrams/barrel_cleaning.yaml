@@ -44,7 +44,8 @@ navigation:
   attitude_noise_rad: 0.0005
 # navigation_filter (control/navigation_filter.py, off here): a steady-state Kalman
 # filter on each 10 Hz sample (pose and velocity), dead-reckoned through the 100 ms
-# delay to the present. Measured on this run (from-2 s force L 60/90/60; T 60/90 %,
+# delay to the present. Measured on this run before the observer went to 40 rad/s and
+# ki to 3e-3 (from-2 s force L 60/90/60; T 60/90 %,
 # deviation L; T mm RMS/max, vehicle over all contact max/RMS mm, T 90 N max attitude):
 #   off (as here)            1.48/1.28/2.24; 1.79/3.08  0.57/1.27; 0.77/1.80  3.8/2.1  0.295 deg
 #   feed_stabiliser: true,   1.41/1.25/2.06; 1.65/3.14  0.65/1.23; 0.63/1.63  2.8/1.2  0.364 deg
@@ -60,14 +61,28 @@ navigation:
 force_pid:
   # Tuned (see the tuning log): a stronger integral halves the steady error while the
   # force loop tracks the surface's ramps (error ~ ramp rate / ki); a smaller kp keeps
-  # less estimate noise in k. ki 4e-3 limit-cycles (0.3 Hz) against the estimate's lag;
-  # with the cranked tool ki 3e-3 or kp 2e-5 already make the longitudinal 90 N
-  # segment oscillate (26 % / 16 % RMS).
+  # less estimate noise in k. ki 4e-3 limit-cycles (0.3 Hz) against the estimate's lag.
+  # With the observer at 50 rad/s, ki 3e-3 (or kp 2e-5) made the longitudinal 90 N
+  # segment ring at 22-26 Hz (25-31 % RMS, the shoulder's torque ±19 N m); at 40 rad/s
+  # (observer, below) it does not, and ki 3e-3 is kept.
   kp_m_per_N: 1.0e-5
-  ki_m_per_Ns: 2.0e-3
+  ki_m_per_Ns: 3.0e-3
+observer:
+  # The drives' load-torque observer (and, matched to it, the estimator's model filter).
+  # With ki 3e-3 in the force loop (from-2 s force L 60/90/60; T 60/90 %, force
+  # estimate L; T %, T 90 N vehicle tilt):
+  #   50 rad/s  rings on the longitudinal 90 N segment (above)
+  #   45        1.28/1.20/1.93; 1.54/2.88   1.65; 0.92   0.305 deg  (ki 2.5e-3)
+  #   40        1.15/1.22/2.02; 1.38/2.75   1.88; 0.98   0.334 deg  (0.282 deg with
+  #             stabiliser.feedforward_filter_s 0.02, adopted: 1.16/1.23/1.98; 1.36/2.69)
+  #   35        1.18/1.14/1.77; 1.39/2.78   2.04; 1.06   0.372 deg
+  # Neither the servo (30 rad/s), a slower stabiliser feed-forward (0.1 s) nor a 20 ms
+  # low-pass on k stopped the ring at 50 rad/s.
+  bandwidth_radps: 40.0
 arm_controller:
-  # Measured, not adopted: servo_axial_fraction 0.4 (the servo's stiffness along the
-  # tool axis at 40 %, hybrid position/force): with the same force gains about the
+  # Measured (observer 50 rad/s, ki 2e-3), not adopted: servo_axial_fraction 0.4 (the
+  # servo's stiffness along the tool axis at 40 %, hybrid position/force): with the same
+  # force gains about the
   # same run (from-2 s 1.49 / 1.26 / 2.27; 1.90 / 3.14 % against 1.48 / 1.28 / 2.24;
   # 1.79 / 3.08 %); with
   # force_pid.ki_m_per_Ns 2.8e-3 the transverse path gains (1.44 / 2.83 %) but the
@@ -92,7 +107,9 @@ stabiliser:
   # segments 0.31 / 0.30 deg (0.04 s: 0.33 / 0.33 deg; 0.05 s: 4.7 mm, 0.45 deg, at
   # 90 N 0.35 / 0.36 deg; 0.08 s: 4.9 mm, 0.64 deg).
   feedforward_from_setpoint: true
-  feedforward_filter_s: 0.03
+  # 0.02 s with the 40 rad/s observer (its estimate is later than at 50 rad/s; 0.03 s
+  # let the vehicle tilt 0.334 deg on the transverse 90 N segment, 0.02 s 0.282 deg).
+  feedforward_filter_s: 0.02
   feedforward_lead_s: 0.1
 camera:
   rate_hz: 2.0

@@ -77,7 +77,8 @@ observer:
   #             stabiliser.feedforward_filter_s 0.02, adopted: 1.16/1.23/1.98; 1.36/2.69)
   #   35        1.18/1.14/1.77; 1.39/2.78   2.04; 1.06   0.372 deg
   # Neither the servo (30 rad/s), a slower stabiliser feed-forward (0.1 s) nor a 20 ms
-  # low-pass on k stopped the ring at 50 rad/s.
+  # low-pass on k stopped the ring at 50 rad/s. The margin at 40 rad/s is modest: ki
+  # 4e-3, or kp 5e-6 with ki 3e-3, ring again (seeds 4-7 at these settings do not).
   bandwidth_radps: 40.0
 arm_controller:
   # Measured (observer 50 rad/s, ki 2e-3), not adopted: servo_axial_fraction 0.4 (the

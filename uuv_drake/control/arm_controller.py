@@ -723,7 +723,10 @@ class ArmController(LeafSystem):
         edot = v_d - v
         stiffness = self._kp * e + self._ki * integral
         plant.SetPositionsAndVelocities(self._dynamics_context, x)
-        pressing = self._F_setpoint.HasValue(context) and self._F_setpoint.Eval(context).any()
+        # The set force (zero: none set, free motion), read once for both of its uses.
+        F_W = (self._F_setpoint.Eval(context) if self._F_setpoint.HasValue(context)
+               else self._zeros3)
+        pressing = F_W.any()
         if config.servo_axial_fraction != 1.0 and pressing:
             stiffness = self._soften_along_tool_axis(stiffness, R_VG_star[:, 2])
         vdot_cmd = vdot_ff + stiffness + self._kd * edot
@@ -734,13 +737,11 @@ class ArmController(LeafSystem):
             tau -= self._gravity_fn(q, R_VW.T)
         else:
             tau -= self._model.gravity_generalized_forces(self._dynamics_context, R_VW @ self._g_W)
-        if config.force_feedforward_fraction != 0.0 and self._F_setpoint.HasValue(context):
-            F_W = self._F_setpoint.Eval(context)
-            if F_W.any():
-                J_P = plant.CalcJacobianTranslationalVelocity(
-                    self._dynamics_context, JacobianWrtVariable.kV, self._tool_frame,
-                    self._p_GP, self._world, self._world)
-                tau += config.force_feedforward_fraction * (J_P.T @ (R_VW @ F_W))
+        if config.force_feedforward_fraction != 0.0 and pressing:
+            J_P = plant.CalcJacobianTranslationalVelocity(
+                self._dynamics_context, JacobianWrtVariable.kV, self._tool_frame,
+                self._p_GP, self._world, self._world)
+            tau += config.force_feedforward_fraction * (J_P.T @ (R_VW @ F_W))
         tau += config.friction_compensation_fraction * friction_compensation(
             v_d, b_hat, fc_hat, config.friction_smoothing_speed_rad_per_s
         )

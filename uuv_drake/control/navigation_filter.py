@@ -146,11 +146,6 @@ class NavigationFilter(LeafSystem):
         self.DeclareVectorOutputPort("pose_error_V", 6, self._calc_pose_error,
                                      prerequisites_of_calc=ticket)
 
-    @property
-    def gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """(K_linear, K_angular): the steady-state gains (2×2 each, [pose, rate] per axis)."""
-        return self._K_linear, self._K_angular
-
     def _measurement(self, context):
         p = self._p_in.Eval(context)
         R = self._R_in.Eval(context).reshape(3, 3)

@@ -153,9 +153,13 @@ def contact_series(diagram, logs) -> ContactSeries:
     f_W = contact[:3].T
     p_contact = contact[3:6].T
     in_contact = contact[6] > 0.5
-    normals = np.zeros_like(f_W)
-    if np.any(in_contact):
-        normals[in_contact] = _real_surface_normals(diagram, p_contact[in_contact])
+    # The contact patch's own normal (ToolContactTruth: the faces under the tip, each
+    # weighted by the force it carries); the nearest facet's normal where no patch
+    # normal was logged (point contact without a normal).
+    normals = contact[7:10].T.copy()
+    missing = in_contact & (np.einsum("ij,ij->i", normals, normals) < 0.5)
+    if np.any(missing):
+        normals[missing] = _real_surface_normals(diagram, p_contact[missing])
     normal = -np.einsum("ij,ij->i", f_W, normals)  # force into the surface
     tangential = np.linalg.norm(f_W + normal[:, None] * normals, axis=1)
     normal[~in_contact] = 0.0

@@ -11,14 +11,23 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 
 class ToolContactTruth(LeafSystem):
-    """Total contact force of the tool on everything else, and where it acts.
+    """Total contact force of the tool on everything else, where it acts, and the normal.
 
     Input ports:
       contact_results    the plant's ContactResults
     Output ports:
-      tool_contact_W (7,)  [f (3) force of the tool ON the object, W [N];
-                            p (3) contact point (area-weighted centroid) in W [m];
-                            in_contact (1) 1 if any contact, else 0]
+      tool_contact_W (10,)  [f (3) force of the tool ON the object, W [N];
+                             p (3) contact point (area-weighted centroid) in W [m];
+                             in_contact (1) 1 if any contact, else 0;
+                             n (3) the object's outward unit normal over the contact
+                             patch, W: the faces' normals weighted by the force each
+                             carries (pressure x area); zeros without contact]
+
+    The patch normal is the surface's own, as the contact model sees it: the real
+    object is a triangle mesh, and the normal of the one triangle nearest the contact
+    point jumps by the facet angle (3.75 deg on the barrel) as the tip crosses a facet
+    edge, while a 90 N patch (radius ~7 mm) rests on two or three facets at once and the
+    pressure pushes along their weighted mean.
     """
 
     def __init__(self, plant, tool_instance):
@@ -30,11 +39,12 @@ class ToolContactTruth(LeafSystem):
         self._tool_bodies = {int(i) for i in plant.GetBodyIndices(tool_instance)}
         self._results = self.DeclareAbstractInputPort("contact_results",
                                                       AbstractValue.Make(ContactResults()))
-        self.DeclareVectorOutputPort("tool_contact_W", BasicVector(7), self._calc)
+        self.DeclareVectorOutputPort("tool_contact_W", BasicVector(10), self._calc)
 
     def _calc(self, context, output) -> None:
         results = self._results.Eval(context)
         force = np.zeros(3)
+        normal = np.zeros(3)
         weighted_point = np.zeros(3)
         weight = 0.0
         for i in range(results.num_hydroelastic_contacts()):
@@ -51,6 +61,9 @@ class ToolContactTruth(LeafSystem):
             area = surface.total_area()
             weighted_point += area * surface.centroid()
             weight += area
+            # Face normals point out of N into M; the object's outward normal is
+            # +n when the tool is M, -n when it is N.
+            normal += sign * -_pressure_weighted_normal(surface)
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             # contact_force() is the force on body B, in W.
@@ -63,8 +76,31 @@ class ToolContactTruth(LeafSystem):
             force += f
             weighted_point += info.contact_point()
             weight += 1.0
+            # nhat_BA_W points from B into A, i.e. out of B.
+            nhat = info.point_pair().nhat_BA_W
+            normal += np.linalg.norm(f) * (nhat if int(info.bodyA_index()) in self._tool_bodies
+                                           else -nhat)
         point = weighted_point / weight if weight > 0 else np.full(3, np.nan)
-        output.SetFromVector(np.concatenate([force, point, [1.0 if weight > 0 else 0.0]]))
+        norm = np.linalg.norm(normal)
+        normal = normal / norm if norm > 0 else np.zeros(3)
+        output.SetFromVector(np.concatenate([force, point, [1.0 if weight > 0 else 0.0],
+                                             normal]))
+
+
+def _pressure_weighted_normal(surface) -> np.ndarray:
+    """Σ p_f A_f n_f over a hydroelastic contact surface's faces (p at each face's
+    centroid, n out of N into M) [N], in W."""
+    total = np.zeros(3)
+    if surface.is_triangle():
+        mesh, field = surface.tri_mesh_W(), surface.tri_e_MN()
+        centroid = mesh.element_centroid
+    else:
+        mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
+        centroid = mesh.element_centroid
+    for face in range(surface.num_faces()):
+        pressure = field.EvaluateCartesian(face, centroid(face))
+        total += pressure * surface.area(face) * surface.face_normal(face)
+    return total
 
 
 class ArmBaseWrenchTruth(LeafSystem):

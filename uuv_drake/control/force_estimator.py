@@ -33,8 +33,8 @@ from ``vehicle_acceleration`` (zero, i.e. hover, when unconnected). With the
 arm's base welded to the world (test rigs) that output is zero.
 
 Per step: one ``SetPositionsAndVelocities``, one force-element pass, one
-inverse dynamics, one Jacobian, a 3x3 or 6x6 solve; the hydrodynamic callable
-(the expensive part) every ``hydro_period_s``, its generalized forces held between.
+inverse dynamics, one Jacobian, a 3x3 or 6x6 solve, and the hydrodynamic callable
+(the expensive part; every ``hydro_period_s``, its generalized forces held between).
 """
 
 
@@ -80,11 +80,14 @@ class ForceEstimatorConfig:
     """Damping factor lambda at a singular value of zero (same units)."""
     period_s: float = 1e-3
     """Update period [s]."""
-    hydro_period_s: float = 0.01
+    hydro_period_s: float = 1e-3
     """Period at which the links' hydrodynamic generalized forces are recomputed and then
-    held [s] (a multiple of period_s). The force law costs several hundred us per call;
-    buoyancy moves with the configuration and drag / added mass with the slow cleaning
-    motion, so a 10 ms hold is well below the 2 % budget at cleaning speeds."""
+    held [s] (a multiple of period_s). Held for 10 ms (the old default, to save the
+    force law's ~150 us per call), their added-mass and drag terms lagged the arm's
+    motion by 5 ms on average: on barrel_cleaning that lag, inside the force loop, made
+    the tool-on-surface mode ring at 22-26 Hz (the longitudinal 90 N segment at 23 %
+    RMS with the observer at 50 rad/s and ki 3e-3; 1.4 % with 1 ms) and capped the
+    force loop's gains."""
     model_filter_bandwidth_radps: float = 50.0
     """The model part M_wz (inverse dynamics, gravity, water) passes through the same
     first-order lag as the torque observer's M̂_dz (its bandwidth K_O) before the two are
@@ -95,6 +98,11 @@ class ForceEstimatorConfig:
     p_VC_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     """Centre of buoyancy C in the vehicle body frame V [m] (V's origin is at C by
     the conventions; nonzero only for a hull whose frame is elsewhere)."""
+    vehicle_acceleration_source: str = "none"
+    """Where the inverse dynamics gets the hull's acceleration (the arm's base moves with
+    it): 'none' (hover: zero), 'imu' (the navigation filter's IMU, linear acceleration
+    with its noise; needs ``navigation_filter.imu``), 'plant' (the true one, for
+    studies)."""
     setpoint_lag_s: float = 0.05
     """The force loop's lag behind its setpoint, as a first-order time constant [s]: the
     contact force predicted from ``F_setpoint_W`` (for ``wrench_contact_predicted_C``)
@@ -148,11 +156,14 @@ def link_hydrodynamics_from(
             p_BC.append(np.asarray(params.p_BC_m, dtype=float))
     world = plant.world_frame()
 
+    rows = np.array(rows, dtype=int)
+    p_BC = np.array(p_BC).reshape(-1, 3)
+
     def add_link_hydrodynamics(context: Context, vdot: np.ndarray, forces: MultibodyForces):
-        F_W = hydro.CalcHydroWrenches(context, vdot)
-        for row, body, p in zip(rows, bodies, p_BC, strict=True):
-            R_WB = plant.EvalBodyPoseInWorld(context, body).rotation()
-            body.AddInForce(context, R_WB @ p, SpatialForce(F_W[row]), world, forces)
+        F_W, R_WB = hydro.CalcHydroWrenches(context, vdot, return_rotations=True)
+        p_BC_W = np.einsum("kij,kj->ki", R_WB[rows], p_BC)
+        for body, p, F in zip(bodies, p_BC_W, F_W[rows], strict=True):
+            body.AddInForce(context, p, SpatialForce(F), world, forces)
 
     return add_link_hydrodynamics
 

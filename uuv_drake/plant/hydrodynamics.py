@@ -901,13 +901,14 @@ class HydrodynamicWrenches(LeafSystem):
 
     def CalcHydroWrenches(self, plant_context, v_dot: np.ndarray,
                           current_velocity_W: np.ndarray | None = None,
-                          fold_in: bool = True) -> np.ndarray:
+                          fold_in: bool = True, return_rotations: bool = False):
         """(n_bodies, 6) wrenches [m_W; f_W] about each C for the plant state and v̇.
 
         Same force law as the system, with the true body accelerations (from v̇)
         in place of the lagged a_prev. fold_in=True: the forces the system applies
         next to the welded added-mass bodies (use with CalcInverseDynamics of this
         plant); fold_in=False: the full physical hydrodynamic wrench (−M_A ν̇_r, ...).
+        return_rotations: also return the bodies' R_WB (n_bodies, 3, 3).
         """
         plant = self._plant
         work = self._estimator_workspace
@@ -927,6 +928,8 @@ class HydrodynamicWrenches(LeafSystem):
                                                                                rows[:, 1])
         work.d1[:, 3:] = A_B[:, 0]
         work.body_wrenches(self._estimator_weights_T[bool(fold_in)])
+        if return_rotations:
+            return work.world_wrenches(R_WB), R_WB
         return work.world_wrenches(R_WB)
 
 
@@ -1002,9 +1005,10 @@ class HydrodynamicForces(Diagram):
 
     def CalcHydroWrenches(self, plant_context, v_dot: np.ndarray,
                           current_velocity_W: np.ndarray | None = None,
-                          fold_in: bool = True) -> np.ndarray:
+                          fold_in: bool = True, return_rotations: bool = False):
         """See ``HydrodynamicWrenches.CalcHydroWrenches``."""
-        return self._law.CalcHydroWrenches(plant_context, v_dot, current_velocity_W, fold_in)
+        return self._law.CalcHydroWrenches(plant_context, v_dot, current_velocity_W, fold_in,
+                                           return_rotations)
 
     def CalcHydroMultibodyForces(self, plant_context, v_dot: np.ndarray,
                                  current_velocity_W: np.ndarray | None = None,

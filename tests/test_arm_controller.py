@@ -606,3 +606,24 @@ def test_servo_axial_fraction_softens_the_servo_along_the_tool_axis_while_pressi
     np.testing.assert_allclose(across @ soft, across @ full, rtol=1e-2)
     # Free motion (no force set): the full servo.
     np.testing.assert_allclose(tool_acceleration(0.25, np.zeros(3)), full, rtol=1e-9)
+
+
+def test_axial_pose_source_sets_the_correction_along_the_tool_axis_only():
+    # Main pose at the station, the axial source (e.g. the inertial navigation) 5 mm
+    # off: the commanded tool moves along a by that offset's component along a, and
+    # not across it.
+    config = ArmControllerConfig(double_correction=True, vehicle_pose_filter_time_constant_s=0.0)
+    X_WG = _X_VG_nominal()
+    a = X_WG.rotation().matrix()[:, 2]
+    offset = np.array([0.004, -0.003, 0.002])
+    controller, context = _controller_alone(config, Q_NOMINAL, X_WG)
+    controller.GetInputPort("p_WV_axial").FixValue(context, offset)
+    controller.GetInputPort("R_WV_axial").FixValue(context, np.eye(3).reshape(9))
+    Simulator(controller, context).AdvanceTo(1.0)
+    model = controller.arm_model
+    plant_context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(plant_context, controller.GetOutputPort("q_desired").Eval(context))
+    p_VG = model.tool_frame.CalcPoseInWorld(plant_context).translation()
+    expected = X_WG.translation() - float(offset @ a) * a
+    np.testing.assert_allclose(p_VG, expected, atol=2e-5)
+    assert abs(float(offset @ a)) > 1e-3  # the test moves the target by a measurable amount

@@ -5,13 +5,15 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Sine
+from pydrake.systems.primitives import DiscreteDerivative, MatrixGain, Sine
 
 from uuv_drake.analysis.linearize import MinimalVehicleConfig, build_minimal_plant_side
 from uuv_drake.control.navigation import Navigation, NavigationConfig
 from uuv_drake.control.navigation_filter import (
+    InertialNavigationFilter,
     NavigationFilter,
     NavigationFilterConfig,
+    attitude_gain,
     steady_state_gain,
 )
 from uuv_drake.geometry import so3_exp, so3_log
@@ -23,8 +25,10 @@ NOISE_FREE = {"position_noise_m": 0.0, "attitude_noise_rad": 0.0,
 
 def _vehicle_with_filter(navigation: NavigationConfig, config: NavigationFilterConfig,
                          V0=None, wrench_amplitude=None, frequency_hz=0.7):
-    """The minimal (undamped) vehicle, its Navigation and a NavigationFilter on it; the
-    hull starts at V0 ([ω; v]) and is pushed by a sinusoidal wrench (6,) if given."""
+    """The minimal (undamped) vehicle, its Navigation and a NavigationFilter on it (an
+    InertialNavigationFilter when ``config.imu``, its acceleration the backward
+    difference of the plant's velocities, as the plant's own port gives it); the hull
+    starts at V0 ([ω; v]) and is pushed by a sinusoidal wrench (6,) if given."""
     side = build_minimal_plant_side(MinimalVehicleConfig(linear_damping=[0.0] * 6))
     builder = DiagramBuilder()
     plant_side = builder.AddSystem(side.system)
@@ -33,7 +37,20 @@ def _vehicle_with_filter(navigation: NavigationConfig, config: NavigationFilterC
     builder.Connect(plant_side.GetOutputPort("body_poses"), nav.GetInputPort("body_poses"))
     builder.Connect(plant_side.GetOutputPort("body_spatial_velocities"),
                     nav.GetInputPort("body_spatial_velocities"))
-    nav_filter = builder.AddSystem(NavigationFilter(RigidTransform(), navigation, config))
+    if config.imu:
+        nav_filter = builder.AddSystem(InertialNavigationFilter(RigidTransform(), navigation,
+                                                                config, seed=5))
+        state = plant_side.GetOutputPort("plant_state")
+        builder.Connect(state, nav_filter.GetInputPort("vehicle_state"))
+        velocities = builder.AddSystem(MatrixGain(np.eye(state.size())[-6:]))
+        derivative = builder.AddSystem(DiscreteDerivative(6, PLANT_STEP_S,
+                                                          suppress_initial_transient=False))
+        builder.Connect(state, velocities.get_input_port())
+        builder.Connect(velocities.get_output_port(), derivative.get_input_port())
+        builder.Connect(derivative.get_output_port(), nav_filter.GetInputPort(
+            "vehicle_acceleration"))
+    else:
+        nav_filter = builder.AddSystem(NavigationFilter(RigidTransform(), navigation, config))
     for name in ("p_WV_measured", "R_WV_measured", "V_V_measured"):
         builder.Connect(nav.GetOutputPort(name), nav_filter.GetInputPort(name))
     amplitude = np.zeros(6) if wrench_amplitude is None else np.asarray(wrench_amplitude)
@@ -208,3 +225,71 @@ def test_position_only_filter_passes_the_attitude_through():
         V0=[0.0, 0.0, 0.0, speed, 0.0, 0.0]), np.arange(0.5, 1.5, 0.0137))
     assert np.abs(errors["filter"][0]).max() < speed * PLANT_STEP_S + 1e-9
     assert np.abs(errors["raw"][0][:, 0]).min() >= 0.9 * speed * navigation.delay_s
+
+
+def test_attitude_gain_is_the_riccati_fixed_point():
+    T, sigma, gyro, h = 0.1, 5e-4, 2e-3, 1e-3
+    k = attitude_gain(T, sigma, gyro, h)
+    P, Q, R = 1.0, gyro**2 * h * T, sigma**2
+    for _ in range(5000):
+        P = P * R / (P + R) + Q
+    assert k == pytest.approx(P / (P + R), rel=1e-6)
+    assert attitude_gain(T, sigma, 10 * gyro, h) > k  # a worse gyro trusts the fixes more
+
+
+INERTIAL = NavigationFilterConfig(enabled=True, imu=True, gyro_noise_radps=0.0,
+                                  accelerometer_noise_mps2=0.0)
+
+
+def test_inertial_filter_follows_an_accelerating_hull_now_without_noise():
+    # Swaying at 0.7 Hz: the constant-velocity filter mispredicts through the delay, the
+    # IMU-carried one does not (to the plant step at which everything is sampled).
+    navigation = NavigationConfig(**NOISE_FREE)
+    sway = {"wrench_amplitude": [20.0, 20.0, 10.0, 100.0, 100.0, 100.0], "frequency_hz": 0.7}
+    times = np.arange(1.0, 6.0, 0.0137)
+    inertial = _errors(*_vehicle_with_filter(navigation, INERTIAL, **sway), times)
+    constant_velocity = _errors(*_vehicle_with_filter(
+        navigation, NavigationFilterConfig(enabled=True), **sway), times)
+    for i in range(2):  # position, attitude
+        ins = np.abs(inertial["filter"][i]).max()
+        cv = np.abs(constant_velocity["filter"][i]).max()
+        raw = np.abs(inertial["raw"][i]).max()
+        assert ins < 0.02 * raw, (i, ins, raw)
+        assert ins < 0.1 * cv, (i, ins, cv)
+
+
+@pytest.mark.parametrize("frequency_hz", [0.3, 1.0])
+def test_inertial_filter_averages_the_noise_of_a_swaying_hull(frequency_hz):
+    navigation = NavigationConfig(position_noise_m=5e-4, attitude_noise_rad=5e-4,
+                                  linear_velocity_noise_mps=3e-3,
+                                  angular_velocity_noise_radps=2e-3)
+    sway = {"wrench_amplitude": [20.0, 20.0, 10.0, 100.0, 100.0, 100.0],
+                "frequency_hz": frequency_hz}
+    times = np.arange(1.0, 12.0, 0.01)
+    inertial = _errors(*_vehicle_with_filter(
+        navigation, NavigationFilterConfig(enabled=True, imu=True), **sway), times)
+    constant_velocity = _errors(*_vehicle_with_filter(
+        navigation, NavigationFilterConfig(enabled=True), **sway), times)
+    for i in range(2):  # position, attitude
+        def rms(e):
+            return np.sqrt(np.mean(np.sum(e ** 2, axis=1)))
+        ins, raw = rms(inertial["filter"][i]), rms(inertial["raw"][i])
+        assert ins < 0.3 * raw, (i, ins, raw)
+        assert ins < 0.7 * rms(constant_velocity["filter"][i]), i
+
+
+def test_inertial_filter_gives_the_imu_acceleration_to_the_estimator():
+    navigation = NavigationConfig(**NOISE_FREE)
+    diagram, context, side, _, nav_filter = _vehicle_with_filter(
+        navigation, INERTIAL, wrench_amplitude=[0.0, 0.0, 0.0, 100.0, 0.0, 0.0],
+        frequency_hz=0.5)
+    Simulator(diagram, context).AdvanceTo(0.5)
+    out = nav_filter.GetOutputPort("imu_acceleration_W").Eval(
+        nav_filter.GetMyContextFromRoot(context))
+    plant_context = side.plant.GetMyContextFromRoot(context)
+    assert np.all(out[:3] == 0.0)  # the angular acceleration is not measured
+    # The surge push's acceleration (the last plant step's), in W.
+    v = side.plant.GetVelocities(plant_context)
+    assert out[3] > 0.1
+    assert np.abs(out[4:]).max() < 1e-6 + 1e-3 * abs(out[3])
+    assert np.isfinite(v).all()

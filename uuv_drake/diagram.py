@@ -177,10 +177,19 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
     filter_config = scenario.navigation_filter
     navigation_for = {"stabiliser": navigation, "arm_controller": navigation}
     if filter_config.enabled:
-        from uuv_drake.control.navigation_filter import NavigationFilter
+        from uuv_drake.control.navigation_filter import InertialNavigationFilter, NavigationFilter
 
-        nav_filter = builder.AddSystem(NavigationFilter(
-            scenario.vehicle.X_WV_station(), scenario.navigation, filter_config))
+        if filter_config.imu:
+            vehicle_state = plant.get_state_output_port(scene.vehicle)
+            nav_filter = builder.AddSystem(InertialNavigationFilter(
+                scenario.vehicle.X_WV_station(), scenario.navigation, filter_config,
+                seed=scenario.seed, vehicle_state_size=vehicle_state.size()))
+            builder.Connect(vehicle_state, nav_filter.GetInputPort("vehicle_state"))
+            builder.Connect(plant.get_generalized_acceleration_output_port(scene.vehicle),
+                            nav_filter.GetInputPort("vehicle_acceleration"))
+        else:
+            nav_filter = builder.AddSystem(NavigationFilter(
+                scenario.vehicle.X_WV_station(), scenario.navigation, filter_config))
         nav_filter.set_name("navigation_filter")
         for name in ("p_WV_measured", "R_WV_measured", "V_V_measured"):
             builder.Connect(navigation.GetOutputPort(name), nav_filter.GetInputPort(name))
@@ -334,6 +343,12 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     builder.Connect(trajectory.GetOutputPort("V_WG_desired"), controller.GetInputPort("V_WG_desired"))
     builder.Connect(navigation.GetOutputPort("p_WV_measured"), controller.GetInputPort("p_WV_measured"))
     builder.Connect(navigation.GetOutputPort("R_WV_measured"), controller.GetInputPort("R_WV_measured"))
+    if scenario.navigation_filter.enabled and scenario.navigation_filter.feed_arm_controller_axial:
+        # The correction along the tool axis from the filter; across it from `navigation`.
+        nav_filter = builder.GetSubsystemByName("navigation_filter")
+        for name in ("p_WV", "R_WV"):
+            builder.Connect(nav_filter.GetOutputPort(f"{name}_measured"),
+                            controller.GetInputPort(f"{name}_axial"))
     builder.Connect(arm_state, controller.GetInputPort("arm_state"))
     builder.Connect(trajectory.GetOutputPort("F_setpoint_W"), controller.GetInputPort("F_setpoint_W"))
     builder.Connect(trajectory.GetOutputPort("joint_move"), controller.GetInputPort("joint_move"))
@@ -358,6 +373,17 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     # What differentiating the joint encoders gives (the discrete plant's last step).
     builder.Connect(plant.get_generalized_acceleration_output_port(scene.arm),
                     estimator.GetInputPort("vdot_measured"))
+    source = scenario.force_estimator.vehicle_acceleration_source
+    if source == "plant":
+        builder.Connect(plant.get_generalized_acceleration_output_port(scene.vehicle),
+                        estimator.GetInputPort("vehicle_acceleration"))
+    elif source == "imu":
+        if not (builder.HasSubsystemNamed("navigation_filter")
+                and scenario.navigation_filter.imu):
+            raise ScenarioError("force_estimator.vehicle_acceleration_source 'imu' needs "
+                                "navigation_filter.enabled and navigation_filter.imu")
+        builder.Connect(builder.GetSubsystemByName("navigation_filter").GetOutputPort(
+            "imu_acceleration_W"), estimator.GetInputPort("vehicle_acceleration"))
     # Force estimate → force PID → controller; force reached → path.
     builder.Connect(trajectory.GetOutputPort("force_setpoint_N"), force_pid.GetInputPort("force_setpoint_N"))
     builder.Connect(trajectory.GetOutputPort("approach_W"), force_pid.GetInputPort("approach_W"))

@@ -510,6 +510,8 @@ class ArmController(LeafSystem):
         self._k_displacement = self.DeclareVectorInputPort("k_displacement_m", 1)
         self._p_WV_measured = self.DeclareVectorInputPort("p_WV_measured", 3)
         self._R_WV_measured = self.DeclareVectorInputPort("R_WV_measured", 9)
+        self._p_WV_axial = self.DeclareVectorInputPort("p_WV_axial", 3)
+        self._R_WV_axial = self.DeclareVectorInputPort("R_WV_axial", 9)
         self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * n)
         self._F_setpoint = self.DeclareVectorInputPort("F_setpoint_W", 3)
         self._joint_move = self.DeclareVectorInputPort("joint_move", 9)
@@ -538,9 +540,10 @@ class ArmController(LeafSystem):
         self._axial_filter_alpha = (
             None if tau_axial <= 0 or not config.double_correction else
             1.0 - np.exp(-self._dt / tau_axial))
+        # The axial memory also serves a separate pose source along a (p/R_WV_axial).
         self._vehicle_axial_index = (
             self.DeclareDiscreteState(BasicVector(np.tile(station, 2)))
-            if self._axial_filter_alpha is not None else None)
+            if config.double_correction else None)
         self._n = n
 
         self.DeclareStateOutputPort("motor_torque_command", self._tau_index)
@@ -563,15 +566,34 @@ class ArmController(LeafSystem):
         p_VG_star, R_VG_star, _ = self._target(context)
         return p_VG_star, R_VG_star
 
-    def _filtered_vehicle_pose(self, context: Context, previous, index=None, alpha=None):
+    def _axial_source(self, context: Context):
+        """(p, R ports, filter alpha) of the pose the correction along a uses, or None
+        when it uses the main one: the p/R_WV_axial inputs when connected (at the main
+        filter's alpha), else the main inputs through ``double_correction_axial_filter_s``
+        when set."""
+        if not self._config.double_correction:
+            return None
+        if self._p_WV_axial.HasValue(context):
+            alpha = (self._axial_filter_alpha if self._axial_filter_alpha is not None
+                     else self._pose_filter_alpha)
+            return self._p_WV_axial, self._R_WV_axial, alpha
+        if self._axial_filter_alpha is not None:
+            return self._p_WV_measured, self._R_WV_measured, self._axial_filter_alpha
+        return None
+
+    def _filtered_vehicle_pose(self, context: Context, previous, index=None, alpha=None,
+                               ports=None):
         """One step of the two-stage filter on the measured vehicle pose (the state group
-        ``index``, default the double correction's, with its ``alpha``).
+        ``index``, default the double correction's, with its ``alpha``; ``ports``: the
+        (p, R) input ports to read, default the measured pose).
 
         Returns (p_WV, R_WV) of the second stage and the new filter memory (24,)."""
         index = self._vehicle_index if index is None else index
         memory = previous.get_vector(index).get_value()
-        p_in = self._p_WV_measured.Eval(context)
-        R_in = self._R_WV_measured.Eval(context).reshape(3, 3)
+        p_port, R_port = ports if ports is not None else (self._p_WV_measured,
+                                                          self._R_WV_measured)
+        p_in = p_port.Eval(context)
+        R_in = R_port.Eval(context).reshape(3, 3)
         a = self._pose_filter_alpha if alpha is None else alpha
         out = np.empty(24)
         for stage in range(2):
@@ -611,8 +633,11 @@ class ArmController(LeafSystem):
         discrete_state.set_value(self._vehicle_index, np.tile(np.concatenate([
             self._p_WV_measured.Eval(context), self._R_WV_measured.Eval(context)]), 2))
         if self._vehicle_axial_index is not None:
-            discrete_state.set_value(self._vehicle_axial_index,
-                                     discrete_state.get_vector(self._vehicle_index).get_value())
+            source = self._axial_source(context)
+            p_port, R_port = source[:2] if source is not None else (self._p_WV_measured,
+                                                                    self._R_WV_measured)
+            discrete_state.set_value(self._vehicle_axial_index, np.tile(np.concatenate([
+                p_port.Eval(context), R_port.Eval(context)]), 2))
         discrete_state.set_value(self._q_d_index, q_d)
         discrete_state.set_value(self._v_d_index, np.zeros(n))
         memory = np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal])
@@ -631,11 +656,17 @@ class ArmController(LeafSystem):
         old = previous.get_vector(self._vehicle_index).get_value()
         discrete_state.set_value(self._vehicle_index, filter_memory)
         p_VG_star, R_VG_star, R_VW = self._target(context, (p_WV, R_WV))
-        if self._vehicle_axial_index is not None:
-            # Along a, the target from the slower-filtered vehicle pose.
+        axial = self._axial_source(context)
+        axial_motion = None
+        if axial is not None:
+            # Along a, the target from the axial pose source (a slower filter, or a
+            # separate estimate such as the inertial navigation's).
+            old_axial = previous.get_vector(self._vehicle_axial_index).get_value()
             p_s, R_s, axial_memory = self._filtered_vehicle_pose(
-                context, previous, self._vehicle_axial_index, self._axial_filter_alpha)
+                context, previous, self._vehicle_axial_index, axial[2], axial[:2])
             discrete_state.set_value(self._vehicle_axial_index, axial_memory)
+            if self._p_WV_axial.HasValue(context):
+                axial_motion = (p_s, R_s, old_axial)
             p_WG = R_VW.T @ p_VG_star + p_WV  # the world target (k included) once more
             p_slow = R_s.T @ (p_WG - p_s)
             a_V = R_VG_star[:, 2]
@@ -659,12 +690,18 @@ class ArmController(LeafSystem):
         else:
             if move is not None and previous.get_vector(self._move_index).GetAtIndex(0) > 0.5:
                 discrete_state.set_value(self._move_index, np.zeros(n + 1))  # move ended
-            v_d, q_d = self._ik_step(context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW)
+            v_d, q_d = self._ik_step(context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW,
+                                     axial is not None, axial_motion)
         return self._servo(context, discrete_state, x, q, v, q_d, v_d, v_d_previous, memory,
                            R_VW, R_VG_star)
 
-    def _ik_step(self, context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW):
-        """Differential IK at the commanded configuration q_d; returns (v_d, q_d + dt v_d)."""
+    def _ik_step(self, context, q_d, p_WV, R_WV, old, p_VG_star, R_VG_star, R_VW,
+                 axial=False, axial_motion=None):
+        """Differential IK at the commanded configuration q_d; returns (v_d, q_d + dt v_d).
+
+        axial: the correction along a has a source of its own; axial_motion: (p_WV, R_WV,
+        previous filter memory) of that source when its motion is to be fed forward along
+        a (a separate estimate; a slow filter's motion is negligible)."""
         dt, config, plant = self._dt, self._config, self._plant
         V_WG = self._V_WG_desired.Eval(context)
         plant.SetPositions(self._ik_context, q_d)
@@ -685,9 +722,14 @@ class ArmController(LeafSystem):
             w_V = R_VW @ rotation_error(R_WV, old[15:24].reshape(3, 3)) / dt
             V_VG[:3] -= w_V
             v_correction = R_VW @ v_WV + np.cross(w_V, p_VG_star)
-            if self._vehicle_axial_index is not None:
-                a_V = R_VG_star[:, 2]  # along a the slow pose's motion: negligible
+            if axial:
+                a_V = R_VG_star[:, 2]
                 v_correction -= float(v_correction @ a_V) * a_V
+                if axial_motion is not None:
+                    p_a, R_a, old_a = axial_motion
+                    v_a = (p_a - old_a[12:15]) / dt
+                    w_a = R_VW @ rotation_error(R_a, old_a[15:24].reshape(3, 3)) / dt
+                    v_correction += float((R_VW @ v_a + np.cross(w_a, p_VG_star)) @ a_V) * a_V
             V_VG[3:] -= v_correction
         # The singularity measure is the full pose Jacobian's (before the roll weighting).
         damping = adaptive_damping(J, config.ik_damping, config.ik_singular_value_threshold,

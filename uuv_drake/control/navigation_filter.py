@@ -39,7 +39,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from uuv_drake.control.navigation import NavigationConfig, delay_samples, pose_error
 from uuv_drake.geometry import so3_exp, so3_log
 
-__all__ = ["NavigationFilter", "NavigationFilterConfig", "steady_state_gain"]
+__all__ = ["InertialNavigationFilter", "NavigationFilter", "NavigationFilterConfig",
+           "attitude_gain", "steady_state_gain"]
 
 # State layout: p_WV (3), v_W (3), R_WV row-major (9), ω_W (3), t_s (1).
 _P, _VEL, _R, _W, _T = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 18), 18
@@ -53,6 +54,15 @@ class NavigationFilterConfig:
     enabled: bool = False
     feed_arm_controller: bool = True
     """The arm controller's double correction uses the filtered pose."""
+    feed_arm_controller_axial: bool = False
+    """The double correction along the tool axis only uses the filtered pose (the arm
+    controller's ``p_WV_axial`` / ``R_WV_axial``); across it, the pose
+    ``feed_arm_controller`` says. Along a, where the contact is stiff (~75 N/mm), the
+    filter's timeliness is what the force needs; across it the tool is held by static
+    friction while the force builds, and the inertial filter's slow (seconds) error
+    of a few tenths of a mm loads it sideways until it slips (a 3.4 mm lateral jump at
+    the start of the longitudinal path, measured), where the raw samples' fast noise
+    averages out."""
     feed_stabiliser: bool = False
     """The stabiliser's pose error and velocity come from the filter too."""
     acceleration_noise_mps2: float = 0.01
@@ -69,6 +79,19 @@ class NavigationFilterConfig:
     the filtered estimate at the sample's time (noise reduction only)."""
     update_offset_s: float = 1e-3
     """The filter's update runs this long after each navigation update [s]."""
+    imu: bool = False
+    """Inertial aiding (:class:`InertialNavigationFilter`): an IMU on the hull (gyro and
+    accelerometer, resolved in W) carries the estimate between the samples and through
+    the delay, in place of the constant-velocity model; the acceleration and rate noise
+    settings above are then unused."""
+    imu_period_s: float = 1e-3
+    """IMU sample period [s] (a multiple of the navigation period divides by it)."""
+    gyro_noise_radps: float = 2e-3
+    """σ of the gyro's white noise per sample, per axis [rad/s] (a MEMS gyro of
+    0.005 °/s/√Hz sampled at 1 kHz)."""
+    accelerometer_noise_mps2: float = 0.02
+    """σ of the accelerometer's white noise per sample, per axis [m/s²] (100 µg/√Hz at
+    1 kHz). Biases are not modelled (an INS estimates them over minutes)."""
 
 
 def steady_state_gain(period_s: float, measurement_sigma: float, rate_sigma: float,
@@ -87,6 +110,18 @@ def steady_state_gain(period_s: float, measurement_sigma: float, rate_sigma: flo
     R = np.diag(np.maximum([measurement_sigma, rate_sigma], 1e-9) ** 2)
     P = scipy.linalg.solve_discrete_are(F.T, np.eye(2), Q, R)  # prior covariance
     return P @ np.linalg.inv(P + R)
+
+
+def attitude_gain(period_s: float, measurement_sigma: float, rate_sigma: float,
+                  rate_period_s: float) -> float:
+    """Steady-state Kalman gain of one attitude axis propagated by a gyro and measured
+    every ``period_s`` with σ ``measurement_sigma`` [rad]: the gyro's white noise (σ
+    ``rate_sigma`` per sample of ``rate_period_s``) makes the angle a random walk of
+    variance Q = σ² h T per period; the prior variance solves P² = Q (P + R)."""
+    Q = rate_sigma**2 * rate_period_s * period_s
+    R = max(measurement_sigma, 1e-9) ** 2
+    P = 0.5 * (Q + np.sqrt(Q * Q + 4.0 * Q * R))
+    return float(P / (P + R))
 
 
 class NavigationFilter(LeafSystem):
@@ -195,3 +230,185 @@ class NavigationFilter(LeafSystem):
     def _calc_pose_error(self, context, output):
         p, R, _, _ = self._now(context)
         output.SetFromVector(pose_error(p, R, self._X_WS))
+
+
+# InertialNavigationFilter state: the estimate at the latest sample's time (p, v, R, t_s),
+# the present estimate (p, v, R), the latest IMU sample (ω_W, a_W), then the ring of
+# IMU samples (slot = step mod ring size).
+_S_P, _S_V, _S_R, _S_T = slice(0, 3), slice(3, 6), slice(6, 15), 15
+_N_P, _N_V, _N_R = slice(16, 19), slice(19, 22), slice(22, 31)
+_IMU = slice(31, 37)
+_RING = 37
+
+
+class InertialNavigationFilter(LeafSystem):
+    """The vehicle's pose now, from the navigation's delayed samples and an IMU.
+
+    What a vehicle's INS does with its DVL / vision fixes: between and after the
+    samples the estimate is carried by the IMU (strapdown, resolved in W; gyro and
+    accelerometer with white noise, no bias), and each sample corrects it *at the
+    time it was taken*, the correction then carried to the present through the IMU
+    samples since (kept in a ring). Per axis the correction is a steady-state Kalman
+    gain: [position, velocity] with the accelerometer's noise as the process
+    (:func:`steady_state_gain`), the attitude with the gyro's (:func:`attitude_gain`).
+    Unlike :class:`NavigationFilter`'s constant-velocity model, the prediction through
+    the delay knows the hull's accelerations, so the samples can be weighted lightly
+    (their noise averaged over many) without the estimate lagging.
+
+    The IMU is modelled here: the inputs are the hull's true rate and acceleration
+    (from the plant), the filter adds the sensor noise (seeded).
+
+    Input ports:
+      p_WV_measured (3,), R_WV_measured (9,), V_V_measured (6,)   the navigation's
+      vehicle_state (7 + 6,)      the hull's true floating-joint state [q; ω_W; v_W] (the
+                                  plant's state of the vehicle instance; velocities last)
+      vehicle_acceleration (6,)   its true [α_W; a_W] (the plant's vehicle accelerations)
+    Output ports (the Navigation's names, estimated for the present):
+      p_WV_measured (3,), R_WV_measured (9,), V_V_measured (6,) [ω from the gyro; v],
+      pose_error_V (6,)
+      imu_acceleration_W (6,)     [0; a_W measured]: what the IMU tells the force
+                                  estimator of the hull's acceleration (the angular
+                                  acceleration is not measured: zero)
+    """
+
+    def __init__(self, X_WS, navigation: NavigationConfig, config: NavigationFilterConfig,
+                 seed: int = 0, vehicle_state_size: int = 13):
+        super().__init__()
+        self._X_WS = X_WS
+        self._config = config
+        self._seed = int(seed)
+        self._h = float(config.imu_period_s)
+        self._T = 1.0 / navigation.update_rate_hz
+        self._steps_per_sample = round(self._T / self._h)
+        self._offset_steps = round(config.update_offset_s / self._h)
+        self._delay_steps = delay_samples(navigation) * self._steps_per_sample
+        # The ring reaches back from the present to the previous sample's time.
+        self._ring = self._delay_steps + self._steps_per_sample + self._offset_steps + 2
+        self._K_linear = steady_state_gain(
+            self._T, navigation.position_noise_m, navigation.linear_velocity_noise_mps,
+            config.accelerometer_noise_mps2 * np.sqrt(self._h / self._T))
+        self._K_attitude = attitude_gain(self._T, navigation.attitude_noise_rad,
+                                         config.gyro_noise_radps, self._h)
+        self._noise_sigma = np.concatenate([np.full(3, config.gyro_noise_radps),
+                                            np.full(3, config.accelerometer_noise_mps2)])
+        self._noise_block = (-1, None)
+
+        self._p_in = self.DeclareVectorInputPort("p_WV_measured", 3)
+        self._R_in = self.DeclareVectorInputPort("R_WV_measured", 9)
+        self._V_in = self.DeclareVectorInputPort("V_V_measured", 6)
+        self._velocity_in = self.DeclareVectorInputPort("vehicle_state", vehicle_state_size)
+        self._acceleration_in = self.DeclareVectorInputPort("vehicle_acceleration", 6)
+
+        size = _RING + 6 * self._ring
+        initial = np.zeros(size)
+        for sl_p, sl_r in ((_S_P, _S_R), (_N_P, _N_R)):
+            initial[sl_p] = X_WS.translation()
+            initial[sl_r] = X_WS.rotation().matrix().reshape(9)
+        self._state = self.DeclareDiscreteState(BasicVector(initial))
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._h, offset_sec=0.0,
+                                                update=self._update)
+        ticket = {self.discrete_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "p_WV_measured", 3, lambda c, o: o.SetFromVector(self._x(c)[_N_P]),
+            prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "R_WV_measured", 9, lambda c, o: o.SetFromVector(self._x(c)[_N_R]),
+            prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("V_V_measured", 6, self._calc_V_V,
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("pose_error_V", 6, self._calc_pose_error,
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("imu_acceleration_W", 6, self._calc_acceleration,
+                                     prerequisites_of_calc=ticket)
+
+    def _x(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state).value()
+
+    def _noise(self, step: int) -> np.ndarray:
+        # Blocks keyed by (seed, block): a pure function of the step, reproducible.
+        block, offset = divmod(step, 1024)
+        if self._noise_block[0] != block:
+            rng = np.random.default_rng([self._seed, 7, block])
+            self._noise_block = (block, rng.standard_normal((1024, 6)))
+        return self._noise_block[1][offset] * self._noise_sigma
+
+    def _initialize(self, context, discrete_state):
+        x = np.array(self._x(context))
+        p = self._p_in.Eval(context)
+        R = self._R_in.Eval(context).reshape(3, 3)
+        v = R @ self._V_in.Eval(context)[3:]
+        for sl_p, sl_v, sl_r in ((_S_P, _S_V, _S_R), (_N_P, _N_V, _N_R)):
+            x[sl_p], x[sl_v], x[sl_r] = p, v, R.reshape(9)
+        x[_S_T] = context.get_time()
+        x[_IMU] = 0.0
+        x[_RING:] = 0.0
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _propagate(self, p, v, R, samples: np.ndarray):
+        """(p, v, R) carried through IMU samples (m, 6) [ω_W; a_W], oldest first."""
+        m, h = len(samples), self._h
+        if m == 0:
+            return p, v, R
+        a = samples[:, 3:]
+        weights = (m - np.arange(m) - 0.5) * h * h
+        p = p + m * h * v + weights @ a
+        v = v + h * a.sum(axis=0)
+        R = so3_exp(h * samples[:, :3].sum(axis=0)) @ R
+        return p, v, R
+
+    def _ring_samples(self, x: np.ndarray, first: int, last: int) -> np.ndarray:
+        """The IMU samples of steps first..last (inclusive), oldest first (6 columns)."""
+        ring = x[_RING:_RING + 6 * self._ring].reshape(self._ring, 6)
+        return ring[np.arange(first, last + 1) % self._ring]
+
+    def _update(self, context, discrete_state):
+        x = np.array(self._x(context))
+        h = self._h
+        step = round(context.get_time() / h)
+        noise = self._noise(step)
+        imu = self._velocity_in.Eval(context)[-6:].copy()
+        imu[:3] += noise[:3]
+        imu[3:] = self._acceleration_in.Eval(context)[3:] + noise[3:]
+        slot = _RING + 6 * (step % self._ring)
+        x[slot:slot + 6] = imu
+        x[_IMU] = imu
+        # The present, one IMU sample on.
+        p, v, R = self._propagate(x[_N_P], x[_N_V], x[_N_R].reshape(3, 3), imu[None, :])
+        sample_step = step - self._delay_steps - self._offset_steps
+        old_step = round(x[_S_T] / h)
+        if step % self._steps_per_sample == self._offset_steps and sample_step >= old_step:
+            # A new navigation sample, taken at sample_step: carry the sample-time
+            # estimate there, correct it, and carry it to the present.
+            p_s, v_s, R_s = self._propagate(
+                x[_S_P], x[_S_V], x[_S_R].reshape(3, 3),
+                self._ring_samples(x, old_step + 1, sample_step))
+            p_m = self._p_in.Eval(context)
+            R_m = self._R_in.Eval(context).reshape(3, 3)
+            v_m = R_m @ self._V_in.Eval(context)[3:]
+            K, k_att = self._K_linear, self._K_attitude
+            dp, dv = p_m - p_s, v_m - v_s
+            p_s, v_s = p_s + K[0, 0] * dp + K[0, 1] * dv, v_s + K[1, 0] * dp + K[1, 1] * dv
+            R_s = so3_exp(k_att * so3_log(R_m @ R_s.T)) @ R_s
+            U, _, Vt = np.linalg.svd(R_s)  # keep it a rotation
+            R_s = U @ Vt
+            x[_S_P], x[_S_V], x[_S_R] = p_s, v_s, R_s.reshape(9)
+            x[_S_T] = sample_step * h
+            p, v, R = self._propagate(p_s, v_s, R_s,
+                                      self._ring_samples(x, sample_step + 1, step))
+        x[_N_P], x[_N_V], x[_N_R] = p, v, R.reshape(9)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _calc_V_V(self, context, output):
+        x = self._x(context)
+        R = x[_N_R].reshape(3, 3)
+        output.SetFromVector(np.concatenate([R.T @ x[_IMU][:3], R.T @ x[_N_V]]))
+
+    def _calc_pose_error(self, context, output):
+        x = self._x(context)
+        output.SetFromVector(pose_error(x[_N_P], x[_N_R].reshape(3, 3), self._X_WS))
+
+    def _calc_acceleration(self, context, output):
+        out = np.zeros(6)
+        out[3:] = self._x(context)[_IMU][3:]
+        output.SetFromVector(out)

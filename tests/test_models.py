@@ -224,6 +224,34 @@ def test_barrel_dent_depth():
     assert radius_at(v1, t1, 0.1, 0.4 + np.pi) == pytest.approx(radius_at(v0, t0, 0.1, 0.4 + np.pi))
 
 
+def test_barrel_mesh_resolves_the_fouling_taper():
+    # The fouling's edge is a cosine taper over a quarter of its half extent (here
+    # 0.075 rad, 21 mm of arc); the mesh must follow it, not cut it with one facet.
+    import open3d as o3d
+
+    from uuv_drake.plant.objects import BARREL_RADIUS_m as R
+
+    layer = Fouling(thickness_m=0.006, center_axial_m=0.0, center_angle_rad=0.5,
+                    extent_axial_m=0.12, extent_angle_rad=0.6)
+    v1, t1 = barrel_mesh(fouling=[layer])
+    _assert_closed_and_oriented(t1)
+
+    def radii(vertices, triangles, angles):
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)),
+                            o3d.core.Tensor(triangles.astype(np.uint32)))
+        rays = [[0.0, 0.0, 0.0, 0.0, -np.sin(a), np.cos(a)] for a in angles]
+        return scene.cast_rays(o3d.core.Tensor(rays, dtype=o3d.core.float32))["t_hit"].numpy()
+
+    half, taper = 0.3, 0.075
+    angles = 0.5 - half + np.linspace(0.0, taper, 15)
+    raised = radii(v1, t1, angles) - R  # the dense lines there leave µm of chord sag
+    expected = 0.006 * 0.5 * (1.0 + np.cos(np.pi * (half - (angles - 0.5 + half) - (half - taper))
+                                           / taper))
+    expected = np.where(np.abs(angles - 0.5) <= half - taper, 0.006, expected)
+    assert np.abs(raised - expected).max() < 1e-4, np.abs(raised - expected).max()
+
+
 def test_starfish_closed_with_fivefold_symmetry():
     vertices, triangles = starfish_mesh()
     _assert_closed_and_oriented(triangles)

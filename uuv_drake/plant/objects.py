@@ -151,6 +151,34 @@ def _axial_samples(length: float, n_along: int, hoops, hoop_width: float,
     return x
 
 
+def _taper_samples(center: float, half_extent: float, per_taper: int = 9) -> list:
+    """Samples across both cosine tapers of a :func:`_flat_top_window` (centre ± half)."""
+    taper = 0.25 * half_extent
+    ramp = np.linspace(0.0, taper, per_taper)
+    return list(center - half_extent + ramp) + list(center + half_extent - ramp)
+
+
+def _angular_samples(n_around: int, radius: float, dents, fouling) -> np.ndarray:
+    """Angles of the shell's vertex lines in [0, 2 pi): uniform, plus dense lines across
+    each fouling layer's angular tapers and each dent, so the mesh resolves them (a
+    0.6 rad fouling's taper is 0.075 rad, 21 mm at the barrel's radius, against 65 mrad
+    between the 96 uniform lines: one facet took the whole 6 mm rise)."""
+    theta = [2.0 * np.pi * np.arange(n_around) / n_around]
+    for layer in fouling:
+        theta.append(np.asarray(_taper_samples(layer.center_angle_rad,
+                                               0.5 * layer.extent_angle_rad)))
+    for dent in dents:
+        half = dent.radius_m / radius
+        theta.append(dent.center_angle_rad + np.linspace(-half, half, 17))
+    theta = np.unique(np.mod(np.concatenate(theta), 2.0 * np.pi))
+    # Merge lines closer than 0.5 mm of arc (keeps triangles from degenerating).
+    keep = np.concatenate([[True], np.diff(theta) > 5e-4 / radius])
+    theta = theta[keep]
+    if 2.0 * np.pi - theta[-1] + theta[0] <= 5e-4 / radius:
+        theta = theta[:-1]
+    return theta
+
+
 def _add_cap(vertices: np.ndarray, rim_idx: np.ndarray, center: np.ndarray, n_rings: int,
              outward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Close the planar rim ring ``rim_idx`` with concentric rings and a centre vertex.
@@ -196,7 +224,8 @@ def barrel_mesh(
       radius, length: shell radius and length between the caps [m].
       hoop_positions: axial centres of the rolling hoops [m].
       hoop_height, hoop_width: hoop radial height and axial width [m].
-      n_around: vertices around the circumference.
+      n_around: uniform vertex lines around the circumference (more are added across
+        the fouling's tapers and the dents).
       n_along: uniform axial intervals (default: about 2 cm each); rings are
         added across the hoops and at dent centres.
       dents: inward :class:`Dent` deformations of the cylindrical surface.
@@ -212,9 +241,12 @@ def barrel_mesh(
         fouling = [fouling]
     if n_along is None:
         n_along = max(4, int(np.ceil(length / 0.02)))
-    x = _axial_samples(length, n_along, hoop_positions, hoop_width,
-                       extra=[d.center_axial_m for d in dents])
-    theta = 2.0 * np.pi * np.arange(n_around) / n_around
+    extra = [d.center_axial_m + f * d.radius_m for d in dents for f in np.linspace(-1, 1, 9)]
+    for layer in fouling:
+        extra += _taper_samples(layer.center_axial_m, 0.5 * layer.extent_axial_m)
+    x = _axial_samples(length, n_along, hoop_positions, hoop_width, extra=extra)
+    theta = _angular_samples(n_around, radius, dents, fouling)
+    n_around = len(theta)
     X, TH = np.meshgrid(x, theta, indexing="ij")
     r = radius + _hoop_profile(X, hoop_positions, hoop_height, hoop_width)
     for dent in dents:

@@ -42,22 +42,37 @@ navigation:
   delay_s: 0.1
   position_noise_m: 0.0005
   attitude_noise_rad: 0.0005
-# navigation_filter (control/navigation_filter.py, off here): a steady-state Kalman
-# filter on each 10 Hz sample (pose and velocity), dead-reckoned through the 100 ms
-# delay to the present. Measured on this run before the observer went to 40 rad/s and
-# ki to 3e-3 (from-2 s force L 60/90/60; T 60/90 %,
-# deviation L; T mm RMS/max, vehicle over all contact max/RMS mm, T 90 N max attitude):
-#   off (as here)            1.48/1.28/2.24; 1.79/3.08  0.57/1.27; 0.77/1.80  3.8/2.1  0.295 deg
-#   feed_stabiliser: true,   1.41/1.25/2.06; 1.65/3.14  0.65/1.23; 0.63/1.63  2.8/1.2  0.364 deg
-#     feed_arm_controller: false (filter_attitude: false: the same to 0.05; angular
-#     acceleration noise 0.02 / 0.2 instead of 0.05: the same, 0.41 / 0.35 deg)
-#   both fed                 1.30/1.19/2.18; 1.82/2.96  1.31/3.84; 0.75/1.89  2.7/1.3  0.335 deg
-#   arm controller only      1.50/1.38/2.37; 2.08/2.95  0.63/1.28; 0.98/3.34  3.9/2.1
-#     (acceleration noise 0.05; its pose filter at 0.08-0.1 s instead of 0.15, with
-#     0.01: worse, 1.8-2.1 % on L 60 N)
-# The vehicle holds station 40 % tighter with it, but the transverse 90 N segment's
-# attitude peak (the tool climbing the fouling patch's edge at 93-94 s) passes the
-# 0.3 deg target, so it stays off by default.
+# The vehicle's own estimate of its pose (control/navigation_filter.py): an INS on the
+# hull's IMU (gyro 2e-3 rad/s, accelerometer 0.02 m/s² white per 1 kHz sample) carries
+# the pose between the 10 Hz navigation samples and through their 100 ms delay; each
+# sample corrects it at its own time. The raw samples (delayed, 0.5 mm / 0.5 mrad noise)
+# were the force loop's largest disturbance: with perfect navigation (no noise, no
+# delay) the longitudinal from-2 s force error fell 1.11/0.92/1.68 -> 0.50/0.35/1.25 %
+# (along the tool axis, 50 s runs). Measured, full runs (from-2 s force L 60/90/60;
+# T 60/90 %, path deviation L; T mm RMS/max, vehicle at the T 90 N segment):
+#   raw navigation (before)          1.15/1.09/1.89; 1.22/2.05  0.55/1.17; 0.79/1.84  0.282 deg
+#   INS: stabiliser + arm's axial    0.41/0.83/1.03; 0.61/1.89  0.69/1.47; 0.47/1.42  0.261 deg
+#   INS: arm's axial only            0.68/0.79/1.23; 0.92/1.88  0.54/1.13; 0.82/1.97  0.272 deg
+# (with the barrel mesh before its fouling edges were resolved). With them resolved:
+#   INS: stabiliser + arm's axial    0.39/0.86/0.98; 1.11/1.65  0.67/1.37; 0.65/1.82  0.273 deg
+#     (as adopted: the mesh of now, the transverse normals over 10 mm)
+#   raw navigation                   1.10/0.96/1.67; 1.28/2.77  0.65/1.23; 1.02/2.37  0.478 deg
+#     (the first refined mesh, 7fbcb74, the transverse normals over 20 mm)
+# Fed to the arm's whole double
+# correction (feed_arm_controller) it cost the path: the INS's slow error (a few tenths
+# of a mm, seconds long) loads the tool sideways while static friction holds it during
+# the press, and it slips 3.4 mm at the start of the path; along the tool axis only
+# (feed_arm_controller_axial) the force gets the gain and the path does not pay.
+navigation_filter:
+  enabled: true
+  imu: true
+  feed_arm_controller: false
+  feed_arm_controller_axial: true
+  feed_stabiliser: true
+force_estimator:
+  # The IMU's accelerometer gives the inverse dynamics the arm base's acceleration
+  # (the angular one is not measured): estimate error L 1.88 -> 1.67 % (50 s runs).
+  vehicle_acceleration_source: imu
 force_pid:
   # Tuned (see the tuning log): a stronger integral halves the steady error while the
   # force loop tracks the surface's ramps (error ~ ramp rate / ki); a smaller kp keeps
@@ -149,7 +164,13 @@ paths:
     axial_position_m: 0.0
     arc_span_rad: 1.6  # ±46° over the top: at ±57° (2.0 rad) the wrist reaches its limits
     surface_fit_radius_m: 0.02  # as for the longitudinal path
-    normal_smoothing_radius_m: 0.02
+    # 10 mm (not 20): the tool axis follows the fouling patch's 6 mm edges (a 21 mm
+    # cosine taper) closely enough that the force stays normal to them: with 20 mm the
+    # tool axis was up to 10 deg off the patch normal there (T 60/90 N from-2 s 0.57 /
+    # 2.29 %, tilt 0.364 deg); with 10 mm 0.89 / 1.50 %, 0.293 deg; fitting the
+    # quadric within 10 mm as well changed nothing (0.90 / 1.52 %). (Measured on the
+    # first refined mesh, 7fbcb74; the adopted one, without sliver lines: 1.11 / 1.65 %.)
+    normal_smoothing_radius_m: 0.01
     smoothing_rms_m: 5.0e-4
     smoothing_max_error_m: 2.0e-3
 output:

@@ -82,11 +82,12 @@ for name in ("path_deviation.png", "vehicle_displacement.png", "thruster_command
         display(Image(filename=str(path)))
 
 # %% [markdown]
-# ## Comparisons: feed-forward off, double correction off, navigation filter on
+# ## Comparisons: feed-forward off, double correction off, raw navigation
 # Stage 3 (the arm's wrench fed forward to the thrusters) and the double correction
 # (tool setpoint corrected for the vehicle's measured drift) switched off one at a time,
-# and the optional navigation filter (a Kalman filter that predicts the vehicle's pose
-# through the navigation delay) feeding the stabiliser.
+# and the vehicle's inertial navigation (the IMU-aided filter that carries the pose
+# through the navigation's 100 ms delay, for the stabiliser and the correction along
+# the tool axis) replaced by the raw, delayed, noisy samples.
 
 # %%
 if SHORT:
@@ -96,9 +97,8 @@ else:
     rows = {"baseline": m}
     for name, extra in [("no feed-forward", ["stabiliser.feedforward=false"]),
                         ("no double correction", ["arm_controller.double_correction=false"]),
-                        ("navigation filter", ["navigation_filter.enabled=true",
-                                               "navigation_filter.feed_stabiliser=true",
-                                               "navigation_filter.feed_arm_controller=false"])]:
+                        ("raw navigation", ["navigation_filter.enabled=false",
+                                            "force_estimator.vehicle_acceleration_source=none"])]:
         variant = load_scenario("barrel_cleaning", overrides + extra + ["output.recording=false"])
         rows[name] = run_scenario(variant, out_root / name.replace(" ", "_"),
                                   progress=True).metrics

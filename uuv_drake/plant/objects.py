@@ -151,7 +151,17 @@ def _axial_samples(length: float, n_along: int, hoops, hoop_width: float,
     return x
 
 
-def _taper_samples(center: float, half_extent: float, per_taper: int = 9) -> list:
+def _refine(base: np.ndarray, extra, min_gap: float) -> np.ndarray:
+    """Sorted union of ``base`` and those ``extra`` samples at least ``min_gap`` from
+    every sample kept (extras next to a base sample would make sliver triangles)."""
+    kept = list(np.asarray(base, dtype=float))
+    for value in np.sort(np.asarray(extra, dtype=float)):
+        if np.min(np.abs(np.asarray(kept) - value)) >= min_gap:
+            kept.append(value)
+    return np.unique(kept)
+
+
+def _taper_samples(center: float, half_extent: float, per_taper: int = 13) -> list:
     """Samples across both cosine tapers of a :func:`_flat_top_window` (centre ± half)."""
     taper = 0.25 * half_extent
     ramp = np.linspace(0.0, taper, per_taper)
@@ -163,14 +173,16 @@ def _angular_samples(n_around: int, radius: float, dents, fouling) -> np.ndarray
     each fouling layer's angular tapers and each dent, so the mesh resolves them (a
     0.6 rad fouling's taper is 0.075 rad, 21 mm at the barrel's radius, against 65 mrad
     between the 96 uniform lines: one facet took the whole 6 mm rise)."""
-    theta = [2.0 * np.pi * np.arange(n_around) / n_around]
+    theta = 2.0 * np.pi * np.arange(n_around) / n_around
     for layer in fouling:
-        theta.append(np.asarray(_taper_samples(layer.center_angle_rad,
-                                               0.5 * layer.extent_angle_rad)))
+        half = 0.5 * layer.extent_angle_rad
+        extra = np.mod(_taper_samples(layer.center_angle_rad, half), 2.0 * np.pi)
+        theta = _refine(theta, extra, 0.25 * half / 24)
     for dent in dents:
         half = dent.radius_m / radius
-        theta.append(dent.center_angle_rad + np.linspace(-half, half, 17))
-    theta = np.unique(np.mod(np.concatenate(theta), 2.0 * np.pi))
+        extra = np.mod(dent.center_angle_rad + np.linspace(-half, half, 17), 2.0 * np.pi)
+        theta = _refine(theta, extra, half / 16)
+    theta = np.unique(np.mod(theta, 2.0 * np.pi))
     # Merge lines closer than 0.5 mm of arc (keeps triangles from degenerating).
     keep = np.concatenate([[True], np.diff(theta) > 5e-4 / radius])
     theta = theta[keep]
@@ -241,10 +253,15 @@ def barrel_mesh(
         fouling = [fouling]
     if n_along is None:
         n_along = max(4, int(np.ceil(length / 0.02)))
-    extra = [d.center_axial_m + f * d.radius_m for d in dents for f in np.linspace(-1, 1, 9)]
+    x = _axial_samples(length, n_along, hoop_positions, hoop_width,
+                       extra=[d.center_axial_m for d in dents])
+    for dent in dents:
+        x = _refine(x, dent.center_axial_m + dent.radius_m * np.linspace(-1, 1, 9),
+                    dent.radius_m / 8)
     for layer in fouling:
-        extra += _taper_samples(layer.center_axial_m, 0.5 * layer.extent_axial_m)
-    x = _axial_samples(length, n_along, hoop_positions, hoop_width, extra=extra)
+        half = 0.5 * layer.extent_axial_m
+        x = _refine(x, _taper_samples(layer.center_axial_m, half), 0.25 * half / 24)
+    x = x[(x >= -0.5 * length) & (x <= 0.5 * length)]
     theta = _angular_samples(n_around, radius, dents, fouling)
     n_around = len(theta)
     X, TH = np.meshgrid(x, theta, indexing="ij")

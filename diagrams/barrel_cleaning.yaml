@@ -54,7 +54,7 @@ navigation:
 #   INS: stabiliser + arm's axial    0.41/0.83/1.03; 0.61/1.89  0.69/1.47; 0.47/1.42  0.261 deg
 #   INS: arm's axial only            0.68/0.79/1.23; 0.92/1.88  0.54/1.13; 0.82/1.97  0.272 deg
 # (with the barrel mesh before its fouling edges were resolved). With them resolved:
-#   INS: stabiliser + arm's axial    0.39/0.86/0.98; 1.11/1.65  0.67/1.37; 0.65/1.82  0.273 deg
+#   INS: stabiliser + arm's axial    0.39/0.86/1.00; 1.11/1.66  0.72/1.46; 0.65/1.82  0.271 deg
 #     (as adopted: the mesh of now, the transverse normals over 10 mm)
 #   raw navigation                   1.10/0.96/1.67; 1.28/2.77  0.65/1.23; 1.02/2.37  0.478 deg
 #     (the first refined mesh, 7fbcb74, the transverse normals over 20 mm)
@@ -169,7 +169,7 @@ paths:
     # tool axis was up to 10 deg off the patch normal there (T 60/90 N from-2 s 0.57 /
     # 2.29 %, tilt 0.364 deg); with 10 mm 0.89 / 1.50 %, 0.293 deg; fitting the
     # quadric within 10 mm as well changed nothing (0.90 / 1.52 %). (Measured on the
-    # first refined mesh, 7fbcb74; the adopted one, without sliver lines: 1.11 / 1.65 %.)
+    # first refined mesh, 7fbcb74; the adopted one, without sliver lines: 1.11 / 1.66 %.)
     normal_smoothing_radius_m: 0.01
     smoothing_rms_m: 5.0e-4
     smoothing_max_error_m: 2.0e-3

@@ -627,3 +627,44 @@ def test_axial_pose_source_sets_the_correction_along_the_tool_axis_only():
     expected = X_WG.translation() - float(offset @ a) * a
     np.testing.assert_allclose(p_VG, expected, atol=2e-5)
     assert abs(float(offset @ a)) > 1e-3  # the test moves the target by a measurable amount
+
+
+def test_axial_acceleration_feedforward_can_be_left_out_while_pressing():
+    """acceleration_feedforward_axial=False: while a force is set, the v̇_d feed-forward
+    loses its tool translation along a and keeps it across a; with no force set it is
+    applied whole."""
+    X_WG = _X_VG_nominal()
+    a = X_WG.rotation().matrix()[:, 2]
+    across = X_WG.rotation().matrix()[:, 0]
+
+    def tool_acceleration(axial, F_W):
+        config = ArmControllerConfig(acceleration_feedforward_axial=axial,
+                                     force_feedforward_fraction=0.0,
+                                     task_position_gain_per_s=0.0,
+                                     task_orientation_gain_per_s=0.0)
+        controller, context = _controller_alone(config, Q_NOMINAL, X_WG)
+        model = controller.arm_model
+        plant_context = model.plant.CreateDefaultContext()
+        model.plant.SetPositions(plant_context, Q_NOMINAL)
+        J = model.plant.CalcJacobianSpatialVelocity(
+            plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
+            model.plant.world_frame(), model.plant.world_frame())
+        # A filtered v̇_d feed-forward that accelerates the tool along a and across it.
+        vdot_ff = np.linalg.solve(J, np.concatenate([np.zeros(3), 0.3 * a + 0.2 * across]))
+        memory = context.get_discrete_state(controller._memory_index).value().copy()
+        memory[:6] = vdot_ff
+        context.SetDiscreteState(controller._memory_index, memory)
+        context.SetDiscreteState(controller._q_d_index, Q_NOMINAL)
+        controller.GetInputPort("F_setpoint_W").FixValue(context, F_W)
+        update = controller.AllocateDiscreteVariables()
+        controller._update(context, update)  # the servo error is zero: v̇_cmd = feed-forward
+        return (J @ update.get_vector(controller._vdot_index).value())[3:]
+
+    pressing = -60.0 * a
+    whole = tool_acceleration(True, pressing)
+    cut = tool_acceleration(False, pressing)
+    assert a @ whole > 0.2
+    assert abs(a @ cut) < 1e-2 * (a @ whole)
+    np.testing.assert_allclose(across @ cut, across @ whole, rtol=1e-2)
+    np.testing.assert_allclose(tool_acceleration(False, np.zeros(3)), whole, rtol=1e-9,
+                               atol=1e-12)

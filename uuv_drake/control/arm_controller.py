@@ -155,6 +155,15 @@ class ArmControllerConfig:
     """Feed forward v̇_d, the filtered rate of change of the IK's v_d."""
     acceleration_filter_time_constant_s: float = 0.01
     """Time constant of the first-order filter on the v̇_d feed-forward [s]."""
+    acceleration_feedforward_axial: bool = True
+    """False: while a force is set, the v̇_d feed-forward's tool translation along a is
+    removed (the other five task directions keep it). Along a, v_d carries the force
+    loop's own corrections k̇ a, and their derivative fed forward closes a second,
+    derivative force loop through the servo, one ingredient of the 22-26 Hz ring of the
+    tool on the contact (observer 50 rad/s, ki 3e-3 on barrel_cleaning: the whole
+    feed-forward off, 24 % -> 0.8 % RMS on the longitudinal 90 N segment). The path's
+    own acceleration along a (v² κ on a dent) is a few mm/s². Measured, not adopted:
+    with ki 4e-3 the ring comes back on that segment (16 %) with this off."""
     torque_limit_Nm: list[float] = dataclasses.field(default_factory=list)
     """Output-shaft torque limits (6,) [N·m]; empty = the model's effort limits."""
 
@@ -771,7 +780,13 @@ class ArmController(LeafSystem):
         pressing = F_W.any()
         if config.servo_axial_fraction != 1.0 and pressing:
             stiffness = self._soften_along_tool_axis(stiffness, R_VG_star[:, 2])
-        vdot_cmd = vdot_ff + stiffness + self._kd * edot
+        feedforward = vdot_ff
+        if not config.acceleration_feedforward_axial and pressing:
+            J = plant.CalcJacobianSpatialVelocity(
+                self._dynamics_context, JacobianWrtVariable.kV, self._tool_frame, self._zeros3,
+                self._world, self._world)
+            feedforward = soften_along_axis(J, vdot_ff, R_VG_star[:, 2], 0.0)
+        vdot_cmd = feedforward + stiffness + self._kd * edot
 
         tau = plant.CalcInverseDynamics(self._dynamics_context, vdot_cmd, self._no_forces)
         tau += self._reflected_inertia * vdot_cmd

@@ -168,9 +168,9 @@ def _taper_samples(center: float, half_extent: float, per_taper: int = 13) -> li
     return list(center - half_extent + ramp) + list(center + half_extent - ramp)
 
 
-def _angular_samples(n_around: int, radius: float, dents, fouling) -> np.ndarray:
+def _angular_samples(n_around: int, radius: float, fouling) -> np.ndarray:
     """Angles of the shell's vertex lines in [0, 2 pi): uniform, plus dense lines across
-    each fouling layer's angular tapers and each dent, so the mesh resolves them (a
+    each fouling layer's angular tapers, so the mesh resolves them (a
     0.6 rad fouling's taper is 0.075 rad, 21 mm at the barrel's radius, against 65 mrad
     between the 96 uniform lines: one facet took the whole 6 mm rise)."""
     theta = 2.0 * np.pi * np.arange(n_around) / n_around
@@ -178,10 +178,9 @@ def _angular_samples(n_around: int, radius: float, dents, fouling) -> np.ndarray
         half = 0.5 * layer.extent_angle_rad
         extra = np.mod(_taper_samples(layer.center_angle_rad, half), 2.0 * np.pi)
         theta = _refine(theta, extra, 0.25 * half / 24)
-    for dent in dents:
-        half = dent.radius_m / radius
-        extra = np.mod(dent.center_angle_rad + np.linspace(-half, half, 17), 2.0 * np.pi)
-        theta = _refine(theta, extra, half / 16)
+    # (Dents need no extra lines around: their radius spans several uniform ones, and
+    # lines through a dent run the barrel's whole length, where a path along the
+    # generatrix then meets 4 mm facets everywhere: 45 % more contact cost per step.)
     theta = np.unique(np.mod(theta, 2.0 * np.pi))
     # Merge lines closer than 0.5 mm of arc (keeps triangles from degenerating).
     keep = np.concatenate([[True], np.diff(theta) > 5e-4 / radius])
@@ -237,7 +236,7 @@ def barrel_mesh(
       hoop_positions: axial centres of the rolling hoops [m].
       hoop_height, hoop_width: hoop radial height and axial width [m].
       n_around: uniform vertex lines around the circumference (more are added across
-        the fouling's tapers and the dents).
+        the fouling's tapers; rings across them and across the dents).
       n_along: uniform axial intervals (default: about 2 cm each); rings are
         added across the hoops and at dent centres.
       dents: inward :class:`Dent` deformations of the cylindrical surface.
@@ -262,7 +261,7 @@ def barrel_mesh(
         half = 0.5 * layer.extent_axial_m
         x = _refine(x, _taper_samples(layer.center_axial_m, half), 0.25 * half / 24)
     x = x[(x >= -0.5 * length) & (x <= 0.5 * length)]
-    theta = _angular_samples(n_around, radius, dents, fouling)
+    theta = _angular_samples(n_around, radius, fouling)
     n_around = len(theta)
     X, TH = np.meshgrid(x, theta, indexing="ij")
     r = radius + _hoop_profile(X, hoop_positions, hoop_height, hoop_width)

@@ -280,16 +280,25 @@ def test_inertial_filter_averages_the_noise_of_a_swaying_hull(frequency_hz):
 
 def test_inertial_filter_gives_the_imu_acceleration_to_the_estimator():
     navigation = NavigationConfig(**NOISE_FREE)
-    diagram, context, side, _, nav_filter = _vehicle_with_filter(
+    diagram, context, _, _, nav_filter = _vehicle_with_filter(
         navigation, INERTIAL, wrench_amplitude=[0.0, 0.0, 0.0, 100.0, 0.0, 0.0],
         frequency_hz=0.5)
     Simulator(diagram, context).AdvanceTo(0.5)
     out = nav_filter.GetOutputPort("imu_acceleration_W").Eval(
         nav_filter.GetMyContextFromRoot(context))
-    plant_context = side.plant.GetMyContextFromRoot(context)
     assert np.all(out[:3] == 0.0)  # the angular acceleration is not measured
     # The surge push's acceleration (the last plant step's), in W.
-    v = side.plant.GetVelocities(plant_context)
     assert out[3] > 0.1
     assert np.abs(out[4:]).max() < 1e-6 + 1e-3 * abs(out[3])
-    assert np.isfinite(v).all()
+
+
+def test_imu_acceleration_for_the_estimator_needs_the_inertial_filter():
+    from uuv_drake.diagram import make_diagram
+    from uuv_drake.errors import ScenarioError
+    from uuv_drake.scenarios import load_scenario
+
+    scenario = load_scenario("barrel_cleaning", ["navigation_filter.enabled=false",
+                                                 "force_estimator.vehicle_acceleration_source=imu",
+                                                 "output.recording=false"])
+    with pytest.raises(ScenarioError, match="vehicle_acceleration_source"):
+        make_diagram(scenario)

@@ -563,6 +563,15 @@ def test_soften_along_axis_scales_only_the_tool_translation_along_the_axis():
     np.testing.assert_array_equal(soften_along_axis(J, qdd, a, 1.0), qdd)
 
 
+def _tool_jacobian(model, q) -> np.ndarray:
+    """The tool frame's spatial Jacobian [ω; v] (6, 6) in the arm model at q."""
+    plant_context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(plant_context, q)
+    return model.plant.CalcJacobianSpatialVelocity(
+        plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
+        model.plant.world_frame(), model.plant.world_frame())
+
+
 def test_servo_axial_fraction_softens_the_servo_along_the_tool_axis_while_pressing():
     """With the arm displaced from its commanded configuration along a and across it, the
     servo's commanded tool acceleration along a is the fraction of the full servo's
@@ -578,11 +587,7 @@ def test_servo_axial_fraction_softens_the_servo_along_the_tool_axis_while_pressi
                                      task_position_gain_per_s=0.0,
                                      task_orientation_gain_per_s=0.0)
         model = ArmController(config).arm_model
-        plant_context = model.plant.CreateDefaultContext()
-        model.plant.SetPositions(plant_context, Q_NOMINAL)
-        J = model.plant.CalcJacobianSpatialVelocity(
-            plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
-            model.plant.world_frame(), model.plant.world_frame())
+        J = _tool_jacobian(model, Q_NOMINAL)
         # The arm stands 2 mm along a and 1 mm across from where it is commanded.
         dq = np.linalg.solve(J, np.concatenate([np.zeros(3), -2e-3 * a - 1e-3 * across]))
         controller, context = _controller_alone(config, Q_NOMINAL + dq, X_WG)
@@ -591,11 +596,7 @@ def test_servo_axial_fraction_softens_the_servo_along_the_tool_axis_while_pressi
         update = controller.AllocateDiscreteVariables()
         controller._update(context, update)  # one servo period from this state
         vdot = update.get_vector(controller._vdot_index).value()
-        model.plant.SetPositions(plant_context, Q_NOMINAL + dq)
-        J = model.plant.CalcJacobianSpatialVelocity(
-            plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
-            model.plant.world_frame(), model.plant.world_frame())
-        return (J @ vdot)[3:]
+        return (_tool_jacobian(model, Q_NOMINAL + dq) @ vdot)[3:]
 
     pressing = -60.0 * a
     full = tool_acceleration(1.0, pressing)
@@ -643,12 +644,7 @@ def test_axial_acceleration_feedforward_can_be_left_out_while_pressing():
                                      task_position_gain_per_s=0.0,
                                      task_orientation_gain_per_s=0.0)
         controller, context = _controller_alone(config, Q_NOMINAL, X_WG)
-        model = controller.arm_model
-        plant_context = model.plant.CreateDefaultContext()
-        model.plant.SetPositions(plant_context, Q_NOMINAL)
-        J = model.plant.CalcJacobianSpatialVelocity(
-            plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
-            model.plant.world_frame(), model.plant.world_frame())
+        J = _tool_jacobian(controller.arm_model, Q_NOMINAL)
         # A filtered v̇_d feed-forward that accelerates the tool along a and across it.
         vdot_ff = np.linalg.solve(J, np.concatenate([np.zeros(3), 0.3 * a + 0.2 * across]))
         memory = context.get_discrete_state(controller._memory_index).value().copy()

@@ -93,12 +93,10 @@ def _pressure_weighted_normal(surface) -> np.ndarray:
     total = np.zeros(3)
     if surface.is_triangle():
         mesh, field = surface.tri_mesh_W(), surface.tri_e_MN()
-        centroid = mesh.element_centroid
     else:
         mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
-        centroid = mesh.element_centroid
     for face in range(surface.num_faces()):
-        pressure = field.EvaluateCartesian(face, centroid(face))
+        pressure = field.EvaluateCartesian(face, mesh.element_centroid(face))
         total += pressure * surface.area(face) * surface.face_normal(face)
     return total
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import numpy as np
 
@@ -66,20 +67,32 @@ class TriangleSurface:
 
 
 def so3_exp(w: np.ndarray) -> np.ndarray:
-    """Rotation matrix exp([w]×) of a rotation vector w (3,) (Rodrigues)."""
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-12:
+    """Rotation matrix exp([w]×) of a rotation vector w (3,) (Rodrigues).
+
+    In scalar arithmetic: the controllers call it several times per 1 ms step, and
+    numpy's per-call overhead on 3-vectors was most of its cost."""
+    x, y, z = float(w[0]), float(w[1]), float(w[2])
+    angle_sq = x * x + y * y + z * z
+    if angle_sq == 0.0:
         return np.eye(3)
-    k = w / angle
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+    angle = math.sqrt(angle_sq)
+    a = math.sin(angle) / angle
+    half = math.sin(0.5 * angle) / angle
+    b = 2.0 * half * half  # (1 − cos θ)/θ², without the cancellation at small θ
+    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
+    return np.array([
+        [1.0 - b * (y * y + z * z), bxy - a * z, bxz + a * y],
+        [bxy + a * z, 1.0 - b * (x * x + z * z), byz - a * x],
+        [bxz - a * y, byz + a * x, 1.0 - b * (x * x + y * y)],
+    ])
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:
     """Rotation vector of R (3, 3), angle below π."""
-    s = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    sin_theta = float(np.sqrt(s @ s))
-    cos_theta = 0.5 * (np.trace(R) - 1.0)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
+    sin_theta = math.sqrt(sx * sx + sy * sy + sz * sz)
     if sin_theta < 1e-12:
-        return s
-    return s * (np.arctan2(sin_theta, cos_theta) / sin_theta)
+        return np.array([sx, sy, sz])
+    scale = math.atan2(sin_theta, 0.5 * (r00 + r11 + r22 - 1.0)) / sin_theta
+    return np.array([sx * scale, sy * scale, sz * scale])

@@ -350,6 +350,10 @@ class InertialNavigationFilter(LeafSystem):
         m, h = len(samples), self._h
         if m == 0:
             return p, v, R
+        if m == 1:  # every step: the same sums without the array bookkeeping
+            a = samples[0, 3:]
+            return (p + h * v + (0.5 * h * h) * a, v + h * a,
+                    so3_exp(h * samples[0, :3]) @ R)
         a = samples[:, 3:]
         weights = (m - np.arange(m) - 0.5) * h * h
         p = p + m * h * v + weights @ a

@@ -15,6 +15,7 @@ from uuv_drake.control.force_pid import (
     ForcePidState,
     force_pid_initial_state,
     force_pid_step,
+    friction_cone_measure,
 )
 
 K_ENV_N_per_m = 2.0e4
@@ -159,3 +160,72 @@ def test_system_in_a_diagram_and_per_step_cost():
     k = pid.GetOutputPort("k_displacement_m").Eval(context)[0]
     assert K_ENV_N_per_m * (k - GAP_m) == pytest.approx(60.0, rel=0.01)
     assert pid.GetOutputPort("force_reached").Eval(context)[0] == 1.0
+
+
+def _sliding_contact(theta_rad, N=90.0, mu=0.3):
+    """Force of a sliding tool on an object whose into-surface normal is a = z turned by
+    θ about y, the tool moving along the turned −x: N n + μN t on the object (the
+    friction drags the object along the tool's motion... here t, the turned +x)."""
+    n = np.array([np.sin(theta_rad), 0.0, np.cos(theta_rad)])
+    t = np.array([np.cos(theta_rad), 0.0, -np.sin(theta_rad)])
+    return N * n + mu * N * t
+
+
+@pytest.mark.parametrize("theta_deg", [-3.0, 0.0, 3.0, 6.0])
+def test_friction_cone_measure_is_the_normal_force_on_a_tilted_surface(theta_deg):
+    a = np.array([0.0, 0.0, 1.0])
+    F = _sliding_contact(np.radians(theta_deg))
+    measured, ratio = friction_cone_measure(F, a, 0.3, 0.3, 0.5)
+    assert measured == pytest.approx(90.0, rel=1e-12)
+    along_a = float(F @ a)
+    if theta_deg != 0.0:  # along a the friction leaks in by 90 (cos θ − 1 ∓ 0.3 sin θ)
+        assert abs(along_a - 90.0) > 1.0
+    assert ratio == pytest.approx(np.hypot(F[0], F[1]) / along_a)
+
+
+def test_friction_cone_measure_falls_back_to_the_axis_while_sticking_or_pulling():
+    a = np.array([0.0, 0.0, 1.0])
+    sticking = np.array([5.0, 0.0, 60.0])  # static friction well inside the cone
+    assert friction_cone_measure(sticking, a, 0.3, 0.6, 0.85)[0] == 60.0
+    pulled = np.array([5.0, 0.0, -3.0])
+    assert friction_cone_measure(pulled, a, 0.3, 0.6, 0.85)[0] == -3.0
+    # Halfway through the band: halfway between F·a and the cone's N.
+    r = 0.3 * 0.725
+    F = np.array([r * 60.0, 0.0, 60.0])
+    cone = np.linalg.norm(F) / np.sqrt(1.09)
+    assert friction_cone_measure(F, a, 0.3, 0.6, 0.85)[0] == pytest.approx(0.5 * (60 + cone))
+
+
+def test_friction_coefficient_adapts_while_sliding_and_the_loop_regulates_the_cone():
+    """Sliding with μ 0.25 over a surface tilted ±4° by turns (up and down an edge): μ̂
+    goes from the 0.3 prior to μ (the tilt's first-order share of the ratio averages
+    out), and the measured force to N on both slopes."""
+    contacts = [_sliding_contact(np.radians(theta), N=60.0, mu=0.25) for theta in (4.0, -4.0)]
+    config = ForcePidConfig(friction_cone=True, friction_adaptation_time_s=0.5,
+                            sliding_ratio_low=0.3, sliding_ratio_high=0.5)
+    pid = ForcePid(config)
+    context = pid.CreateDefaultContext()
+    pid.GetInputPort("force_setpoint_N").FixValue(context, [60.0])
+    pid.GetInputPort("approach_W").FixValue(context, [0.0, 0.0, 1.0])
+    simulator = Simulator(pid, context)
+    assert pid.GetOutputPort("friction_coefficient").Eval(context)[0] == 0.3
+    for turn in range(40):  # 0.1 s each
+        pid.GetInputPort("F_W_estimated").FixValue(context, contacts[turn % 2])
+        simulator.AdvanceTo(0.1 * (turn + 1))
+        if turn >= 30:
+            measured = pid.GetOutputPort("force_measured_N").Eval(context)[0]
+            assert measured == pytest.approx(60.0, rel=0.005)
+            assert abs(float(contacts[turn % 2][2]) - 60.0) > 0.8  # along a: 60.90 or 58.83 N
+    # Within the ripple the 0.1 s turns leave on it (the ratios are 0.325 and 0.176).
+    assert pid.GetOutputPort("friction_coefficient").Eval(context)[0] == pytest.approx(
+        0.25, abs=0.01)
+    # Off, the same contact is measured along a.
+    plain = ForcePid(ForcePidConfig())
+    plain_context = plain.CreateDefaultContext()
+    for name, value in (("force_setpoint_N", [60.0]), ("approach_W", [0.0, 0.0, 1.0]),
+                        ("F_W_estimated", contacts[0])):
+        plain.GetInputPort(name).FixValue(plain_context, value)
+    Simulator(plain, plain_context).AdvanceTo(0.01)
+    assert plain.GetOutputPort("force_measured_N").Eval(plain_context)[0] == pytest.approx(
+        contacts[0][2])
+    assert plain.GetOutputPort("friction_coefficient").Eval(plain_context)[0] == 0.3

@@ -424,6 +424,8 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         ("path_s_m", trajectory.GetOutputPort("path_s_m")),
         ("k_displacement_m", force_pid.GetOutputPort("k_displacement_m")),
         ("force_reached", force_pid.GetOutputPort("force_reached")),
+        ("force_measured_N", force_pid.GetOutputPort("force_measured_N")),
+        ("friction_coefficient", force_pid.GetOutputPort("friction_coefficient")),
         ("wrench_arm_on_vehicle_C", estimator.GetOutputPort("wrench_arm_on_vehicle_C")),
         ("wrench_arm_on_vehicle_true_C", base_truth.GetOutputPort("wrench_arm_on_vehicle_C")),
         ("tau_load_observed", observer.GetOutputPort("tau_load_observed")),

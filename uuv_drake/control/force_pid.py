@@ -73,8 +73,50 @@ class ForcePidConfig:
     """force_reached band: |error| < this x setpoint [-]."""
     reached_hold_s: float = 0.5
     """force_reached needs the error in band this long [s]."""
+    friction_cone: bool = False
+    """Measure the normal force from the contact force's magnitude while the tool slides:
+    N = |F| / sqrt(1 + μ̂²) (Coulomb: the friction μN is orthogonal to N, whatever the
+    real normal's direction), instead of the force along a_j. Along a_j, where the real
+    surface turns away from the planned a_j by θ (a fouling edge, a dent), the friction
+    leaks in as ±μN sin θ. Sliding is told from the force itself (the tangential/along-a
+    ratio near μ̂): pressing still, static friction is below μN and the force along a_j
+    is measured (see :func:`friction_cone_measure`)."""
+    friction_coefficient_prior: float = 0.3
+    """μ̂ at the start: the tool-on-object friction coefficient expected [-]."""
+    friction_adaptation_time_s: float = 3.0
+    """Time constant of μ̂'s adaptation toward the measured tangential/along-a ratio while
+    sliding in firm contact (the force along a_j at least half the setpoint) [s]; 0: μ̂
+    stays at the prior."""
+    sliding_ratio_low: float = 0.6
+    sliding_ratio_high: float = 0.85
+    """The friction-cone measure's weight ramps from 0 to 1 as the tangential/along-a
+    ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts above low·μ̂."""
     period_s: float = 1e-3
     """Update period [s]."""
+
+
+def friction_cone_measure(
+    F_W: np.ndarray, a_W: np.ndarray, mu_hat: float, ratio_low: float, ratio_high: float
+) -> tuple[float, float]:
+    """(measured normal force [N], tangential/along-a ratio [-]) of the force F_W of the
+    tool on the object, a_W the unit approach direction.
+
+    F_a = F·a; ratio r = |F − F_a a| / F_a. Sliding (r near μ̂), the friction is μN and
+    orthogonal to the normal reaction N, so |F| = N sqrt(1 + μ²) whatever the real
+    normal's direction: the measure is w |F| / sqrt(1 + μ̂²) + (1 − w) F_a with
+    w = clip((r/μ̂ − low) / (high − low), 0, 1). Sticking (r below low·μ̂), or not
+    pressing (F_a ≤ 0), it is F_a.
+    """
+    along_a = float(F_W @ a_W)
+    if along_a <= 0.0 or mu_hat <= 0.0:
+        return along_a, 0.0
+    tangential = F_W - along_a * a_W
+    ratio = float(np.sqrt(tangential @ tangential)) / along_a
+    w = min(max((ratio / mu_hat - ratio_low) / (ratio_high - ratio_low), 0.0), 1.0)
+    if w == 0.0:
+        return along_a, ratio
+    cone = float(np.sqrt(F_W @ F_W)) / np.sqrt(1.0 + mu_hat * mu_hat)
+    return w * cone + (1.0 - w) * along_a, ratio
 
 
 ForcePidState = namedview(
@@ -158,6 +200,9 @@ class ForcePid(LeafSystem):
       k_displacement_m (1,)  extra tool displacement along a_j (+: toward the surface) [m]
       force_reached (1,)     1 once |error| < band x setpoint for the hold time, latched
                              per setpoint (segment); 0 otherwise [-]
+      force_measured_N (1,)  the force the loop regulates: F·a_j, or the friction-cone
+                             measure (``friction_cone``) [N]
+      friction_coefficient (1,) μ̂ (the prior unless ``friction_cone`` adapts it) [-]
     """
 
     def __init__(self, config: ForcePidConfig):
@@ -167,6 +212,10 @@ class ForcePid(LeafSystem):
         self._F_W = self.DeclareVectorInputPort(name="F_W_estimated", size=3)
         self._approach = self.DeclareVectorInputPort(name="approach_W", size=3)
         self._state = self.DeclareDiscreteState(force_pid_initial_state())
+        # [measured force, μ̂]
+        self._measure = self.DeclareDiscreteState([0.0, config.friction_coefficient_prior])
+        self._mu_alpha = (0.0 if config.friction_adaptation_time_s <= 0 else
+                          1.0 - np.exp(-config.period_s / config.friction_adaptation_time_s))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=config.period_s, offset_sec=0.0, update=self._update
         )
@@ -184,17 +233,36 @@ class ForcePid(LeafSystem):
             calc=self._calc_reached,
             prerequisites_of_calc={self.xd_ticket()},
         )
+        for index, name in enumerate(("force_measured_N", "friction_coefficient")):
+            self.DeclareVectorOutputPort(
+                name=name, size=1,
+                calc=lambda context, output, index=index: output.SetAtIndex(
+                    0, context.get_discrete_state(self._measure).GetAtIndex(index)),
+                prerequisites_of_calc={self.xd_ticket()})
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        if not self._config.enabled:
+        config = self._config
+        if not config.enabled:
             return
         a = self._approach.Eval(context)
-        force = float(self._F_W.Eval(context) @ a) / max(float(np.linalg.norm(a)), 1e-12)
+        a = a / max(float(np.sqrt(a @ a)), 1e-12)
+        F_W = self._F_W.Eval(context)
+        setpoint = float(self._setpoint.Eval(context)[0])
+        mu_hat = context.get_discrete_state(self._measure).GetAtIndex(1)
+        if config.friction_cone:
+            force, ratio = friction_cone_measure(F_W, a, mu_hat, config.sliding_ratio_low,
+                                                 config.sliding_ratio_high)
+            # Only in firm contact: at the first touch the ratio of two small, noisy
+            # forces is anything (0.29 -> 0.44 in one blip, seed 5, before this gate).
+            if (setpoint >= config.min_active_setpoint_N
+                    and float(F_W @ a) >= 0.5 * setpoint
+                    and ratio > config.sliding_ratio_low * mu_hat):
+                mu_hat += self._mu_alpha * (ratio - mu_hat)
+        else:
+            force = float(F_W @ a)
+        state.set_value(self._measure, [force, mu_hat])
         x = context.get_discrete_state(self._state).get_value()
-        state.set_value(
-            self._state,
-            force_pid_step(x, float(self._setpoint.Eval(context)[0]), force, self._config),
-        )
+        state.set_value(self._state, force_pid_step(x, setpoint, force, config))
 
     def _calc_k(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()

@@ -20,7 +20,13 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    LeafSystem,
+    ValueProducer,
+)
 
 from uuv_drake.errors import ScenarioError
 from uuv_drake.planning.paths import SmoothPath, SpeedProfile
@@ -369,8 +375,6 @@ class ToolTrajectorySource(LeafSystem):
             self._plan = plan_phases(self._paths, self._config, X_WG_initial, *self._transit)
         self._plans: dict[int, tuple[list, list[PhaseSegment]]] = {}
         self._period = self._config.update_period_s
-        self._cache_key: tuple | None = None
-        self._cache: _Sample | None = None
 
         self._force_reached = self.DeclareVectorInputPort(name="force_reached", size=1)
         self._planned_paths = None
@@ -382,7 +386,17 @@ class ToolTrajectorySource(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=self._period, update=self._advance
         )
-        deps = {self.xd_ticket()}
+        # One evaluation per step, whichever of the eleven outputs asks first (a cache
+        # entry: the others read it without calling back into Python's evaluate).
+        self._sample_entry = self.DeclareCacheEntry(
+            description="trajectory sample",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Sample(
+                    RigidTransform(), np.zeros(6), 0.0, np.zeros(3), 0.0, int(Phase.WAIT), 0)),
+                calc=lambda context, value: value.set_value(self._evaluate_in(context))),
+            prerequisites_of_calc=({self.xd_ticket(), self._planned_paths.ticket()}
+                                   if self._dynamic else {self.xd_ticket()}))
+        deps = {self._sample_entry.ticket()}
         self.DeclareAbstractOutputPort(
             "X_WG_desired", lambda: AbstractValue.Make(RigidTransform()),
             lambda ctx, out: out.set_value(self._sample(ctx).X_WG),
@@ -465,13 +479,12 @@ class ToolTrajectorySource(LeafSystem):
     # -- outputs --
 
     def _sample(self, context: Context) -> _Sample:
+        return self._sample_entry.Eval(context)
+
+    def _evaluate_in(self, context: Context) -> _Sample:
         k_float, tau = context.get_discrete_state(self._state_index).get_value()
         paths, plan = self._paths_and_plan(context)
-        key = (k_float, tau, id(plan))
-        if key != self._cache_key:
-            self._cache = self.evaluate(int(k_float), tau, paths, plan)
-            self._cache_key = key
-        return self._cache
+        return self.evaluate(int(k_float), tau, paths, plan)
 
     def evaluate(self, k: int, tau: float, paths=None, plan=None) -> _Sample:
         """Outputs in phase number k after τ seconds in it (pure; used by the ports)."""

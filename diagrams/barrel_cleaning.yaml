@@ -82,6 +82,21 @@ force_pid:
   # (observer, below) it does not, and ki 3e-3 is kept.
   kp_m_per_N: 1.0e-5
   ki_m_per_Ns: 3.0e-3
+  # The force the loop regulates: |F| / sqrt(1 + mu^2) while the tool slides (mu adapted
+  # from a 0.3 prior), not the seed's force along the planned tool axis a_j. Where the
+  # real surface turns away from a_j by theta (the fouling patch's edges, the dent; the
+  # tool axis comes from a stereo scan) the friction leaks into the force along a_j as
+  # mu N sin(theta): on the default run that projection, not the loop, was most of the
+  # normal-force error (force along a_j against the setpoint 0.35-0.98 %, the normal
+  # force 0.39-1.65 %). Measured, full runs (from-2 s force L 60/90/60; T 60/90 %):
+  #   along a_j (seed)      0.39/0.86/1.00; 1.11/1.66   seed 5: 0.66/0.75/0.80; 0.80/1.40
+  #   friction cone         0.45/0.52/0.60; 0.66/1.01   seed 5: 0.51/0.48/0.51; 0.60/0.97
+  #   same, prior 0.2       0.82/0.53/0.58; 0.73/1.00   (mu from the ratio while sliding)
+  # (the last row before the adaptation was weighted by the sliding weight: it took the
+  # path start's stick in, 0.30 -> 0.275). Tried with the tool's sliding direction from
+  # the kinematics instead (friction removed along it): the INS's vehicle velocity put
+  # the direction 3 deg off (median), as much as the tilt it was to correct.
+  friction_cone: true
 observer:
   # The drives' load-torque observer (and, matched to it, the estimator's model filter).
   # With ki 3e-3 in the force loop (from-2 s force L 60/90/60; T 60/90 %, force

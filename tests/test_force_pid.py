@@ -175,7 +175,8 @@ def _sliding_contact(theta_rad, N=90.0, mu=0.3):
 def test_friction_cone_measure_is_the_normal_force_on_a_tilted_surface(theta_deg):
     a = np.array([0.0, 0.0, 1.0])
     F = _sliding_contact(np.radians(theta_deg))
-    measured, ratio = friction_cone_measure(F, a, 0.3, 0.3, 0.5)
+    measured, ratio, w = friction_cone_measure(F, a, 0.3, 0.3, 0.5)
+    assert w == 1.0
     assert measured == pytest.approx(90.0, rel=1e-12)
     along_a = float(F @ a)
     if theta_deg != 0.0:  # along a the friction leaks in by 90 (cos θ − 1 ∓ 0.3 sin θ)

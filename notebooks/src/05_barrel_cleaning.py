@@ -82,12 +82,15 @@ for name in ("path_deviation.png", "vehicle_displacement.png", "thruster_command
         display(Image(filename=str(path)))
 
 # %% [markdown]
-# ## Comparisons: feed-forward off, double correction off, raw navigation
+# ## Comparisons: feed-forward off, double correction off, raw navigation, the seed's force measure
 # Stage 3 (the arm's wrench fed forward to the thrusters) and the double correction
-# (tool setpoint corrected for the vehicle's measured drift) switched off one at a time,
-# and the vehicle's inertial navigation (the IMU-aided filter that carries the pose
+# (tool setpoint corrected for the vehicle's measured drift) switched off one at a time;
+# the vehicle's inertial navigation (the IMU-aided filter that carries the pose
 # through the navigation's 100 ms delay, for the stabiliser and the correction along
-# the tool axis) replaced by the raw, delayed, noisy samples.
+# the tool axis) replaced by the raw, delayed, noisy samples; and the force loop
+# regulating the estimated force along the planned tool axis a_j, as the seed does,
+# instead of the friction-cone measure (|F| / sqrt(1 + μ̂²) while sliding), which does
+# not let the friction leak in where the real surface turns away from a_j.
 
 # %%
 if SHORT:
@@ -98,11 +101,12 @@ else:
     for name, extra in [("no feed-forward", ["stabiliser.feedforward=false"]),
                         ("no double correction", ["arm_controller.double_correction=false"]),
                         ("raw navigation", ["navigation_filter.enabled=false",
-                                            "force_estimator.vehicle_acceleration_source=none"])]:
+                                            "force_estimator.vehicle_acceleration_source=none"]),
+                        ("force along a_j", ["force_pid.friction_cone=false"])]:
         variant = load_scenario("barrel_cleaning", overrides + extra + ["output.recording=false"])
         rows[name] = run_scenario(variant, out_root / name.replace(" ", "_"),
                                   progress=True).metrics
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.5))
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
     names = list(rows)
     seg_rms = [np.mean([s["rms_error_percent"] for p in r["paths"] for s in p["segments"]] or
                        [np.nan]) for r in rows.values()]

@@ -85,21 +85,21 @@ class ForcePidConfig:
     """μ̂ at the start: the tool-on-object friction coefficient expected [-]."""
     friction_adaptation_time_s: float = 3.0
     """Time constant of μ̂'s adaptation toward the measured tangential/along-a ratio while
-    sliding in firm contact (the force along a_j at least half the setpoint) [s]; 0: μ̂
-    stays at the prior."""
+    sliding (scaled by the sliding weight) in firm contact (the force along a_j at least
+    half the setpoint) [s]; 0: μ̂ stays at the prior."""
     sliding_ratio_low: float = 0.6
     sliding_ratio_high: float = 0.85
-    """The friction-cone measure's weight ramps from 0 to 1 as the tangential/along-a
-    ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts above low·μ̂."""
+    """The friction-cone measure's weight w ramps from 0 to 1 as the tangential/along-a
+    ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts at the rate w."""
     period_s: float = 1e-3
     """Update period [s]."""
 
 
 def friction_cone_measure(
     F_W: np.ndarray, a_W: np.ndarray, mu_hat: float, ratio_low: float, ratio_high: float
-) -> tuple[float, float]:
-    """(measured normal force [N], tangential/along-a ratio [-]) of the force F_W of the
-    tool on the object, a_W the unit approach direction.
+) -> tuple[float, float, float]:
+    """(measured normal force [N], tangential/along-a ratio [-], sliding weight w [-]) of
+    the force F_W of the tool on the object, a_W the unit approach direction.
 
     F_a = F·a; ratio r = |F − F_a a| / F_a. Sliding (r near μ̂), the friction is μN and
     orthogonal to the normal reaction N, so |F| = N sqrt(1 + μ²) whatever the real
@@ -109,14 +109,14 @@ def friction_cone_measure(
     """
     along_a = float(F_W @ a_W)
     if along_a <= 0.0 or mu_hat <= 0.0:
-        return along_a, 0.0
+        return along_a, 0.0, 0.0
     tangential = F_W - along_a * a_W
     ratio = float(np.sqrt(tangential @ tangential)) / along_a
     w = min(max((ratio / mu_hat - ratio_low) / (ratio_high - ratio_low), 0.0), 1.0)
     if w == 0.0:
-        return along_a, ratio
+        return along_a, ratio, 0.0
     cone = float(np.sqrt(F_W @ F_W)) / np.sqrt(1.0 + mu_hat * mu_hat)
-    return w * cone + (1.0 - w) * along_a, ratio
+    return w * cone + (1.0 - w) * along_a, ratio, w
 
 
 ForcePidState = namedview(
@@ -250,14 +250,14 @@ class ForcePid(LeafSystem):
         setpoint = float(self._setpoint.Eval(context)[0])
         mu_hat = context.get_discrete_state(self._measure).GetAtIndex(1)
         if config.friction_cone:
-            force, ratio = friction_cone_measure(F_W, a, mu_hat, config.sliding_ratio_low,
-                                                 config.sliding_ratio_high)
-            # Only in firm contact: at the first touch the ratio of two small, noisy
-            # forces is anything (0.29 -> 0.44 in one blip, seed 5, before this gate).
-            if (setpoint >= config.min_active_setpoint_N
-                    and float(F_W @ a) >= 0.5 * setpoint
-                    and ratio > config.sliding_ratio_low * mu_hat):
-                mu_hat += self._mu_alpha * (ratio - mu_hat)
+            force, ratio, w = friction_cone_measure(
+                F_W, a, mu_hat, config.sliding_ratio_low, config.sliding_ratio_high)
+            # Only in firm contact (at the first touch the ratio of two small, noisy
+            # forces is anything: 0.29 -> 0.44 in one blip, seed 5, before this gate),
+            # and as fast as the contact is sliding (w): the stick at a path's start
+            # (ratio 0.12-0.17 for 1 s) had pulled 0.30 down to 0.275.
+            if setpoint >= config.min_active_setpoint_N and float(F_W @ a) >= 0.5 * setpoint:
+                mu_hat += self._mu_alpha * w * (ratio - mu_hat)
         else:
             force = float(F_W @ a)
         state.set_value(self._measure, [force, mu_hat])

@@ -259,3 +259,18 @@ def test_predicted_contact_wrench_is_the_lagged_setpoint_pushed_back_at_the_tool
     estimator.GetInputPort("tau_load_observed").FixValue(bare, np.zeros(6))
     Simulator(estimator, bare).AdvanceTo(0.01)
     assert not estimator.GetOutputPort("wrench_contact_predicted_C").Eval(bare).any()
+
+
+def test_closed_form_smallest_eigenvalue_matches_numpy_near_singular_and_diagonal():
+    from uuv_drake.control.force_estimator import _smallest_eigenvalue_3x3
+
+    rng = np.random.default_rng(11)
+    for i in range(2000):
+        A = rng.normal(size=(6, 3)) * rng.choice([1e-3, 1e-1, 1.0, 10.0])
+        if i % 4 == 0:  # a nearly dependent column: J_P's rank loss at a singularity
+            A[:, 2] = 0.5 * A[:, 0] + 1e-7 * A[:, 1]
+        S = A.T @ A
+        assert _smallest_eigenvalue_3x3(S) == pytest.approx(
+            np.linalg.eigvalsh(S)[0], abs=1e-13 * np.linalg.norm(S))
+    for S in (np.diag([3.0, 1.0, 2.0]), np.eye(3), np.zeros((3, 3))):
+        assert _smallest_eigenvalue_3x3(S) == np.linalg.eigvalsh(S)[0]

@@ -66,6 +66,14 @@ class TriangleSurface:
         return mesh
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors, in scalar arithmetic (np.cross's axis handling costs
+    several times the product itself at this size)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def so3_exp(w: np.ndarray) -> np.ndarray:
     """Rotation matrix exp([w]×) of a rotation vector w (3,) (Rodrigues).
 

@@ -42,7 +42,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, Uniform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 from scipy.linalg.lapack import dposv
 
-from uuv_drake.geometry import so3_exp, so3_log
+from uuv_drake.geometry import cross3, so3_exp, so3_log
 from uuv_drake.plant.scene import ARM_JOINTS, resolve_tool_model
 
 __all__ = [
@@ -730,7 +730,7 @@ class ArmController(LeafSystem):
             v_WV = (p_WV - old[12:15]) / dt
             w_V = R_VW @ rotation_error(R_WV, old[15:24].reshape(3, 3)) / dt
             V_VG[:3] -= w_V
-            v_correction = R_VW @ v_WV + np.cross(w_V, p_VG_star)
+            v_correction = R_VW @ v_WV + cross3(w_V, p_VG_star)
             if axial:
                 a_V = R_VG_star[:, 2]
                 v_correction -= float(v_correction @ a_V) * a_V
@@ -738,7 +738,7 @@ class ArmController(LeafSystem):
                     p_a, R_a, old_a = axial_motion
                     v_a = (p_a - old_a[12:15]) / dt
                     w_a = R_VW @ rotation_error(R_a, old_a[15:24].reshape(3, 3)) / dt
-                    v_correction += float((R_VW @ v_a + np.cross(w_a, p_VG_star)) @ a_V) * a_V
+                    v_correction += float((R_VW @ v_a + cross3(w_a, p_VG_star)) @ a_V) * a_V
             V_VG[3:] -= v_correction
         # The singularity measure is the full pose Jacobian's (before the roll weighting).
         damping = adaptive_damping(J, config.ik_damping, config.ik_singular_value_threshold,

@@ -39,6 +39,7 @@ inverse dynamics, one Jacobian, a 3x3 or 6x6 solve, and the hydrodynamic callabl
 
 
 import dataclasses
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -110,6 +111,22 @@ class ForceEstimatorConfig:
     release ramps best (3.1 N RMS against 3.8 N for the bare setpoint)."""
 
 
+def _smallest_eigenvalue_3x3(S: np.ndarray) -> float:
+    """Smallest eigenvalue of a symmetric 3x3 matrix, in closed form (Smith 1961): the
+    estimator's every-step singularity test without numpy.linalg's per-call overhead."""
+    (a, b, c), (_, d, e), (_, _, f) = S.tolist()
+    off = b * b + c * c + e * e
+    q = (a + d + f) / 3.0
+    if off <= 1e-30 * max(1.0, q * q):
+        return min(a, d, f)
+    p = math.sqrt(((a - q) ** 2 + (d - q) ** 2 + (f - q) ** 2 + 2.0 * off) / 6.0)
+    a, d, f = (a - q) / p, (d - q) / p, (f - q) / p
+    b, c, e = b / p, c / p, e / p
+    r = 0.5 * (a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c))
+    phi = math.acos(min(max(r, -1.0), 1.0)) / 3.0
+    return q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+
+
 def damped_pseudo_inverse_solve(
     A: np.ndarray, b: np.ndarray, singular_value_threshold: float, max_damping: float
 ) -> np.ndarray:
@@ -120,7 +137,9 @@ def damped_pseudo_inverse_solve(
     sigma_min the smallest singular value of A (m x n, m >= n).
     """
     AtA = A.T @ A
-    sigma_min_sq = max(np.linalg.eigvalsh(AtA)[0], 0.0)
+    smallest = (_smallest_eigenvalue_3x3(AtA) if AtA.shape == (3, 3)
+                else np.linalg.eigvalsh(AtA)[0])
+    sigma_min_sq = max(smallest, 0.0)
     eps_sq = singular_value_threshold**2
     if sigma_min_sq < eps_sq:
         AtA = AtA + (1.0 - sigma_min_sq / eps_sq) * max_damping**2 * np.eye(AtA.shape[0])
@@ -233,6 +252,8 @@ class ForceEstimator(LeafSystem):
             start = self._vehicle.floating_velocities_start_in_v()
             self._vehicle_v = np.arange(start, start + 6)
         self._p_VC = np.asarray(config.p_VC_m, dtype=float)
+        self._J_P = np.zeros((3, nv))  # of the last estimate: P's translational Jacobian
+        self._R_WV = np.eye(3)  # ... and the vehicle's attitude
 
         self._tau_load = self.DeclareVectorInputPort(name="tau_load_observed", size=6)
         self._state = self.DeclareVectorInputPort(
@@ -335,6 +356,7 @@ class ForceEstimator(LeafSystem):
                 J[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
             )
             w_imp = F_W
+            self._J_P = J
         else:
             J = plant.CalcJacobianSpatialVelocity(
                 context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
@@ -343,6 +365,7 @@ class ForceEstimator(LeafSystem):
                 J[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
             )
             F_W = w_imp[3:]
+            self._J_P = J[3:]
         R_WG = self._frame_G.CalcPoseInWorld(context).rotation().matrix()
         F_G = R_WG.T @ F_W
 
@@ -352,6 +375,7 @@ class ForceEstimator(LeafSystem):
             # not applied); arm on vehicle is minus that, plus the tool's push on the
             # object carried back to the vehicle (minus J_Vᵀ F_imp). [m; f] about Vo, in W.
             R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
+            self._R_WV = R_WV
             wrench_C = self._about_C(-tau_id[self._vehicle_v] - J[:, self._vehicle_v].T @ w_imp,
                                      R_WV)
         return F_G, F_W, wrench_C, M_ez, tau_hydro
@@ -361,12 +385,8 @@ class ForceEstimator(LeafSystem):
         in the configuration of the last ``estimate`` (zeros with the base welded)."""
         if self._vehicle is None:
             return np.zeros(6)
-        plant, context = self._plant, self._context
-        J_V = plant.CalcJacobianTranslationalVelocity(
-            context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
-        )[:, self._vehicle_v]
-        R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
-        return self._about_C(-J_V.T @ np.asarray(F_W, dtype=float), R_WV)
+        J_V = self._J_P[:, self._vehicle_v]  # the last estimate's Jacobian and pose
+        return self._about_C(-J_V.T @ np.asarray(F_W, dtype=float), self._R_WV)
 
     def _about_C(self, w_W: np.ndarray, R_WV: np.ndarray) -> np.ndarray:
         """[m; f] about Vo in W → [m; f] about C in V."""

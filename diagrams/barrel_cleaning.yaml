@@ -79,21 +79,35 @@ force_pid:
   # less estimate noise in k. ki 4e-3 limit-cycles (0.3 Hz) against the estimate's lag.
   # With the observer at 50 rad/s, ki 3e-3 (or kp 2e-5) made the longitudinal 90 N
   # segment ring at 22-26 Hz (25-31 % RMS, the shoulder's torque ±19 N m); at 40 rad/s
-  # (observer, below) it does not, and ki 3e-3 is kept.
+  # (observer, below) it does not, and ki 3e-3 was kept.
+  # A derivative on the measured force (filtered 10 ms) damps that mode, and the
+  # integral can go up: from-2 s force L 60/90/60; T 60/90 % (friction cone, below):
+  #   ki 3e-3                   0.45/0.52/0.60; 0.66/1.01
+  #   ki 3.5e-3                 0.42/0.75/3.50; 0.63/0.92   (rings, L 60 N b)
+  #   ki 3.5e-3, kd 1e-7        0.40/0.47/0.51; 0.61/0.89
+  #   ki 3.5e-3, kd 2e-7        0.40/0.47/0.52; 0.62/0.90
+  #   ki 4e-3,   kd 1e-7        0.36/0.48/0.58; 0.60/0.81   adopted; seed 5: 0.42/0.41/
+  #                             0.57; 0.56/0.85; seed 6: 0.51/0.45/0.81; 0.61/0.73
+  #   ki 5e-3,   kd 1e-7 / 2e-7 ring (L 90 N 24 % / 11 %)
   kp_m_per_N: 1.0e-5
-  ki_m_per_Ns: 3.0e-3
+  ki_m_per_Ns: 4.0e-3
+  kd_m_s_per_N: 1.0e-7
   # The force the loop regulates: |F| / sqrt(1 + mu^2) while the tool slides (mu adapted
   # from a 0.3 prior), not the seed's force along the planned tool axis a_j. Where the
   # real surface turns away from a_j by theta (the fouling patch's edges, the dent; the
   # tool axis comes from a stereo scan) the friction leaks into the force along a_j as
   # mu N sin(theta): on the default run that projection, not the loop, was most of the
   # normal-force error (force along a_j against the setpoint 0.35-0.98 %, the normal
-  # force 0.39-1.65 %). Measured, full runs (from-2 s force L 60/90/60; T 60/90 %):
+  # force 0.39-1.65 %). Measured, full runs (from-2 s force L 60/90/60; T 60/90 %;
+  # ki 3e-3, no kd):
   #   along a_j (seed)      0.39/0.86/1.00; 1.11/1.66   seed 5: 0.66/0.75/0.80; 0.80/1.40
   #   friction cone         0.45/0.52/0.60; 0.66/1.01   seed 5: 0.51/0.48/0.51; 0.60/0.97
-  #   same, prior 0.2       0.82/0.53/0.58; 0.73/1.00   (mu from the ratio while sliding)
-  # (the last row before the adaptation was weighted by the sliding weight: it took the
-  # path start's stick in, 0.30 -> 0.275). Tried with the tool's sliding direction from
+  #   same, prior 0.2 / 0.4 0.91/0.54/0.59; 0.66/1.01 / 0.94/0.53/0.60; 0.66/1.01
+  #                         (mu learnt over the first segment: 0.24 / 0.37 at 31 s,
+  #                         0.28 / 0.32 at 36 s, 0.29 for both from 42 s)
+  # mu adapts at the rate of the sliding weight: adapting at full rate whenever the
+  # ratio was above its band's low end took the path start's stick in (0.30 -> 0.275).
+  # Tried with the tool's sliding direction from
   # the kinematics instead (friction removed along it): the INS's vehicle velocity put
   # the direction 3 deg off (median), as much as the tilt it was to correct.
   friction_cone: true

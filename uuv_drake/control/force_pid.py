@@ -22,6 +22,10 @@ Details a real loop needs:
   ``idle_return_rate_mps``, slower than the retract moves away: returning it at
   once would throw the tool back into the surface it has just left (a 115 N
   spike at the start of every retract, measured before this rule);
+* the force measured (``friction_cone``, off by default, on in barrel_cleaning): the
+  seed's F_imp along a_j, or, while the tool slides, the normal reaction from the
+  friction cone, |F| / sqrt(1 + μ̂²), which the friction does not leak into where the
+  real surface turns away from the planned a_j (:func:`friction_cone_measure`);
 * ``force_reached`` is 1 once |error| < ``reached_band_fraction`` x setpoint has
   held for ``reached_hold_s``, and stays latched until the setpoint changes
   (a new segment: 60 -> 90 N re-qualifies) or the loop goes idle. Latching keeps
@@ -82,7 +86,8 @@ class ForcePidConfig:
     ratio near μ̂): pressing still, static friction is below μN and the force along a_j
     is measured (see :func:`friction_cone_measure`)."""
     friction_coefficient_prior: float = 0.3
-    """μ̂ at the start: the tool-on-object friction coefficient expected [-]."""
+    """μ̂ at the start: the tool-on-object friction coefficient expected [-]. μ̂ is kept
+    from one contact to the next (the same tool on the same object)."""
     friction_adaptation_time_s: float = 3.0
     """Time constant of μ̂'s adaptation toward the measured tangential/along-a ratio while
     sliding (scaled by the sliding weight) in firm contact (the force along a_j at least

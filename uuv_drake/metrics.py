@@ -126,6 +126,7 @@ class ContactSeries:
     path_index: np.ndarray   # (K,) int
     s_m: np.ndarray          # (K,) arc length along the current path [m]
     p_WG: np.ndarray         # (K, 3) true tool-tip centre [m]
+    measured_N: np.ndarray   # (K,) the force the loop regulates (ForcePid's measure) [N]
 
 
 def _real_surface_normals(diagram, points_W: np.ndarray) -> np.ndarray:
@@ -178,7 +179,7 @@ def contact_series(diagram, logs) -> ContactSeries:
         F_est_W=logs["F_W_estimated"][1].T, setpoint_N=logs["force_setpoint_N"][1][0],
         phase=np.rint(logs["phase"][1][0]).astype(int),
         path_index=np.rint(logs["path_index"][1][0]).astype(int),
-        s_m=logs["path_s_m"][1][0], p_WG=p_WG)
+        s_m=logs["path_s_m"][1][0], p_WG=p_WG, measured_N=logs["force_measured_N"][1][0])
 
 
 def _settle_time(t: np.ndarray, error: np.ndarray, band: float, max_s: float) -> float:

@@ -79,7 +79,8 @@ def plot_vehicle_comparison(diagram, scenario, logs, comparison_logs, path: Path
 
 
 def plot_forces(series, path_name: str, path_index: int, path: Path) -> None:
-    """The seed's Fig. 5: normal force (red), tangential (blue), setpoint (dashed), estimate."""
+    """The seed's Fig. 5: normal force (red), tangential (blue), setpoint (dashed), and the
+    normal force as the loop measures it from the joint torques."""
     from uuv_drake.planning.trajectory import Phase
 
     working = (series.path_index == path_index) & np.isin(
@@ -91,8 +92,10 @@ def plot_forces(series, path_name: str, path_index: int, path: Path) -> None:
     ax.plot(t, series.normal_N[working], color="red", label="normal force (true)")
     ax.plot(t, series.tangential_N[working], color="blue", label="tangential force (true)")
     ax.plot(t, series.setpoint_N[working], "k--", label="setpoint")
-    est_normal = np.linalg.norm(series.F_est_W[working], axis=1)
-    ax.plot(t, est_normal, color="orange", alpha=0.6, lw=0.8, label="|F| estimated (no sensor)")
+    # What the force loop sees (no sensor): the estimate along a_j, or its friction-cone
+    # normal force while the tool slides (ForcePid.friction_cone).
+    ax.plot(t, series.measured_N[working], color="orange", alpha=0.7, lw=0.8,
+            label="normal force measured (no sensor)")
     run = working & (series.phase == int(Phase.RUN))
     if np.any(run):
         ax.axvspan(series.t[run][0], series.t[run][-1], color="0.9", zorder=0,

@@ -180,6 +180,18 @@ paths:
     normal_smoothing_radius_m: 0.02
     smoothing_rms_m: 5.0e-4
     smoothing_max_error_m: 2.0e-3
+    # The tip sphere dropped onto the scan along each a_j (a ball-end cutter's "drop
+    # cutter"), not put at T_j - r a_j: that offset cut into the scan where the quadric
+    # fit rounds the fouling's convex edge off and a_j leans off the slope (2.9 mm deep
+    # on the transverse arc; its planned sphere then 3.2 mm into the real barrel against
+    # 1.3 mm elsewhere). Measured, full runs with the orientation spline (PathConfig's
+    # default now; from-2 s force L 60/90/60; T 60/90 %, T 90 N tilt):
+    #   slerped orientation, offset        0.36/0.48/0.58; 0.60/0.81  0.283 deg  T 60 settles in 11.0 s
+    #   orientation spline, offset         0.35/0.47/0.57; 0.50/0.73  0.277 deg  0 s
+    #   orientation spline, dropped sphere 0.39/0.46/0.51; 0.52/0.70  0.277 deg  0 s
+    #     seed 5: 0.42/0.41/0.56; 0.49/0.69 (before: 0.42/0.42/0.57; 0.56/0.85)
+    #     seed 6: 0.50/0.39/0.73; 0.47/0.63, tilt 0.298 deg (0.51/0.45/0.81; 0.61/0.73, 0.310)
+    tool_envelope: scan
   - name: transverse
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
@@ -202,5 +214,10 @@ paths:
     normal_smoothing_radius_m: 0.01
     smoothing_rms_m: 5.0e-4
     smoothing_max_error_m: 2.0e-3
+    # As for the longitudinal path. Normals over 20 / 30 mm with it (the tool axis turns
+    # 2.5 / 4.5 times slower across the fouling's edges, the sphere's centre no longer
+    # whipped round them): T 0.45 / 0.46 % at 60 N but 1.27 / 1.67 % at 90 N, the axis
+    # up to 9 deg off the real normal there.
+    tool_envelope: scan
 output:
   transient_s: 0.0

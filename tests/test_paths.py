@@ -98,6 +98,8 @@ def test_bad_path_configs_are_scenario_errors():
         make_model_path(PathConfig(kind="spiral"))
     with pytest.raises(ScenarioError, match="segment_fractions"):
         make_model_path(PathConfig(segment_fractions=[0.5, 0.5]))
+    with pytest.raises(ScenarioError, match="tool_envelope 'ball' is not one of none, scan"):
+        make_model_path(PathConfig(tool_envelope="ball"))
 
 
 def test_load_path_csv_and_yaml_round_trip(tmp_path):
@@ -335,3 +337,125 @@ def test_surface_fit_averages_the_scan_noise_and_keeps_the_dent():
     clean = project_path(path_W, scan, fit)
     plain = clean.projected & (np.abs(x_O - DENT.center_axial_m) > DENT.radius_m + 0.02)
     assert np.median(distance_to(real, clean.points[plain])) < 0.2e-3
+
+
+def _noisy_arc_path(seed: int = 2):
+    """A 0.2 m arc of radius 0.3 m, points every 5 mm, the approach a_j tilted by
+    ±1.5° of noise (a scan's normals) about the inward radial."""
+    rng = np.random.default_rng(seed)
+    theta = np.linspace(-0.33, 0.33, 41)
+    points = 0.3 * np.stack([np.zeros_like(theta), np.sin(theta), np.cos(theta)], axis=1)
+    tilt = np.deg2rad(1.5) * rng.normal(size=(len(theta), 2))
+    approach = -points / 0.3 + np.stack([tilt[:, 0], tilt[:, 1] * np.cos(theta),
+                                         -tilt[:, 1] * np.sin(theta)], axis=1)
+    from uuv_drake.planning.paths import ToolPath
+
+    return ToolPath("arc", points, approach, along=[0.0, 1.0, 0.0], segment=0, force_N=60.0,
+                    frame="W")
+
+
+def _angular_rate_jumps(path: SmoothPath) -> float:
+    """Largest change of dθ/ds between neighbouring 0.1 mm samples [rad/m]."""
+    s = np.linspace(0.01, path.length_m - 0.01, int((path.length_m - 0.02) / 1e-4))
+    return float(np.linalg.norm(np.diff(path.omega_per_m(s), axis=0), axis=1).max())
+
+
+def test_orientation_spline_makes_the_tool_turn_smoothly_through_its_points():
+    tool_path = _noisy_arc_path()
+    config = PathConfig(name="arc", smoothing_rms_m=0.0, smoothing_max_error_m=0.0)
+    assert config.orientation_spline  # the default
+    slerp = SmoothPath(tool_path, PathConfig(**{**config.__dict__, "orientation_spline": False}),
+                       speed_mps=0.02, start_stop_ramp_s=1.0)
+    spline = SmoothPath(tool_path, config, speed_mps=0.02, start_stop_ramp_s=1.0)
+    # Both pass through every point's a_j (interpolating; the slerp's 0.5 mm table cuts
+    # the corner at each point by a few tenths of a degree) ...
+    for path, tolerance_deg in ((slerp, 0.3), (spline, 0.05)):
+        a = path.approach(path.s_points)
+        cos = np.einsum("ij,ij->i", a, tool_path.approach)
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < tolerance_deg
+    # ... but the slerp's angular rate jumps at each point, the spline's does not.
+    assert _angular_rate_jumps(spline) < 0.4 * _angular_rate_jumps(slerp)
+    # Smoothing at the noise's level within a bound: no a_j farther than the bound, and
+    # the tool turns less than half as much (the arc itself turns 3.3 rad/m).
+    smoothed = SmoothPath(tool_path, PathConfig(**{
+        **config.__dict__, "orientation_spline": True, "orientation_smoothing_rms_rad": 0.026,
+        "orientation_smoothing_max_error_rad": 0.06}), speed_mps=0.02, start_stop_ramp_s=1.0)
+    a = smoothed.approach(smoothed.s_points)
+    angle = np.arccos(np.clip(np.einsum("ij,ij->i", a, tool_path.approach), -1, 1))
+    assert angle.max() <= 0.06 + 1e-9
+    s = np.linspace(0.0, smoothed.length_m, 2000)
+    turning = [np.abs(np.linalg.norm(p.omega_per_m(s), axis=1)).mean() for p in (spline, smoothed)]
+    assert turning[1] < 0.5 * turning[0]
+
+
+def _step_profile(x: np.ndarray) -> np.ndarray:
+    """Height of a 6 mm step rising over a 21 mm cosine taper (the fouling's edge) [m]:
+    its concave foot bends at 15 mm radius, tighter than a 25 mm tool sphere."""
+    u = np.clip((x + 0.0105) / 0.021, 0.0, 1.0)
+    return 0.006 * 0.5 * (1.0 - np.cos(np.pi * u))
+
+
+def _step_path(spacing_m: float = 0.005):
+    from uuv_drake.planning.paths import ToolPath
+
+    x = np.arange(-0.05, 0.05 + 1e-9, spacing_m)
+    points = np.stack([x, np.zeros_like(x), _step_profile(x)], axis=1)
+    # The tool axis straight down (into the surface), as a normal averaged wide would be.
+    return ToolPath("step", points, approach=[0.0, 0.0, -1.0], along=[1.0, 0.0, 0.0],
+                    segment=0, force_N=60.0, frame="W")
+
+
+def _clearance(centres: np.ndarray, radius: float) -> np.ndarray:
+    """Distance of each sphere centre from the dense step profile, minus the radius [m]."""
+    x = np.linspace(-0.08, 0.08, 32001)
+    profile = np.stack([x, np.zeros_like(x), _step_profile(x)], axis=1)
+    d = np.linalg.norm(centres[:, None, :] - profile[None, :, :], axis=2).min(axis=1)
+    return d - radius
+
+
+def test_tool_sphere_dropped_on_a_step_rests_on_it_instead_of_cutting_in():
+    from uuv_drake.planning.paths import drop_tool_sphere
+
+    r = 0.025
+    path = _step_path()
+    naive = path.points - r * path.approach
+    assert _clearance(naive, r).min() < -1e-3  # the plain offset cuts 1+ mm into the foot
+    dropped = drop_tool_sphere(path, r)
+    centres = dropped.points - r * dropped.approach
+    clearance = _clearance(centres, r)
+    # Every sphere now rests on the profile: touching, nowhere inside it (to the 50 µm by
+    # which the section, a cubic through points 5 mm apart, misses the cosine taper).
+    assert clearance.min() > -5e-5
+    assert clearance.max() < 5e-5
+    lift = np.linalg.norm(dropped.points - path.points, axis=1)
+    assert lift.max() > 1e-3
+    # Points on the plain away from the step (> r + taper) are not moved.
+    far = np.abs(path.points[:, 0]) > r + 0.011
+    assert np.all(lift[far] < 1e-9)
+
+
+def test_tool_sphere_dropped_on_a_triangulated_surface_and_on_a_convex_arc():
+    from uuv_drake.planning.paths import drop_tool_sphere
+
+    r = 0.025
+    path = _step_path()
+    # The same step as a triangulated strip, 1 mm spacing: the sphere rests on it too.
+    x = np.linspace(-0.08, 0.08, 161)
+    y = np.linspace(-0.03, 0.03, 61)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    V = np.stack([X, Y, _step_profile(X)], axis=-1).reshape(-1, 3)
+    idx = np.arange(len(x) * len(y)).reshape(len(x), len(y))
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                        np.stack([a, c, d], -1).reshape(-1, 3)])
+    dropped = drop_tool_sphere(path, r, surface=TriangleSurface(V, F, "W"))
+    clearance = _clearance(dropped.points - r * dropped.approach, r)
+    assert clearance.min() > -5e-5 and clearance.max() < 5e-5
+    # A convex arc (the barrel's section) is flatter than the sphere: nothing moves.
+    theta = np.linspace(-0.3, 0.3, 61)
+    arc = 0.29 * np.stack([np.zeros_like(theta), np.sin(theta), np.cos(theta)], axis=1)
+    from uuv_drake.planning.paths import ToolPath
+
+    on_arc = ToolPath("arc", arc, -arc / 0.29, along=[0.0, 1.0, 0.0], segment=0, force_N=60.0,
+                      frame="W")
+    np.testing.assert_allclose(drop_tool_sphere(on_arc, r).points, arc, atol=1e-12)

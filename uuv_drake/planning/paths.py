@@ -57,6 +57,7 @@ __all__ = [
 PATH_KINDS = ("barrel_longitudinal", "barrel_transverse", "file")
 PROJECTION_DIRECTIONS = ("approach", "camera")
 HOLE_FILLS = ("interpolate_offset", "model")
+TOOL_ENVELOPES = ("none", "scan", "section")
 
 
 @dataclasses.dataclass
@@ -127,6 +128,29 @@ class PathConfig:
     smoothing s is halved until it holds (0 = no such bound)."""
     table_resolution_m: float = 0.0005
     """Spacing of the dense arc-length tables of the smoothed path [m]."""
+    tool_envelope: str = "none"
+    """Where the tool's tip sphere (radius ``TrajectoryConfig.tool_tip_radius_m``) is
+    commanded: "none", at T_j − r a_j (the offset of the projected point); "scan", each
+    T_j lifted along −a_j until the sphere rests on the scanned surface instead of
+    cutting into it (:func:`drop_tool_sphere`, a ball-end cutter's "drop cutter");
+    "section", the same onto the curve through the points T_j themselves. The offset
+    cuts in where the surface bends tighter than the sphere, where a_j (a normal
+    averaged over ``normal_smoothing_radius_m``) leans off the local slope, and where
+    the quadric fit (``surface_fit_radius_m``) rounds a convex edge off: on the default
+    barrel's fouling edge the offset sphere sat 2.9 mm inside the scan."""
+    orientation_spline: bool = True
+    """The approach a(s) as a cubic B-spline of the points' a_j over the position
+    spline's parameter (normalised), as smooth as the positions: the tool's angular
+    velocity is continuous. False: the slerp of the point frames, whose angular velocity
+    is constant between points and jumps at each (every 5 mm, a jolt of the wrist: on
+    the default run's transverse arc, 13.5 -> 5.8 deg/s within 30 ms, and the measured
+    force 1.4 N off for a moment)."""
+    orientation_smoothing_rms_rad: float = 0.0
+    """RMS angle allowed between the orientation spline's a and the points' a_j [rad]
+    (make_splprep's s = N · rms²); 0 interpolates."""
+    orientation_smoothing_max_error_rad: float = 0.0
+    """Largest angle allowed between the orientation spline's a and any a_j [rad]: the
+    smoothing is halved until it holds (0 = no such bound)."""
 
 
 @dataclasses.dataclass
@@ -275,6 +299,10 @@ def barrel_transverse_path(config: PathConfig) -> ToolPath:
 
 def make_model_path(config: PathConfig) -> ToolPath:
     """The model path X'_j, a'_j, b'_j that ``config`` describes (model frame O)."""
+    if config.tool_envelope not in TOOL_ENVELOPES:
+        raise ScenarioError(
+            f"path '{config.name}': tool_envelope '{config.tool_envelope}' is not one of "
+            f"{', '.join(TOOL_ENVELOPES)}")
     if config.kind == "barrel_longitudinal":
         return barrel_longitudinal_path(config)
     if config.kind == "barrel_transverse":
@@ -505,6 +533,49 @@ def project_path(
     return path_W.replace(points=T, approach=approach, along=along, projected=hit)
 
 
+def drop_tool_sphere(path: ToolPath, radius_m: float, resolution_m: float = 2.5e-4,
+                     surface=None) -> ToolPath:
+    """``path`` with each point lifted along −a_j so that a sphere of ``radius_m`` centred
+    on T_j − radius_m a_j rests on the surface instead of cutting into it.
+
+    The sphere is dropped along its axis a_j from outside, as a ball-end cutter is onto
+    a surface ("drop cutter"), and stops at the first touch: its centre goes to
+    T_j − t* a_j with t* = max over surface points q within reach of
+    −a_j·w + sqrt(r² − |w⊥|²), w = q − T_j (t* = r where only T_j itself is touched;
+    points are only ever lifted). ``surface``: a ``TriangleSurface`` in the path's frame
+    (its vertices and triangle centroids are the points q; a scan's vertex spacing of
+    ~4 mm leaves the sphere at most ~0.1 mm low between them); None: the curve through
+    the path's own points (a cubic interpolating spline sampled every ``resolution_m``),
+    which ignores the surface beside the path."""
+    from scipy.interpolate import make_interp_spline
+    from scipy.spatial import cKDTree
+
+    P, A = path.points, path.approach
+    if len(P) < 4 or radius_m <= 0.0:
+        return path
+    if surface is None:
+        chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+        keep = np.concatenate([[True], np.diff(chord) > 1e-9])
+        spline = make_interp_spline(chord[keep], P[keep], k=3)
+        section = spline(np.linspace(0.0, chord[-1],
+                                     max(8, math.ceil(chord[-1] / resolution_m) + 1)))
+    else:
+        V, F = surface.vertices, surface.triangles
+        section = np.vstack([V, V[F].mean(axis=1)])
+    tree = cKDTree(section)
+    lift = np.zeros(len(P))
+    for j, (p, a) in enumerate(zip(P, A)):
+        w = section[tree.query_ball_point(p - radius_m * a, 1.05 * radius_m)] - p
+        along = w @ a
+        lateral_sq = np.einsum("ij,ij->i", w, w) - along * along
+        inside = lateral_sq < radius_m * radius_m
+        # Sphere centre p − t a touches q at t = −a·w + sqrt(r² − |w⊥|²): the outermost.
+        t = np.max(-along[inside] + np.sqrt(radius_m * radius_m - lateral_sq[inside]),
+                   initial=radius_m)
+        lift[j] = t - radius_m
+    return path.replace(points=P - lift[:, None] * A)
+
+
 def _smoothed_inward_normals(
     scan, points: np.ndarray, a_reference: np.ndarray, radius_m: float
 ) -> np.ndarray:
@@ -645,6 +716,29 @@ class SpeedProfile:
 _MAX_SMOOTHING_HALVINGS = 12
 
 
+def _approach_spline(a_points: np.ndarray, u_points: np.ndarray, config: PathConfig):
+    """u ↦ unit a(u): a cubic B-spline of the unit vectors a_points (N, 3) over the
+    parameters u_points, smoothed within ``config``'s orientation RMS / max angle."""
+    from scipy.interpolate import make_splprep
+
+    def angles(spline) -> np.ndarray:
+        fitted = _unit(spline(u_points).T)
+        return np.arccos(np.clip(np.einsum("ij,ij->i", fitted, a_points), -1.0, 1.0))
+
+    smoothing = len(a_points) * config.orientation_smoothing_rms_rad**2
+    spline = None
+    for _ in range(_MAX_SMOOTHING_HALVINGS if smoothing > 0 else 0):
+        spline, _ = make_splprep(a_points.T, u=u_points, k=3, s=smoothing)
+        bound = config.orientation_smoothing_max_error_rad
+        if bound <= 0 or angles(spline).max() <= bound:
+            break
+        smoothing *= 0.5
+        spline = None
+    if spline is None:
+        spline, _ = make_splprep(a_points.T, u=u_points, k=3, s=0.0)
+    return lambda u: _unit(spline(u).T)
+
+
 class SmoothPath:
     """A path T_j smoothed by a cubic parametric B-spline and parameterised by arc length.
 
@@ -703,9 +797,13 @@ class SmoothPath:
         self._s_dense, self._u_dense = s_dense, u_dense
         self.s_points = np.interp(u_points, u_dense, s_dense)
 
-        # Orientation: slerp of the point frames, then x_G re-aligned with the tangent.
-        slerp = Slerp(u_points, Rotation.from_matrix(R_points))
-        a_tab = slerp(self._u_tab).as_matrix()[:, :, 2]
+        # Orientation: a spline (or the slerp) of the point frames' a, then x_G re-aligned
+        # with the tangent.
+        if config.orientation_spline:
+            a_tab = _approach_spline(R_points[:, :, 2], u_points, config)(self._u_tab)
+        else:
+            slerp = Slerp(u_points, Rotation.from_matrix(R_points))
+            a_tab = slerp(self._u_tab).as_matrix()[:, :, 2]
         tangent_tab = self.tangent(self._s_tab)
         b_tab = _orthonormalise(a_tab, tangent_tab)
         R_tab = _frames(a_tab, b_tab)

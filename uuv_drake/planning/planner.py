@@ -17,6 +17,7 @@ from pydrake.systems.framework import LeafSystem
 from uuv_drake.planning.paths import (
     PathConfig,
     SmoothPath,
+    drop_tool_sphere,
     load_path,
     make_model_path,
     project_path,
@@ -112,6 +113,10 @@ def plan_paths(
         transferred = transfer_path(model, X_WO)
         projected = project_path(transferred, scan_W, config, o_W=o_W) if scan_W is not None \
             else transferred
+        if config.tool_envelope != "none":
+            projected = drop_tool_sphere(
+                projected, trajectory.tool_tip_radius_m,
+                surface=scan_W if config.tool_envelope == "scan" else None)
         smooth = SmoothPath(projected, config, trajectory.speed_mps, trajectory.start_stop_ramp_s)
         planned.append(PlannedPath(config.name, model, transferred, projected, smooth))
     if reachability is not None:

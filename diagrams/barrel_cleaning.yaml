@@ -111,6 +111,14 @@ force_pid:
   # the kinematics instead (friction removed along it): the INS's vehicle velocity put
   # the direction 3 deg off (median), as much as the tilt it was to correct.
   friction_cone: true
+  # While the path runs at >= 1 cm/s, once the force has shown the tool sliding it is
+  # taken as sliding: where the real surface turns away from a_j (the fouling's edges)
+  # the friction and the tilt cancel in the force's ratio on one side of the turn, and
+  # the measure had fallen back to the force along a_j there (+1.9 N at 94.1 s with
+  # 20 mm transverse normals; w 0.67 with 10 mm). Measured (T 60/90 N from-2 s, the
+  # 90 N segment's settle_s; L unchanged): from the ratio alone 0.52/0.70 %, 11.6 s;
+  # with the path speed 0.52/0.65 %, 4.6 s (one 2.0 N dip at the first edge left).
+  sliding_speed_mps: 0.01
 observer:
   # The drives' load-torque observer (and, matched to it, the estimator's model filter).
   # With ki 3e-3 in the force loop (from-2 s force L 60/90/60; T 60/90 %, force

@@ -230,3 +230,38 @@ def test_friction_coefficient_adapts_while_sliding_and_the_loop_regulates_the_co
     assert plain.GetOutputPort("force_measured_N").Eval(plain_context)[0] == pytest.approx(
         contacts[0][2])
     assert plain.GetOutputPort("friction_coefficient").Eval(plain_context)[0] == 0.3
+
+
+def test_a_moving_tool_stays_sliding_where_the_tilt_hides_its_friction():
+    """At −9° the friction and the tilt cancel in the ratio (0.135 against the band's
+    0.18 ... 0.255): from the force alone the measure falls back to the force along a,
+    3.5 % high; with the path moving and the tool seen sliding once, it stays N."""
+    a = np.array([0.0, 0.0, 1.0])
+    hidden = _sliding_contact(np.radians(-9.0))
+    assert friction_cone_measure(hidden, a, 0.3, 0.6, 0.85)[2] == 0.0
+    assert friction_cone_measure(hidden, a, 0.3, 0.6, 0.85, sliding=True)[0] == pytest.approx(
+        90.0, rel=1e-12)
+
+    def measured_after(config, speed_mps, contacts):
+        pid = ForcePid(config)
+        context = pid.CreateDefaultContext()
+        pid.GetInputPort("force_setpoint_N").FixValue(context, [90.0])
+        pid.GetInputPort("approach_W").FixValue(context, a)
+        pid.GetInputPort("path_speed_mps").FixValue(context, [speed_mps])
+        simulator = Simulator(pid, context)
+        for k, F in enumerate(contacts):
+            pid.GetInputPort("F_W_estimated").FixValue(context, F)
+            simulator.AdvanceTo(0.01 * (k + 1))
+        return pid.GetOutputPort("force_measured_N").Eval(context)[0]
+
+    config = ForcePidConfig(friction_cone=True, friction_adaptation_time_s=0.0,
+                            sliding_speed_mps=0.01)
+    flat_then_hidden = [_sliding_contact(0.0), hidden]
+    assert measured_after(config, 0.02, flat_then_hidden) == pytest.approx(90.0, rel=1e-9)
+    # Not moving (or too slowly), or never seen sliding: the ratio decides.
+    along_a = float(hidden @ a)
+    assert measured_after(config, 0.005, flat_then_hidden) == pytest.approx(along_a)
+    assert measured_after(config, 0.02, [hidden, hidden]) == pytest.approx(along_a)
+    # Off (the default): the ratio decides while moving too.
+    off = ForcePidConfig(friction_cone=True, friction_adaptation_time_s=0.0)
+    assert measured_after(off, 0.02, flat_then_hidden) == pytest.approx(along_a)

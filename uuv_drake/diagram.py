@@ -387,6 +387,8 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     # Force estimate → force PID → controller; force reached → path.
     builder.Connect(trajectory.GetOutputPort("force_setpoint_N"), force_pid.GetInputPort("force_setpoint_N"))
     builder.Connect(trajectory.GetOutputPort("approach_W"), force_pid.GetInputPort("approach_W"))
+    builder.Connect(trajectory.GetOutputPort("path_speed_mps"),
+                    force_pid.GetInputPort("path_speed_mps"))
     builder.Connect(estimator.GetOutputPort("F_W_estimated"), force_pid.GetInputPort("F_W_estimated"))
     builder.Connect(force_pid.GetOutputPort("k_displacement_m"), controller.GetInputPort("k_displacement_m"))
     builder.Connect(force_pid.GetOutputPort("force_reached"), trajectory.GetInputPort("force_reached"))

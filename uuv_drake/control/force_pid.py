@@ -25,7 +25,9 @@ Details a real loop needs:
 * the force measured (``friction_cone``, off by default, on in barrel_cleaning): the
   seed's F_imp along a_j, or, while the tool slides, the normal reaction from the
   friction cone, |F| / sqrt(1 + μ̂²), which the friction does not leak into where the
-  real surface turns away from the planned a_j (:func:`friction_cone_measure`);
+  real surface turns away from the planned a_j (:func:`friction_cone_measure`); with
+  ``sliding_speed_mps`` the path's speed (input ``path_speed_mps``) keeps a tool that
+  has been seen sliding on the cone while the path moves;
 * ``force_reached`` is 1 once |error| < ``reached_band_fraction`` x setpoint has
   held for ``reached_hold_s``, and stays latched until the setpoint changes
   (a new segment: 60 -> 90 N re-qualifies) or the loop goes idle. Latching keeps
@@ -96,12 +98,20 @@ class ForcePidConfig:
     sliding_ratio_high: float = 0.85
     """The friction-cone measure's weight w ramps from 0 to 1 as the tangential/along-a
     ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts at the rate w."""
+    sliding_speed_mps: float = 0.0
+    """With the friction cone: while the path runs at least this fast (the
+    ``path_speed_mps`` input) and the force has shown the tool sliding once since it
+    got that fast, the tool is taken as sliding (weight 1) whatever the force's ratio
+    says [m/s]; 0: from the ratio alone. Where the real surface turns away from a_j by
+    θ, the ratio is (μ ∓ tan θ)/(1 ± μ tan θ) on one side of the turn: at 9° below the
+    band, and the measure fell back to the force along a_j, 2 % off, on a sliding tool."""
     period_s: float = 1e-3
     """Update period [s]."""
 
 
 def friction_cone_measure(
-    F_W: np.ndarray, a_W: np.ndarray, mu_hat: float, ratio_low: float, ratio_high: float
+    F_W: np.ndarray, a_W: np.ndarray, mu_hat: float, ratio_low: float, ratio_high: float,
+    sliding: bool = False,
 ) -> tuple[float, float, float]:
     """(measured normal force [N], tangential/along-a ratio [-], sliding weight w [-]) of
     the force F_W of the tool on the object, a_W the unit approach direction.
@@ -110,14 +120,15 @@ def friction_cone_measure(
     orthogonal to the normal reaction N, so |F| = N sqrt(1 + μ²) whatever the real
     normal's direction: the measure is w |F| / sqrt(1 + μ̂²) + (1 − w) F_a with
     w = clip((r/μ̂ − low) / (high − low), 0, 1). Sticking (r below low·μ̂), or not
-    pressing (F_a ≤ 0), it is F_a.
+    pressing (F_a ≤ 0), it is F_a. ``sliding``: the tool is known to slide; w = 1.
     """
     along_a = float(F_W @ a_W)
     if along_a <= 0.0 or mu_hat <= 0.0:
         return along_a, 0.0, 0.0
     tangential = F_W - along_a * a_W
     ratio = float(np.sqrt(tangential @ tangential)) / along_a
-    w = min(max((ratio / mu_hat - ratio_low) / (ratio_high - ratio_low), 0.0), 1.0)
+    w = 1.0 if sliding else min(max((ratio / mu_hat - ratio_low) / (ratio_high - ratio_low),
+                                    0.0), 1.0)
     if w == 0.0:
         return along_a, ratio, 0.0
     cone = float(np.sqrt(F_W @ F_W)) / np.sqrt(1.0 + mu_hat * mu_hat)
@@ -201,6 +212,8 @@ class ForcePid(LeafSystem):
       force_setpoint_N (1,)  F*_imp, set force of the tool on the object along a_j [N]
       F_W_estimated (3,)     estimated force of the tool on the object, world W [N]
       approach_W (3,)        unit approach direction a_j (into the surface), world W [-]
+      path_speed_mps (1,)    speed of the path's point (``sliding_speed_mps``; optional:
+                             unconnected reads 0) [m/s]
     Output ports:
       k_displacement_m (1,)  extra tool displacement along a_j (+: toward the surface) [m]
       force_reached (1,)     1 once |error| < band x setpoint for the hold time, latched
@@ -216,9 +229,11 @@ class ForcePid(LeafSystem):
         self._setpoint = self.DeclareVectorInputPort(name="force_setpoint_N", size=1)
         self._F_W = self.DeclareVectorInputPort(name="F_W_estimated", size=3)
         self._approach = self.DeclareVectorInputPort(name="approach_W", size=3)
+        self._speed = self.DeclareVectorInputPort(name="path_speed_mps", size=1)
         self._state = self.DeclareDiscreteState(force_pid_initial_state())
-        # [measured force, μ̂]
-        self._measure = self.DeclareDiscreteState([0.0, config.friction_coefficient_prior])
+        # [measured force, μ̂, sliding latch (0/1)]
+        self._measure = self.DeclareDiscreteState(
+            [0.0, config.friction_coefficient_prior, 0.0])
         self._mu_alpha = (0.0 if config.friction_adaptation_time_s <= 0 else
                           1.0 - np.exp(-config.period_s / config.friction_adaptation_time_s))
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -253,10 +268,16 @@ class ForcePid(LeafSystem):
         a = a / max(float(np.sqrt(a @ a)), 1e-12)
         F_W = self._F_W.Eval(context)
         setpoint = float(self._setpoint.Eval(context)[0])
-        mu_hat = context.get_discrete_state(self._measure).GetAtIndex(1)
+        memory = context.get_discrete_state(self._measure)
+        mu_hat, latch = memory.GetAtIndex(1), memory.GetAtIndex(2)
         if config.friction_cone:
+            moving = (config.sliding_speed_mps > 0.0 and self._speed.HasValue(context)
+                      and float(self._speed.Eval(context)[0]) >= config.sliding_speed_mps)
             force, ratio, w = friction_cone_measure(
-                F_W, a, mu_hat, config.sliding_ratio_low, config.sliding_ratio_high)
+                F_W, a, mu_hat, config.sliding_ratio_low, config.sliding_ratio_high,
+                sliding=moving and latch > 0.5)
+            # The latch: set once the ratio shows sliding while moving, cleared on stopping.
+            latch = 1.0 if moving and (latch > 0.5 or w >= 1.0) else 0.0
             # Only in firm contact (at the first touch the ratio of two small, noisy
             # forces is anything: 0.29 -> 0.44 in one blip, seed 5, before this gate),
             # and as fast as the contact is sliding (w): the stick at a path's start
@@ -265,7 +286,7 @@ class ForcePid(LeafSystem):
                 mu_hat += self._mu_alpha * w * (ratio - mu_hat)
         else:
             force = float(F_W @ a)
-        state.set_value(self._measure, [force, mu_hat])
+        state.set_value(self._measure, [force, mu_hat, latch])
         x = context.get_discrete_state(self._state).get_value()
         state.set_value(self._state, force_pid_step(x, setpoint, force, config))
 

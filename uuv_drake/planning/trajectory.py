@@ -299,6 +299,7 @@ class _Sample:
     phase: int
     path_index: int
     joint_move: np.ndarray = dataclasses.field(default_factory=lambda: _NO_JOINT_MOVE)
+    s_dot_mps: float = 0.0
 
 
 _NO_JOINT_MOVE = np.zeros(9)
@@ -346,6 +347,7 @@ class ToolTrajectorySource(LeafSystem):
       force_setpoint_N (1,)   its magnitude [N]
       approach_W (3,)         unit approach direction a (= +z of G desired), W [-]
       path_s_m (1,)           arc length reached along the current path [m]
+      path_speed_mps (1,)     its rate ds/dt while a path runs, else 0 [m/s]
       phase (1,)              ``Phase`` value (TRANSIT 0 … DONE 7)
       path_index (1,)         index of the current path in ``paths``
       joint_move (9,)         [active (0/1), λ, dλ/dt, q_end (6)]: during a joint-space
@@ -410,6 +412,7 @@ class ToolTrajectorySource(LeafSystem):
         self._declare_vector("approach_W", 3, lambda s: s.a_W, deps)
         self._declare_vector("force_setpoint_N", 1, lambda s: [s.force_N], deps)
         self._declare_vector("path_s_m", 1, lambda s: [s.s_m], deps)
+        self._declare_vector("path_speed_mps", 1, lambda s: [s.s_dot_mps], deps)
         self._declare_vector("phase", 1, lambda s: [float(s.phase)], deps)
         self._declare_vector("path_index", 1, lambda s: [float(s.path_index)], deps)
         self._declare_vector("joint_move", 9, lambda s: s.joint_move, deps)
@@ -511,7 +514,8 @@ class ToolTrajectorySource(LeafSystem):
             V[:3] = w
             V[3:] = tangent * sdot - r_tip * w_cross_a
             X = RigidTransform(RotationMatrix(R), p - r_tip * a)
-            return _Sample(X, V, force, a, s, int(seg.phase), seg.path_index)
+            return _Sample(X, V, force, a, s, int(seg.phase), seg.path_index,
+                           s_dot_mps=sdot)
         if seg.profile is not None:  # straight moves
             lam, lam_dot = seg.profile.at(tau)
             p0, p1 = seg.X_start.translation(), seg.X_end.translation()

@@ -89,6 +89,11 @@ force_pid:
   #   ki 4e-3,   kd 1e-7        0.36/0.48/0.58; 0.60/0.81   adopted; seed 5: 0.42/0.41/
   #                             0.57; 0.56/0.85; seed 6: 0.51/0.45/0.81; 0.61/0.73
   #   ki 5e-3,   kd 1e-7 / 2e-7 ring (L 90 N 24 % / 11 %)
+  #   ki 4.5e-3, kd 1e-7        rings (L 90 / 60 N b 11.7 / 17.2 %), with the tool-path
+  #                             and sliding changes below (T 60/90 0.50/0.59 %)
+  # A notch at 24 Hz (Q 1) on the measured force, to take the loop's gain out at the
+  # mode, with ki 5e-3 / 6e-3: the mode, hidden from the derivative, grew on its own
+  # (22-114 N at the first press); not kept.
   kp_m_per_N: 1.0e-5
   ki_m_per_Ns: 4.0e-3
   kd_m_s_per_N: 1.0e-7

@@ -97,6 +97,17 @@ force_pid:
   kp_m_per_N: 1.0e-5
   ki_m_per_Ns: 4.0e-3
   kd_m_s_per_N: 1.0e-7
+  # A second integrator on the integral part of k (a type-2 loop): where the tool climbs
+  # onto or off the fouling patch k must move ~3 mm in 0.6 s, and a PI lags such a ramp
+  # by rate / ki (9 mm/s / 4e-3 = 2.2 N, the 2 % band is 1.8 N). Measured (from-2 s force
+  # L 60/90/60; T 60/90 %, T 90 N settle_s; seeds 4 / 5 / 6 / 7 for 3.5):
+  #   none     0.39/0.46/0.51; 0.52/0.65  4.6 s (seed 5 4.7, 6 11.5, 7 12.0 s)
+  #   1 rad/s  0.38/0.39/0.50; 0.48/0.58  4.6 s
+  #   2.5      0.35/0.34/0.51; 0.40/0.50  0.8 s (seed 5 4.6, 6 11.9, 7 11.9 s)
+  #   3.5      0.36/0.32/0.52; 0.38/0.46  0.8 s; seed 5 0.32/0.31/0.51; 0.45/0.48 0.8 s;
+  #            seed 6 0.33/0.30/0.60; 0.42/0.46 0.8 s; seed 7 0.34/0.25/0.62; 0.41/0.50
+  #            11.8 s (a 2.2 N dip at the second edge)
+  double_integral_corner_rad_per_s: 3.5
   # The force the loop regulates: |F| / sqrt(1 + mu^2) while the tool slides (mu adapted
   # from a 0.3 prior), not the seed's force along the planned tool axis a_j. Where the
   # real surface turns away from a_j by theta (the fouling patch's edges, the dent; the

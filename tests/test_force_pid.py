@@ -265,3 +265,27 @@ def test_a_moving_tool_stays_sliding_where_the_tilt_hides_its_friction():
     # Off (the default): the ratio decides while moving too.
     off = ForcePidConfig(friction_cone=True, friction_adaptation_time_s=0.0)
     assert measured_after(off, 0.02, flat_then_hidden) == pytest.approx(along_a)
+
+
+def test_double_integrator_follows_a_surface_ramp_the_pi_lags():
+    """The surface recedes at 2 mm/s (a slope under the moving tool): the PI settles to
+    error rate / ki; with the second integrator the error dies out."""
+    rate = 0.002
+
+    def final_error(corner):
+        config = ForcePidConfig(kp_m_per_N=1e-5, ki_m_per_Ns=4e-3,
+                                double_integral_corner_rad_per_s=corner)
+        h = config.period_s
+        x = force_pid_initial_state()
+        estimate = 0.0
+        a = 1.0 - np.exp(-h / ESTIMATE_LAG_s)
+        for step in range(round(8.0 / h)):
+            x = force_pid_step(x, 60.0, estimate, config)
+            gap = GAP_m + rate * max(0.0, step * h - 2.0)
+            force = K_ENV_N_per_m * max(0.0, ForcePidState(x).k - gap)
+            estimate += a * (force - estimate)
+        return 60.0 - force
+
+    pi_error = final_error(0.0)
+    assert pi_error == pytest.approx(rate / 4e-3, rel=0.05)  # 0.5 N: rate / ki
+    assert abs(final_error(2.0)) < 0.02 * pi_error

@@ -14,6 +14,9 @@ Details a real loop needs:
   rate limit and the error would push it further, the integrator stops and
   tracks the limited output (so it never holds more than k itself);
 * a rate limit on k (the arm is asked for no faster correction than this);
+* optionally a second integrator (``double_integral_corner_rad_per_s``): where the
+  real surface leaves the planned one at a steady rate, a PI lags it by rate / ki;
+  the type-2 loop does not;
 * below ``min_active_setpoint_N`` (approach, retract) the loop is idle: the
   integrator resets and k returns to zero. A positive k (the target beyond the
   planned surface) goes back at once at the rate limit: that is away from the
@@ -33,7 +36,7 @@ Details a real loop needs:
   (a new segment: 60 -> 90 N re-qualifies) or the loop goes idle. Latching keeps
   a transient dip during motion from stopping the trajectory that waits on it.
 
-The step is the pure function :func:`force_pid_step` on a (7,) state vector
+The step is the pure function :func:`force_pid_step` on a (8,) state vector
 (:data:`ForcePidState` names its elements); :class:`ForcePid` is the 1 kHz
 discrete LeafSystem around it.
 """
@@ -59,6 +62,11 @@ class ForcePidConfig:
     constant is about 1 / (k_env ki)."""
     kd_m_s_per_N: float = 0.0
     """Derivative gain, on the measured force [m s/N]."""
+    double_integral_corner_rad_per_s: float = 0.0
+    """A second integrator, on the integral part of k, with this corner ω₂ (k gains
+    ki ω₂ ∬e: a type-2 loop, which follows a ramp of the surface with no steady error,
+    where the PI lags it by (rate / ki) N) [rad/s]; 0: PID only. Keep ω₂ well under
+    the loop's crossover (its phase cost there is atan(ω₂ / ω_c))."""
     derivative_filter_s: float = 0.01
     """Time constant of the first-order filter on the force's derivative [s]."""
     k_min_m: float = -0.05
@@ -137,11 +145,12 @@ def friction_cone_measure(
 
 ForcePidState = namedview(
     "ForcePidState",
-    ["k", "integral", "force_previous", "derivative", "time_in_band", "reached", "setpoint"],
+    ["k", "integral", "force_previous", "derivative", "time_in_band", "reached", "setpoint",
+     "integral2"],
 )
-"""Names of the (7,) state vector of :func:`force_pid_step`: k [m], integral part of k
+"""Names of the (8,) state vector of :func:`force_pid_step`: k [m], integral part of k
 [m], last force [N], filtered dF/dt [N/s], time in band [s], reached latch (0/1),
-setpoint of the current segment [N]."""
+setpoint of the current segment [N], double-integral part of k [m]."""
 
 
 def force_pid_initial_state() -> np.ndarray:
@@ -155,16 +164,15 @@ def force_pid_step(
     """One step of ``config.period_s``: state x -> next state (see :data:`ForcePidState`).
 
     Args:
-      x: (7,) current state.
+      x: (8,) current state.
       setpoint_N: F*_imp along a_j [N] (>= 0: pressing).
       force_N: estimated F_imp along a_j [N] (force of the tool on the object).
       config: gains and limits.
     """
     # Plain floats: namedview access costs more than the arithmetic here.
     h = config.period_s
-    k_previous, integral, force_previous, derivative, time_in_band, reached, setpoint = (
-        float(value) for value in x
-    )
+    (k_previous, integral, force_previous, derivative, time_in_band, reached, setpoint,
+     integral2) = (float(value) for value in x)
     max_step = config.k_rate_limit_mps * h
     if setpoint_N < config.min_active_setpoint_N:
         # Idle: time_in_band counts the time since the loop went idle.
@@ -175,7 +183,7 @@ def force_pid_step(
             k = k_previous + min(-k_previous, config.idle_return_rate_mps * h)
         else:
             k = k_previous
-        return np.array([k, k, force_N, 0.0, idle_s, 0.0, setpoint_N])
+        return np.array([k, k, force_N, 0.0, idle_s, 0.0, setpoint_N, 0.0])
     if setpoint_N != setpoint:
         time_in_band, reached, setpoint = 0.0, 0.0, setpoint_N
 
@@ -185,14 +193,16 @@ def force_pid_step(
     derivative += a * ((force_N - force_previous) / h - derivative)
 
     integral_new = integral + config.ki_m_per_Ns * error * h
+    integral2_new = integral2 + config.double_integral_corner_rad_per_s * integral * h
     proportional_derivative = config.kp_m_per_N * error - config.kd_m_s_per_N * derivative
-    k_wanted = proportional_derivative + integral_new
+    k_wanted = proportional_derivative + integral_new + integral2_new
     k = min(max(k_wanted, k_previous - max_step), k_previous + max_step)
     k = min(max(k, config.k_min_m), config.k_max_m)
     # Clamping anti-windup: while a limit holds k back in the direction the error
-    # pushes, the integrator tracks the limited output instead of running on.
+    # pushes, the integrators stop and the first tracks the limited output instead.
     if k != k_wanted and (k_wanted - k) * error > 0.0:
-        integral_new = k - proportional_derivative
+        integral2_new = integral2
+        integral_new = k - proportional_derivative - integral2_new
 
     if abs(error) < config.reached_band_fraction * setpoint_N:
         time_in_band += h
@@ -201,7 +211,7 @@ def force_pid_step(
     if time_in_band >= config.reached_hold_s - 0.5 * h:
         reached = 1.0
     return np.array(
-        [k, integral_new, force_N, derivative, time_in_band, reached, setpoint]
+        [k, integral_new, force_N, derivative, time_in_band, reached, setpoint, integral2_new]
     )
 
 

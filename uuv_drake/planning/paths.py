@@ -547,13 +547,14 @@ def drop_tool_sphere(path: ToolPath, radius_m: float, resolution_m: float = 2.5e
     ~4 mm leaves the sphere at most ~0.1 mm low between them); None: the curve through
     the path's own points (a cubic interpolating spline sampled every ``resolution_m``),
     which ignores the surface beside the path."""
-    from scipy.interpolate import make_interp_spline
     from scipy.spatial import cKDTree
 
     P, A = path.points, path.approach
     if len(P) < 4 or radius_m <= 0.0:
         return path
     if surface is None:
+        from scipy.interpolate import make_interp_spline
+
         chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
         keep = np.concatenate([[True], np.diff(chord) > 1e-9])
         spline = make_interp_spline(chord[keep], P[keep], k=3)

@@ -113,7 +113,10 @@ def plan_paths(
         transferred = transfer_path(model, X_WO)
         projected = project_path(transferred, scan_W, config, o_W=o_W) if scan_W is not None \
             else transferred
-        if config.tool_envelope != "none":
+        # "scan" needs a scan: without one the path is the model's own, whose offset
+        # T_j − r a_j already rests on the (convex) model surface.
+        if config.tool_envelope == "section" or (config.tool_envelope == "scan"
+                                                 and scan_W is not None):
             projected = drop_tool_sphere(
                 projected, trajectory.tool_tip_radius_m,
                 surface=scan_W if config.tool_envelope == "scan" else None)

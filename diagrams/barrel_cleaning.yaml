@@ -108,6 +108,11 @@ force_pid:
   #            seed 6 0.33/0.30/0.60; 0.42/0.46 0.8 s; seed 7 0.34/0.25/0.62; 0.41/0.50
   #            11.8 s (a 2.2 N dip at the second edge)
   double_integral_corner_rad_per_s: 3.5
+  # Measured, not adopted: the second integrator along the path
+  # (double_integral_reference_speed_mps 0.02, so its ramp stops with the path; seed 7,
+  # with the 10 ms friction filter and the friction feed-forward): the press, where
+  # it then stands, settles later (L 60 a 0 -> 0.93 s, T 60 0 -> 1.31 s), T 90 the same
+  # (0.81 s), from-2 s 0.33/0.21/0.48; 0.42/0.45 against 0.33/0.21/0.49; 0.40/0.47.
   # The force the loop regulates: |F| / sqrt(1 + mu^2) while the tool slides (mu adapted
   # from a 0.3 prior), not the seed's force along the planned tool axis a_j. Where the
   # real surface turns away from a_j by theta (the fouling patch's edges, the dent; the
@@ -164,6 +169,41 @@ arm_controller:
   # Stiffer joint servo (still below the ~40 rad/s where contact chatter starts):
   # the tool follows the path against 20-30 N of friction (lateral rms ~0.8 mm, max ~2 mm).
   servo_natural_frequency_rad_per_s: [38.0, 38.0, 38.0, 38.0, 38.0, 38.0]
+  # The Coulomb compensation from v_d through a 10 ms low-pass. Near rest (the end of
+  # a path, the dwell) v_d is mostly the double correction's navigation noise, and
+  # tanh(v_d / 0.05 rad/s) turned it into up to +-24.7 N m on joint 1: the tool's
+  # 22 Hz contact mode grew from 0.2 to 0.4-0.6 N RMS in the dwell, and single samples
+  # left the 2 % band there (the last longitudinal segment's settle_s 5.7 s on seeds
+  # 4, 6, 7). Measured, 50 s runs (the longitudinal path; from-2 s force L 60/90/60 %,
+  # settle_s of L 60 b, deviation RMS / max), seed 4:
+  #   none      0.36/0.33/0.52  5.7 s   0.70/1.45 mm   22 Hz in the dwell 0.37-0.44 N
+  #   0.01 s    full runs below
+  #   0.02 s    0.33/0.25/0.39  0.16 s  0.64/1.39 mm   0.08-0.09 N
+  #   0.04 s    0.34/0.24/0.37  0.14 s  0.66/1.43 mm
+  #   0.1 s     0.30/0.23/0.37  0.14 s  0.72/1.71 mm
+  #   friction_smoothing_speed_rad_per_s 0.2 instead: 0.33/0.24/0.44, 0.11 s, 0.84/2.23 mm
+  # Full runs (from-2 s force L 60/90/60; T 60/90 %; settle_s of each; transverse 90 N
+  # tilt): 0.02 s: seed 4 0.33/0.25/0.38; 0.41/0.47, T 60 / 90 settle 8.3 / 3.9 s (single
+  # samples at the fouling's edges, 2.0 N); seed 5 T 90 3.1 s; seed 7 T 90 11.9 s.
+  # 0.01 s: seed 4 0.35/0.27/0.45; 0.38/0.46, every segment settled (<= 0.8 s); seed 6
+  # 0.32/0.27/0.49; 0.44/0.46, all settled; seed 7 T 90 11.8 s, tilt 0.304 deg (with
+  # trajectory.friction_feedforward_coefficient below: all settled, 0.280 deg).
+  friction_reference_filter_s: 0.01
+trajectory:
+  # The stabiliser's fast feed-forward (the contact wrench predicted from the set force)
+  # includes the sliding friction, mu F* along the path's motion: 27 N at 90 N, about a
+  # third of the arm's push on the vehicle, which the predicted wrench had left to the
+  # estimate's slow part. Where the barrel's normal turns 23 deg at the fouling's edge
+  # (seed 7, transverse 90 N, 101.6-102.4 s) the arm's moment on the vehicle went
+  # 30 -> 60 N m in 0.7 s. The arm's own force feed-forward keeps F* a
+  # (friction_feedforward_arm false): with it too (friction filter 0.02 s, seed 4) the
+  # transverse 90 N segment got worse (from-2 s 0.47 -> 0.61 %, settle 3.9 -> 12.8 s).
+  # Measured, full runs with the 10 ms friction filter (from-2 s force L 60/90/60; T
+  # 60/90 %; the transverse 90 N segment's settle_s and tilt), without -> with:
+  #   seed 4  0.35/0.27/0.45; 0.38/0.46  0.8 s  0.289 deg -> 0.33/0.27/0.43; 0.38/0.48  0.8 s  0.250 deg
+  #   seed 7  0.33/0.21/0.50; 0.42/0.50 11.8 s  0.304 deg -> 0.33/0.21/0.49; 0.40/0.47  0.8 s  0.280 deg
+  #   seed 5  with: 0.31/0.26/0.45; 0.46/0.47  0.8 s  0.251 deg
+  friction_feedforward_coefficient: 0.3
 stabiliser:
   feedforward: true
   # The arm's wrench is fed forward as y = w_pred + LPF(w_est - w_pred): the fast part

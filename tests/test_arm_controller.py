@@ -664,3 +664,55 @@ def test_axial_acceleration_feedforward_can_be_left_out_while_pressing():
     np.testing.assert_allclose(across @ cut, across @ whole, rtol=1e-2)
     np.testing.assert_allclose(tool_acceleration(False, np.zeros(3)), whole, rtol=1e-9,
                                atol=1e-12)
+
+
+def test_friction_reference_filter_smooths_the_coulomb_term_near_rest():
+    """friction_reference_filter_s: the Coulomb compensation follows a low-passed v_d. A
+    v_d that flips sign every period near rest (navigation noise through the double
+    correction) makes the unfiltered term swing by ±F_c tanh(v/v_s); filtered it stays
+    near zero, and a held v_d is reached with the filter's time constant."""
+    coulomb = np.array(JointDrivesConfig().coulomb_friction_Nm)
+    vs, tau_f = 0.05, 0.02
+    q_end = Q_NOMINAL + np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # v_d = λ̇ on joint 1 only
+
+    def friction_torque(filter_s, speeds):
+        """Joint 1's friction compensation [N·m] after each period with v_d = speeds[i]."""
+        torques = {}
+        for fraction in (1.0, 0.0):
+            config = ArmControllerConfig(friction_compensation_fraction=fraction,
+                                         friction_smoothing_speed_rad_per_s=vs,
+                                         friction_reference_filter_s=filter_s)
+            controller = ArmController(config, viscous_friction_Nms_per_rad=np.zeros(6),
+                                       coulomb_friction_Nm=coulomb)
+            context = controller.CreateDefaultContext()
+            for name, value in [("X_WG_desired", _X_VG_nominal()), ("V_WG_desired", np.zeros(6)),
+                                ("k_displacement_m", [0.0]), ("p_WV_measured", np.zeros(3)),
+                                ("R_WV_measured", np.eye(3).reshape(9)),
+                                ("arm_state", np.concatenate([Q_NOMINAL, np.zeros(6)]))]:
+                controller.GetInputPort(name).FixValue(context, value)
+            context.SetDiscreteState(controller._q_d_index, Q_NOMINAL)
+            update = controller.AllocateDiscreteVariables()
+            out = []
+            for v in speeds:
+                controller.GetInputPort("joint_move").FixValue(
+                    context, np.concatenate([[1.0, 0.0, v], q_end]))
+                controller._update(context, update)
+                context.SetDiscreteState(update)
+                out.append(update.get_vector(controller._tau_index).value()[0])
+            torques[fraction] = np.array(out)
+        return torques[1.0] - torques[0.0]
+
+    period = ArmControllerConfig().period_s
+    n = round(0.2 / period)
+    jitter = 0.5 * vs * (-1.0) ** np.arange(n)
+    raw = friction_torque(0.0, jitter)
+    smooth = friction_torque(tau_f, jitter)
+    swing = coulomb[0] * np.tanh(0.5)
+    np.testing.assert_allclose(np.abs(raw), swing, rtol=1e-9)  # the unfiltered term flips
+    assert np.max(np.abs(smooth[n // 2:])) < 0.05 * swing
+    # A held v_d: tanh of the filtered speed v (1 − exp(−t / τ)).
+    held = np.full(n, vs)
+    t = period * np.arange(1, n + 1)
+    expected = coulomb[0] * np.tanh(1.0 - np.exp(-t / tau_f))
+    np.testing.assert_allclose(friction_torque(tau_f, held), expected, atol=1e-9 * coulomb[0])
+    np.testing.assert_allclose(friction_torque(0.0, held), coulomb[0] * np.tanh(1.0), rtol=1e-9)

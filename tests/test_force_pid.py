@@ -289,3 +289,43 @@ def test_double_integrator_follows_a_surface_ramp_the_pi_lags():
     pi_error = final_error(0.0)
     assert pi_error == pytest.approx(rate / 4e-3, rel=0.05)  # 0.5 N: rate / ki
     assert abs(final_error(2.0)) < 0.02 * pi_error
+
+
+def test_double_integrator_along_the_path_stops_its_ramp_with_the_path():
+    """The tool runs at 2 cm/s over a surface that falls away at 0.1 mm per mm of path,
+    then the path slows to a stop over 1 s (the surface stops receding with it). Run in
+    time, the second integrator's ramp runs on through the slow-down and overshoots;
+    along the path (``double_integral_reference_speed_mps``) it ramps with ṡ: the same
+    ramp followed, a smaller overshoot."""
+    speed, slope, t_stop = 0.02, 0.1, 6.0
+
+    def run(reference_speed):
+        config = ForcePidConfig(kp_m_per_N=1e-5, ki_m_per_Ns=4e-3,
+                                double_integral_corner_rad_per_s=2.0,
+                                double_integral_reference_speed_mps=reference_speed)
+        h = config.period_s
+        x, estimate, s, errors = force_pid_initial_state(), 0.0, 0.0, []
+        a = 1.0 - np.exp(-h / ESTIMATE_LAG_s)
+        for step in range(round(10.0 / h)):
+            t = step * h
+            # ṡ: 0 for 2 s (pressing), 2 cm/s, then a cosine slow-down to rest at t_stop.
+            s_dot = (0.0 if t < 2.0 else speed if t < t_stop - 1.0 else
+                     speed * 0.5 * (1.0 + np.cos(np.pi * min(1.0, t - t_stop + 1.0))))
+            x = force_pid_step(x, 60.0, estimate, config, s_dot)
+            s += s_dot * h
+            force = K_ENV_N_per_m * max(0.0, ForcePidState(x).k - (GAP_m + slope * s))
+            estimate += a * (force - estimate)
+            errors.append(force - 60.0)
+        errors = np.array(errors)
+        t = h * np.arange(len(errors))
+        return errors[(t > 4.0) & (t < t_stop - 1.0)], errors[t >= t_stop - 1.0]
+
+    in_time_ramp, in_time_stop = run(0.0)
+    along_ramp, along_stop = run(speed)
+    # At full speed the two are the same loop: both follow the ramp.
+    # (The PI alone would lag by rate / ki = 0.5 N.)
+    assert np.max(np.abs(along_ramp)) < 0.1 and np.max(np.abs(in_time_ramp)) < 0.1
+    # Through the stop, the ramp in time overshoots (force too high: k ran on) by half
+    # the PI's lag; along the path hardly at all.
+    assert np.max(in_time_stop) > 0.15
+    assert np.max(along_stop) < 0.1 * np.max(in_time_stop)

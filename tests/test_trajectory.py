@@ -229,3 +229,41 @@ def test_reachability_leaves_the_tool_roll_free_by_default():
                            q_start=q_home)
     e_p, e_axis = pose_error(arm.fk(q), X_BG, roll_free=True)
     assert e_p <= config.position_tolerance_m and e_axis <= config.orientation_tolerance_rad
+
+
+def test_friction_feedforward_adds_the_sliding_friction_along_the_motion():
+    """friction_feedforward_coefficient μ: while the path runs, F_expected_W is F* along a
+    plus μ F* along the motion (across a); at rest, or with μ = 0, it is F* a.
+    F_setpoint_W carries the friction only with friction_feedforward_arm."""
+    mu = 0.3
+    config = TrajectoryConfig(**{**CONFIG.__dict__, "friction_feedforward_coefficient": mu})
+    plain, with_friction = ToolTrajectorySource(short_paths(), CONFIG), ToolTrajectorySource(
+        short_paths(), config)
+    k = next(i for i, seg in enumerate(with_friction.plan) if seg.phase == Phase.RUN)
+    cruising = CONFIG.start_stop_ramp_s + 0.5  # past the speed-up: ṡ = speed_mps
+    sample = with_friction.evaluate(k, cruising)
+    a, F = sample.a_W, sample.F_W
+    assert sample.s_dot_mps == pytest.approx(CONFIG.speed_mps)
+    assert float(F @ a) == pytest.approx(sample.force_N, rel=1e-12)
+    across = F - float(F @ a) * a
+    weight = np.tanh(CONFIG.speed_mps / config.friction_feedforward_speed_mps)
+    assert np.linalg.norm(across) == pytest.approx(mu * weight * sample.force_N, rel=1e-12)
+    v = sample.V_WG[3:] - float(sample.V_WG[3:] @ a) * a  # the tool's motion across a
+    assert float(across @ v) / (np.linalg.norm(across) * np.linalg.norm(v)) > 0.999
+    # At the path's first instant (ṡ = 0) and without the option: the set force along a.
+    start = with_friction.evaluate(k, 0.0)
+    assert start.s_dot_mps == 0.0 and start.F_W is None
+    assert plain.evaluate(k, cruising).F_W is None
+    context = with_friction.CreateDefaultContext()
+    context.SetDiscreteState([float(k), cruising])
+    with_friction.GetInputPort("force_reached").FixValue(context, [1.0])
+    np.testing.assert_allclose(with_friction.GetOutputPort("F_expected_W").Eval(context), F,
+                               atol=1e-12)
+    np.testing.assert_allclose(with_friction.GetOutputPort("F_setpoint_W").Eval(context),
+                               sample.force_N * a, atol=1e-12)
+    arm = ToolTrajectorySource(short_paths(), TrajectoryConfig(
+        **{**config.__dict__, "friction_feedforward_arm": True}))
+    context = arm.CreateDefaultContext()
+    context.SetDiscreteState([float(k), cruising])
+    arm.GetInputPort("force_reached").FixValue(context, [1.0])
+    np.testing.assert_allclose(arm.GetOutputPort("F_setpoint_W").Eval(context), F, atol=1e-12)

@@ -398,7 +398,7 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         tau_f = scenario.stabiliser.feedforward_filter_s
         predicted = None
         if scenario.stabiliser.feedforward_from_setpoint:
-            builder.Connect(trajectory.GetOutputPort("F_setpoint_W"),
+            builder.Connect(trajectory.GetOutputPort("F_expected_W"),
                             estimator.GetInputPort("F_setpoint_W"))
             predicted = estimator.GetOutputPort("wrench_contact_predicted_C")
         if tau_f > 0:

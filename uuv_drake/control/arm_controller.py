@@ -173,6 +173,11 @@ class ArmControllerConfig:
     friction_smoothing_speed_rad_per_s: float = 0.05
     """Coulomb term uses tanh(v / this): smooth through zero speed [rad/s] (set it to
     the drives' ``coulomb_velocity_scale_radps``)."""
+    friction_reference_filter_s: float = 0.0
+    """Time constant of a first-order low-pass on the speed v_d the friction compensation
+    is computed from [s]; 0 = v_d itself. Near rest v_d carries the double correction's
+    navigation noise and tanh(v_d / v_s) turns it into torque (joint 1: 24.7 N·m of
+    Coulomb friction over ±0.05 rad/s)."""
     friction_adaptation_gain: float = 0.0
     """Adaptation rate of the friction estimates [N·m/(rad·s) per (rad/s)]; 0 = fixed."""
     friction_adaptation_error_weight_per_s: float = 20.0
@@ -503,6 +508,9 @@ class ArmController(LeafSystem):
         )
         tau_filter = config.acceleration_filter_time_constant_s
         self._vdot_filter_alpha = self._dt / (tau_filter + self._dt)
+        self._friction_filter_alpha = (
+            1.0 if config.friction_reference_filter_s <= 0 else
+            1.0 - np.exp(-self._dt / config.friction_reference_filter_s))
         fc_cap = config.friction_adaptation_max_factor * np.where(
             self._fc_nominal > 0.0, self._fc_nominal, 1.0
         )
@@ -538,9 +546,11 @@ class ArmController(LeafSystem):
         self._vdot_index = self.DeclareDiscreteState(n)
         self._q_d_index = self.DeclareDiscreteState(n)
         self._v_d_index = self.DeclareDiscreteState(n)
-        # memory = [filtered v̇_d (6), ∫(q_d − q) (6), F_c estimate (6), b estimate (6)]
+        # memory = [filtered v̇_d (6), ∫(q_d − q) (6), F_c estimate (6), b estimate (6),
+        #           v_d filtered for the friction compensation (6)]
         self._memory_index = self.DeclareDiscreteState(
-            BasicVector(np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal]))
+            BasicVector(np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal,
+                                        np.zeros(n)]))
         )
         # [joint move active (0/1), q_start (6)]
         self._move_index = self.DeclareDiscreteState(n + 1)
@@ -649,7 +659,8 @@ class ArmController(LeafSystem):
                 p_port.Eval(context), R_port.Eval(context)]), 2))
         discrete_state.set_value(self._q_d_index, q_d)
         discrete_state.set_value(self._v_d_index, np.zeros(n))
-        memory = np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal])
+        memory = np.concatenate([np.zeros(2 * n), self._fc_nominal, self._b_nominal,
+                                 np.zeros(n)])
         discrete_state.set_value(self._memory_index, memory)
         self._compute(context, discrete_state, discrete_state)
 
@@ -766,7 +777,8 @@ class ArmController(LeafSystem):
         """Computed-torque servo toward (q_d, v_d); writes the output and memory states."""
         n, dt, config, plant = self._n, self._dt, self._config, self._plant
         vdot_ff, integral = memory[:n], memory[n:2 * n]
-        fc_hat, b_hat = memory[2 * n:3 * n], memory[3 * n:]
+        fc_hat, b_hat = memory[2 * n:3 * n], memory[3 * n:4 * n]
+        v_friction = memory[4 * n:]
         # Joint servo: commanded acceleration, then computed torque.
         if config.acceleration_feedforward:
             vdot_ff += self._vdot_filter_alpha * ((v_d - v_d_previous) / dt - vdot_ff)
@@ -799,8 +811,12 @@ class ArmController(LeafSystem):
                 self._dynamics_context, JacobianWrtVariable.kV, self._tool_frame,
                 self._p_GP, self._world, self._world)
             tau += config.force_feedforward_fraction * (J_P.T @ (R_VW @ F_W))
+        if self._friction_filter_alpha < 1.0:
+            v_friction += self._friction_filter_alpha * (v_d - v_friction)
+        else:
+            v_friction[:] = v_d
         tau += config.friction_compensation_fraction * friction_compensation(
-            v_d, b_hat, fc_hat, config.friction_smoothing_speed_rad_per_s
+            v_friction, b_hat, fc_hat, config.friction_smoothing_speed_rad_per_s
         )
         tau_clipped = np.minimum(np.maximum(tau, -self._torque_limit), self._torque_limit)
 
@@ -815,7 +831,8 @@ class ArmController(LeafSystem):
             gain = config.friction_adaptation_gain * dt
             fc_hat += gain * np.tanh(v_d / config.friction_smoothing_speed_rad_per_s) * s
             b_hat += gain * v_d * s
-            memory[2 * n:] = np.minimum(np.maximum(memory[2 * n:], 0.0), self._friction_cap)
+            memory[2 * n:4 * n] = np.minimum(np.maximum(memory[2 * n:4 * n], 0.0),
+                                             self._friction_cap)
 
         discrete_state.set_value(self._tau_index, tau_clipped)
         discrete_state.set_value(self._vdot_index, vdot_cmd)

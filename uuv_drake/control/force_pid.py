@@ -16,7 +16,8 @@ Details a real loop needs:
 * a rate limit on k (the arm is asked for no faster correction than this);
 * optionally a second integrator (``double_integral_corner_rad_per_s``): where the
   real surface leaves the planned one at a steady rate, a PI lags it by rate / ki;
-  the type-2 loop does not;
+  the type-2 loop does not. With ``double_integral_reference_speed_mps`` it runs along
+  the path (its rate scaled by the ``path_speed_mps`` input; unconnected, it stands);
 * below ``min_active_setpoint_N`` (approach, retract) the loop is idle: the
   integrator resets and k returns to zero. A positive k (the target beyond the
   planned surface) goes back at once at the rate limit: that is away from the
@@ -67,6 +68,11 @@ class ForcePidConfig:
     ki ω₂ ∬e: a type-2 loop, which follows a ramp of the surface with no steady error,
     where the PI lags it by (rate / ki) N) [rad/s]; 0: PID only. Keep ω₂ well under
     the loop's crossover (its phase cost there is atan(ω₂ / ω_c))."""
+    double_integral_reference_speed_mps: float = 0.0
+    """Run the second integrator along the path rather than in time [m/s]: its rate is
+    scaled by ṡ / this (ṡ the ``path_speed_mps`` input), so it learns the surface's
+    slope against the planned one per metre of path and the ramp it makes stops when
+    the path stops (in time, it ran on through a slow-down and overshot). 0: in time."""
     derivative_filter_s: float = 0.01
     """Time constant of the first-order filter on the force's derivative [s]."""
     k_min_m: float = -0.05
@@ -159,7 +165,8 @@ def force_pid_initial_state() -> np.ndarray:
 
 
 def force_pid_step(
-    x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig
+    x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig,
+    path_speed_mps: float = 0.0,
 ) -> np.ndarray:
     """One step of ``config.period_s``: state x -> next state (see :data:`ForcePidState`).
 
@@ -168,6 +175,7 @@ def force_pid_step(
       setpoint_N: F*_imp along a_j [N] (>= 0: pressing).
       force_N: estimated F_imp along a_j [N] (force of the tool on the object).
       config: gains and limits.
+      path_speed_mps: ṡ, for ``double_integral_reference_speed_mps`` [m/s].
     """
     # Plain floats: namedview access costs more than the arithmetic here.
     h = config.period_s
@@ -193,7 +201,10 @@ def force_pid_step(
     derivative += a * ((force_N - force_previous) / h - derivative)
 
     integral_new = integral + config.ki_m_per_Ns * error * h
-    integral2_new = integral2 + config.double_integral_corner_rad_per_s * integral * h
+    corner = config.double_integral_corner_rad_per_s
+    if config.double_integral_reference_speed_mps > 0.0:
+        corner *= path_speed_mps / config.double_integral_reference_speed_mps
+    integral2_new = integral2 + corner * integral * h
     proportional_derivative = config.kp_m_per_N * error - config.kd_m_s_per_N * derivative
     k_wanted = proportional_derivative + integral_new + integral2_new
     k = min(max(k_wanted, k_previous - max_step), k_previous + max_step)
@@ -280,9 +291,9 @@ class ForcePid(LeafSystem):
         setpoint = float(self._setpoint.Eval(context)[0])
         memory = context.get_discrete_state(self._measure)
         mu_hat, latch = memory.GetAtIndex(1), memory.GetAtIndex(2)
+        speed = float(self._speed.Eval(context)[0]) if self._speed.HasValue(context) else 0.0
         if config.friction_cone:
-            moving = (config.sliding_speed_mps > 0.0 and self._speed.HasValue(context)
-                      and float(self._speed.Eval(context)[0]) >= config.sliding_speed_mps)
+            moving = config.sliding_speed_mps > 0.0 and speed >= config.sliding_speed_mps
             force, ratio, w = friction_cone_measure(
                 F_W, a, mu_hat, config.sliding_ratio_low, config.sliding_ratio_high,
                 sliding=moving and latch > 0.5)
@@ -298,7 +309,7 @@ class ForcePid(LeafSystem):
             force = float(F_W @ a)
         state.set_value(self._measure, [force, mu_hat, latch])
         x = context.get_discrete_state(self._state).get_value()
-        state.set_value(self._state, force_pid_step(x, setpoint, force, config))
+        state.set_value(self._state, force_pid_step(x, setpoint, force, config, speed))
 
     def _calc_k(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()

@@ -90,6 +90,17 @@ class TrajectoryConfig:
     """Period of the discrete update that advances the phase clock [s]."""
     pause_run_on_force_loss: bool = False
     """If true, motion along a path also stops whenever ``force_reached`` drops."""
+    friction_feedforward_coefficient: float = 0.0
+    """μ of the friction in the expected contact force ``F_expected_W`` while the path
+    runs [-]: F* (a + μ w t̂), t̂ the path's direction across a, w = tanh(ṡ / ``friction_
+    feedforward_speed_mps``). A sliding tool drags the object along with μN; the
+    stabiliser's predicted contact wrench (from ``F_expected_W``) then carries it rather
+    than the estimate's lag. 0 = along a only."""
+    friction_feedforward_speed_mps: float = 0.002
+    """Path speed over which the expected friction fades in and out [m/s]."""
+    friction_feedforward_arm: bool = False
+    """Put the expected friction into ``F_setpoint_W`` too (the arm controller's force
+    feed-forward pushes with it); False: ``F_setpoint_W`` is F* a."""
 
 
 class Phase(enum.IntEnum):
@@ -300,6 +311,8 @@ class _Sample:
     path_index: int
     joint_move: np.ndarray = dataclasses.field(default_factory=lambda: _NO_JOINT_MOVE)
     s_dot_mps: float = 0.0
+    F_W: np.ndarray | None = None
+    """The set force of the tool on the object, W [N]; None = force_N a_W."""
 
 
 _NO_JOINT_MOVE = np.zeros(9)
@@ -343,6 +356,8 @@ class ToolTrajectorySource(LeafSystem):
       V_WG_desired (6,)       desired spatial velocity of G in W, Drake order
                               [ω_WG_W (rad/s), v_WG_W (m/s)]
       F_setpoint_W (3,)       force the tool is to exert on the object, W [N]
+      F_expected_W (3,)       the force with the expected sliding friction
+                              (``friction_feedforward_coefficient``), W [N]
                               (= force_setpoint_N · a)
       force_setpoint_N (1,)   its magnitude [N]
       approach_W (3,)         unit approach direction a (= +z of G desired), W [-]
@@ -408,7 +423,16 @@ class ToolTrajectorySource(LeafSystem):
         self._declare_vector("R_WG_desired", 9,
                              lambda s: s.X_WG.rotation().matrix().flatten(), deps)
         self._declare_vector("V_WG_desired", 6, lambda s: s.V_WG, deps)
-        self._declare_vector("F_setpoint_W", 3, lambda s: s.force_N * s.a_W, deps)
+        def along_a(s: _Sample) -> np.ndarray:
+            return s.force_N * s.a_W
+
+        def expected(s: _Sample) -> np.ndarray:
+            return along_a(s) if s.F_W is None else s.F_W
+
+        self._declare_vector(
+            "F_setpoint_W", 3, expected if self._config.friction_feedforward_arm else along_a,
+            deps)
+        self._declare_vector("F_expected_W", 3, expected, deps)
         self._declare_vector("approach_W", 3, lambda s: s.a_W, deps)
         self._declare_vector("force_setpoint_N", 1, lambda s: [s.force_N], deps)
         self._declare_vector("path_s_m", 1, lambda s: [s.s_m], deps)
@@ -514,8 +538,16 @@ class ToolTrajectorySource(LeafSystem):
             V[:3] = w
             V[3:] = tangent * sdot - r_tip * w_cross_a
             X = RigidTransform(RotationMatrix(R), p - r_tip * a)
+            F_W = None
+            mu = self._config.friction_feedforward_coefficient
+            if mu > 0.0 and sdot > 0.0:
+                across = tangent - float(tangent @ a) * a
+                norm = float(np.sqrt(across @ across))
+                if norm > 1e-9:
+                    weight = np.tanh(sdot / self._config.friction_feedforward_speed_mps)
+                    F_W = force * (a + (mu * weight / norm) * across)
             return _Sample(X, V, force, a, s, int(seg.phase), seg.path_index,
-                           s_dot_mps=sdot)
+                           s_dot_mps=sdot, F_W=F_W)
         if seg.profile is not None:  # straight moves
             lam, lam_dot = seg.profile.at(tau)
             p0, p1 = seg.X_start.translation(), seg.X_end.translation()

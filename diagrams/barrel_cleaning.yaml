@@ -218,7 +218,17 @@ stabiliser:
   feedforward_from_setpoint: true
   # 0.02 s with the 40 rad/s observer (its estimate is later than at 50 rad/s; 0.03 s
   # let the vehicle tilt 0.334 deg on the transverse 90 N segment, 0.02 s 0.282 deg).
-  feedforward_filter_s: 0.02
+  # 0.01 s once the predicted wrench carried the friction (trajectory above): what is
+  # left to the estimate is where the barrel's normal turns at the fouling's edges (the
+  # arm's roll moment on the vehicle -51 -> -8 N m in 0.6 s, seed 6, 94.8-95.4 s; the
+  # thrusters 3-5 N m behind it for 0.3 s). Measured, full runs (transverse 90 N tilt;
+  # from-2 s force L 60/90/60; T 60/90 %; deviation max L / T), 0.02 -> 0.01 s:
+  #   seed 4  0.250 -> 0.231 deg  0.33/0.27/0.43; 0.38/0.48 -> 0.32/0.27/0.44; 0.38/0.45  1.36/1.69 -> 1.41/1.60 mm
+  #   seed 5  0.251 -> 0.236 deg  0.31/0.26/0.45; 0.46/0.47 -> 0.30/0.26/0.47; 0.46/0.44  1.18/1.87 -> 1.22/1.86 mm
+  #   seed 6  0.297 -> 0.263 deg  0.32/0.27/0.49; 0.40/0.42 -> 0.32/0.27/0.50; 0.39/0.41  1.38/1.62 -> 1.29/1.65 mm
+  #   seed 7  0.280 -> 0.270 deg  0.33/0.21/0.49; 0.40/0.47 -> 0.38/0.22/0.49; 0.39/0.45  1.90/1.65 -> 1.35/1.61 mm
+  # (every segment settled within 0.81 s both ways).
+  feedforward_filter_s: 0.01
   feedforward_lead_s: 0.1
 camera:
   rate_hz: 2.0

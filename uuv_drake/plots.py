@@ -104,7 +104,8 @@ def plot_forces(series, path_name: str, path_index: int, path: Path) -> None:
     ax.set_ylabel("force on the object [N]")
     ax.set_title(f"{path_name}: contact force components (cf. seed Fig. 5)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right", fontsize="small")
+    # Below the axes: inside, it hid the tangential force at the path's end.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, fontsize="small")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -356,10 +356,11 @@ class ToolTrajectorySource(LeafSystem):
       V_WG_desired (6,)       desired spatial velocity of G in W, Drake order
                               [ω_WG_W (rad/s), v_WG_W (m/s)]
       F_setpoint_W (3,)       force the tool is to exert on the object, W [N]
+                              (= force_setpoint_N · a; F_expected_W with
+                              ``friction_feedforward_arm``)
+      force_setpoint_N (1,)   its magnitude along a [N]
       F_expected_W (3,)       the force with the expected sliding friction
                               (``friction_feedforward_coefficient``), W [N]
-                              (= force_setpoint_N · a)
-      force_setpoint_N (1,)   its magnitude [N]
       approach_W (3,)         unit approach direction a (= +z of G desired), W [-]
       path_s_m (1,)           arc length reached along the current path [m]
       path_speed_mps (1,)     its rate ds/dt while a path runs, else 0 [m/s]

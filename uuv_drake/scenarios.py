@@ -36,8 +36,7 @@ from uuv_drake.plant.disturbance import DisturbanceConfig
 from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicsConfig
 from uuv_drake.plant.scene import ArmConfig, ObjectConfig, PlantConfig, VehicleConfig
 from uuv_drake.plant.thrusters import ThrusterConfig
-
-DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
+from uuv_drake.resources import DIAGRAMS_DIR
 
 
 @dataclasses.dataclass
@@ -115,14 +114,19 @@ class Scenario:
 
 
 def list_scenarios() -> list[str]:
-    """Names of the scenarios shipped in ``diagrams/``."""
+    """Names of the scenarios shipped with the package (``diagrams/``)."""
     return sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
 
 
 def resolve_scenario_path(name_or_path: str) -> Path:
-    """A scenario name (``hover``) or a path to a YAML file -> the file."""
+    """A scenario name (``hover``) or a path to a YAML file -> the file.
+
+    A path is a name ending ``.yaml``/``.yml`` or an existing file; anything else
+    is a shipped scenario's name, so a folder ``hover/`` in the working directory
+    does not shadow the scenario ``hover``.
+    """
     candidate = Path(name_or_path)
-    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+    if candidate.suffix in (".yaml", ".yml") or candidate.is_file():
         if not candidate.is_file():
             raise ScenarioError(f"scenario file not found: {name_or_path}")
         return candidate

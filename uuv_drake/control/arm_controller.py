@@ -44,6 +44,7 @@ from scipy.linalg.lapack import dposv
 
 from uuv_drake.geometry import cross3, so3_exp, so3_log
 from uuv_drake.plant.scene import ARM_JOINTS, resolve_tool_model
+from uuv_drake.resources import MODELS_DIR
 
 __all__ = [
     "ArmController",
@@ -58,7 +59,6 @@ __all__ = [
     "weight_tool_roll",
 ]
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 NUM_ARM_JOINTS = len(ARM_JOINTS)
 
 

@@ -25,10 +25,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.solvers import Solve
 
 from uuv_drake.errors import InputDataError, UnreachablePathError
+from uuv_drake.resources import MODELS_DIR
 
 __all__ = ["ArmIkModel", "ReachabilityConfig", "check_reachable", "path_tool_poses"]
-
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 
 
 @dataclasses.dataclass

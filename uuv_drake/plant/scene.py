@@ -25,8 +25,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from uuv_drake.errors import ScenarioError
 from uuv_drake.plant.objects import ObjectConfig, add_object, add_seabed
-
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+from uuv_drake.resources import MODELS_DIR
 
 ARM_JOINTS = tuple(f"puma_joint_{i}" for i in range(1, 7))
 

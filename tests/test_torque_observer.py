@@ -183,8 +183,8 @@ def test_observer_converges_to_JtF_with_arm_held_by_pd_and_friction():
 
 def test_sensor_variant_is_true_shaft_torque_plus_seeded_noise():
     drives = JointDrivesConfig()
-    config = TorqueObserverConfig(kind="sensor", seed=7)
-    sensor = TorqueObserver(config, drives)
+    config = TorqueObserverConfig(kind="sensor")
+    sensor = TorqueObserver(config, drives, seed=7)
     context = sensor.CreateDefaultContext()
     truth = np.array([10.0, -20.0, 5.0, 1.0, -1.0, 0.5])
     sensor.GetInputPort("shaft_torque").FixValue(context, truth)
@@ -199,3 +199,31 @@ def test_sensor_variant_is_true_shaft_torque_plus_seeded_noise():
     np.testing.assert_allclose(samples.std(axis=0), std, rtol=0.05)
     with pytest.raises(ValueError, match="observer"):
         TorqueObserver(TorqueObserverConfig(kind="kalman"), drives)
+
+
+def _sensor_samples(seed: int, steps: int = 5) -> np.ndarray:
+    sensor = TorqueObserver(TorqueObserverConfig(kind="sensor"), JointDrivesConfig(), seed=seed)
+    context = sensor.CreateDefaultContext()
+    sensor.GetInputPort("shaft_torque").FixValue(context, np.zeros(6))
+    simulator = Simulator(sensor, context)
+    samples = []
+    for k in range(steps):
+        simulator.AdvanceTo(k * 1e-3)
+        samples.append(sensor.GetOutputPort("tau_load_observed").Eval(context).copy())
+    return np.array(samples)
+
+
+def test_sensor_noise_follows_the_seed():
+    np.testing.assert_array_equal(_sensor_samples(3), _sensor_samples(3))
+    assert not np.allclose(_sensor_samples(3), _sensor_samples(4))
+
+
+def test_diagram_passes_the_scenario_seed_to_the_torque_sensor():
+    from uuv_drake.diagram import make_diagram
+    from uuv_drake.scenarios import load_scenario
+
+    scenario = load_scenario("barrel_cleaning", ["seed=5", "observer.kind=sensor"])
+    sensor = make_diagram(scenario).GetSubsystemByName("torque_observer")
+    expected = TorqueObserver(TorqueObserverConfig(kind="sensor"), JointDrivesConfig(), seed=5)
+    np.testing.assert_array_equal(sensor._rng.standard_normal(6),
+                                  expected._rng.standard_normal(6))

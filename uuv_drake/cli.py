@@ -1,16 +1,60 @@
 """Command line: ``uuv-drake run | identify | analyze | list``.
 
-Every user error (bad scenario, bad file, unreachable path, ...) is a
-``UuvDrakeError``; it is printed as one line and the exit code is 2.
+Every user error (bad scenario, bad value, bad file, unreachable path, an ``--out``
+that may not be written, ...) is a ``UuvDrakeError``: one line on stderr,
+``uuv-drake: error: ...``, exit code 2, before anything is simulated. A run that goes
+wrong (``SimulationError``: non-finite state, failed solver) exits with 3. Scenario
+warnings (absurd but valid values) are one line each, ``uuv-drake: warning: ...``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import shlex
 import sys
+import warnings
 from pathlib import Path
 
-from uuv_drake.errors import UuvDrakeError
+from uuv_drake.errors import SimulationError, UuvDrakeError
+
+EXIT_BAD_INPUT = 2
+EXIT_RUN_FAILED = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are one-line UuvDrakeErrors (exit 2, no usage block)."""
+
+    def error(self, message: str):
+        raise UuvDrakeError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _yaml_number(value: float) -> str:
+    """A float as YAML reads it back (YAML spells NaN and infinity .nan, .inf)."""
+    if math.isnan(value):
+        return ".nan"
+    if math.isinf(value):
+        return ".inf" if value > 0 else "-.inf"
+    return repr(value)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ours = version("uuv_drake")
+    except PackageNotFoundError:
+        ours = "unknown"
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:
+        drake = "unknown"
+    python = ".".join(str(v) for v in sys.version_info[:3])
+    return f"uuv-drake {ours} (drake {drake}, Python {python})"
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"uuv-drake: warning: {message}", file=sys.stderr)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -21,10 +65,12 @@ def _run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     if args.duration is not None:
-        overrides.append(f"duration_s={args.duration}")
+        overrides.append(f"duration_s={_yaml_number(args.duration)}")
     scenario = load_scenario(args.scenario, overrides)
     out = Path(args.out) if args.out else Path("out") / scenario.name
-    result = run_scenario(scenario, out, meshcat=args.meshcat, progress=not args.quiet)
+    command = shlex.join(["uuv-drake", *args.argv])
+    result = run_scenario(scenario, out, meshcat=args.meshcat, progress=not args.quiet,
+                          command=command)
     print(result.summary())
     return 0
 
@@ -49,16 +95,18 @@ def _list(_: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="uuv-drake",
         description="UUV + PUMA arm: identification, tool paths and sensorless force control in Drake.",
     )
+    parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write outputs to --out")
     run.add_argument("scenario", nargs="?", default="barrel_cleaning",
                      help="scenario name in diagrams/ or a path to a YAML file")
-    run.add_argument("--out", help="output folder (default out/<scenario>/)")
+    run.add_argument("--out", help="output folder (default out/<scenario>/); an existing one "
+                     "is replaced only if an earlier uuv-drake run wrote it")
     run.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view")
     run.add_argument("--duration", type=float, help="simulated time [s] (overrides duration_s)")
     run.add_argument("--seed", type=int, help="random seed (overrides seed)")
@@ -83,17 +131,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        if argv and argv[0] == "identify":
-            return _identify(argv[1:])
-        args = build_parser().parse_args(argv)
-        return args.func(args)
-    except UuvDrakeError as e:
-        print(f"uuv-drake: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("uuv-drake: interrupted", file=sys.stderr)
-        return 130
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            if argv and argv[0] == "identify":
+                return _identify(argv[1:])
+            args = build_parser().parse_args(argv)
+            args.argv = argv
+            return args.func(args)
+        except SimulationError as e:
+            print(f"uuv-drake: run failed: {e}", file=sys.stderr)
+            return EXIT_RUN_FAILED
+        except UuvDrakeError as e:
+            print(f"uuv-drake: error: {_one_line(str(e))}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("uuv-drake: interrupted", file=sys.stderr)
+            return 130
+
+
+def _one_line(message: str) -> str:
+    return " ".join(message.split()) or "unknown error"
 
 
 if __name__ == "__main__":

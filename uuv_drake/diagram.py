@@ -311,7 +311,8 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
 
     drives = builder.AddSystem(JointDrives(scenario.drives))
     drives.set_name("joint_drives")
-    observer = builder.AddSystem(TorqueObserver(scenario.observer, scenario.drives))
+    observer = builder.AddSystem(TorqueObserver(scenario.observer, scenario.drives,
+                                                  seed=scenario.seed))
     observer.set_name("torque_observer")
     import dataclasses
 

@@ -23,3 +23,16 @@ class IdentificationError(UuvDrakeError):
 
 class UnreachablePathError(UuvDrakeError):
     """A tool path point lies outside the arm's workspace from the current vehicle pose."""
+
+
+class OutputFolderError(UuvDrakeError):
+    """``--out`` names a file, an unwritable place, or a folder that uuv-drake did not write."""
+
+
+class SimulationError(UuvDrakeError):
+    """A run that went wrong: a non-finite state or signal, or a failed solver (exit code 3)."""
+
+
+class ScenarioWarning(UserWarning):
+    """A scenario value that is valid but unusual (a 100 m/s current, a 10 000 s run);
+    the message is one line naming the key and the value."""

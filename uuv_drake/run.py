@@ -1,25 +1,34 @@
 """``run_scenario``: simulate one scenario and write its outputs.
 
-Outputs in ``out`` (written to a temporary folder first and moved into place
-at the end, so a failed run leaves nothing half-written):
-``metrics.json``, ``plots/*.png``, ``recording.html``, ``diagram.svg``.
+Outputs in ``out`` (written to a staging folder first and moved into place at the
+end, so a failed run leaves nothing half-written; ``out`` itself is checked before
+anything is built, and only a folder an earlier run wrote is ever replaced, see
+:mod:`uuv_drake.outputs`): ``metrics.json``, ``plots/*.png``, ``recording.html``,
+``diagram.svg``.
+
+A run that goes wrong (a state or logged signal turns non-finite, Drake's solver or
+the thrust allocation fails) raises :class:`SimulationError` naming the first
+non-finite signal and its time, and writes nothing.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import math
 import shutil
 import subprocess
-import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 
 from uuv_drake.diagram import make_diagram
+from uuv_drake.errors import SimulationError
+from uuv_drake.outputs import staged_out_folder
 from uuv_drake.scenarios import with_overrides
 
 
@@ -85,8 +94,17 @@ def simulate(diagram, scenario, *, progress: bool = True, meshcat: Meshcat | Non
     start = time.perf_counter()
     t = 0.0
     while t < scenario.duration_s - 1e-9:
-        t = min(t + chunk_s, scenario.duration_s)
-        simulator.AdvanceTo(t)
+        t_before, t = t, min(t + chunk_s, scenario.duration_s)
+        try:
+            simulator.AdvanceTo(t)
+        except SimulationError as e:
+            bar.close()
+            raise SimulationError(f"{e} at t = {context.get_time():.3f} s") from None
+        except RuntimeError as e:
+            bar.close()
+            raise SimulationError(f"the simulation failed at t = {context.get_time():.3f} s: "
+                                  f"{str(e).strip().splitlines()[0]}") from None
+        _check_finite(diagram, context, t_before, bar)
         if t > renderer_done_s:
             from uuv_drake.perception.camera import release_renderer
 
@@ -101,20 +119,20 @@ def simulate(diagram, scenario, *, progress: bool = True, meshcat: Meshcat | Non
     return simulator, wall_s
 
 
-def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool = True) -> RunResult:
-    """Build, simulate and write every output of ``scenario`` into ``out``."""
+def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool = True,
+                 command: str = "") -> RunResult:
+    """Build, simulate and write every output of ``scenario`` into ``out``.
+
+    Raises OutputFolderError before anything is built when ``out`` may not be written,
+    SimulationError when the run goes wrong. ``command`` is recorded in the folder's
+    marker file."""
     from uuv_drake import metrics as metrics_module
     from uuv_drake import plots
 
-    out = Path(out)
-    staging = Path(tempfile.mkdtemp(prefix=".uuv_drake_run_", dir=out.parent if out.parent.exists()
-                                    else None))
-    try:
+    with staged_out_folder(Path(out), command) as staging:
         viewer = None
         if meshcat or scenario.output.recording:
-            viewer = Meshcat(MeshcatParams()) if meshcat else Meshcat()
-            if meshcat:
-                print(f"Meshcat: {viewer.web_url()}")
+            viewer = _meshcat(live=meshcat)
         diagram = make_diagram(scenario, meshcat=viewer, mesh_dir=staging / "meshes")
         simulator, wall_s = simulate(diagram, scenario, progress=progress, meshcat=viewer)
         logs = metrics_module.collect_logs(diagram, simulator.get_context())
@@ -144,13 +162,67 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
         if scenario.output.diagram_svg:
             write_diagram_svg(diagram, staging / "diagram.svg")
         shutil.rmtree(staging / "meshes", ignore_errors=True)
-        if out.exists():
-            shutil.rmtree(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(staging), str(out))
+    return RunResult(metrics, Path(out), logs)
+
+
+def _meshcat(live: bool) -> Meshcat:
+    """A Meshcat for the recording (its 'listening at' log line kept quiet) or, live,
+    one whose address is printed."""
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)
+    try:
+        viewer = Meshcat(MeshcatParams()) if live else Meshcat()
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return RunResult(metrics, out, logs)
+        drake_log.setLevel(level)
+    if live:
+        print(f"Meshcat: {viewer.web_url()}")
+    return viewer
+
+
+def _check_finite(diagram, context, since_s: float, bar) -> None:
+    """SimulationError naming the first non-finite logged signal (and its time) after
+    ``since_s``, or the first subsystem whose state is non-finite."""
+    from uuv_drake import metrics as metrics_module
+
+    bad = _first_nonfinite_state(diagram, context)
+    if bad is None:
+        return
+    first = None
+    for name, (t, data) in metrics_module.collect_logs(diagram, context).items():
+        if not data.size:
+            continue
+        column_bad = ~np.all(np.isfinite(data), axis=0) & (t >= since_s - 1e-12)
+        if np.any(column_bad):
+            k = int(np.argmax(column_bad))
+            if first is None or t[k] < first[1]:
+                first = (name, float(t[k]))
+    bar.close()
+    now = context.get_time()
+    if first is not None:
+        raise SimulationError(f"the simulation went non-finite: signal '{first[0]}' at "
+                              f"t = {first[1]:.3f} s (state of '{bad}' at t = {now:.3f} s)")
+    raise SimulationError(f"the simulation went non-finite: state of '{bad}' by "
+                          f"t = {now:.3f} s")
+
+
+def _first_nonfinite_state(diagram, context) -> str | None:
+    """Name of the first subsystem whose continuous or discrete state is non-finite."""
+    state = context.get_continuous_state_vector().CopyToVector()
+    discrete = context.get_discrete_state()
+    finite = np.all(np.isfinite(state)) and all(
+        np.all(np.isfinite(discrete.get_vector(i).value()))
+        for i in range(discrete.num_groups()))
+    if finite:
+        return None
+    for system in diagram.GetSystems():
+        sub = system.GetMyContextFromRoot(context)
+        values = [sub.get_continuous_state_vector().CopyToVector()]
+        groups = sub.get_discrete_state()
+        values += [groups.get_vector(i).value() for i in range(groups.num_groups())]
+        if not all(np.all(np.isfinite(v)) for v in values):
+            return system.get_name()
+    return "diagram"
 
 
 def _finite(value):

@@ -31,7 +31,7 @@ import dataclasses
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from uuv_drake.errors import ScenarioError
+from uuv_drake.errors import ScenarioError, SimulationError
 
 WRENCH_SIZE = 6
 """Length of a wrench in Drake SpatialForce order [m; f]."""
@@ -192,8 +192,14 @@ class ThrustAllocator:
         self.last_saturated = False
 
     def thrusts(self, wrench: np.ndarray) -> np.ndarray:
-        """Thrusts T (n,) [N] for the wrench (6,) [N m, N], Drake order, about the CB in V."""
+        """Thrusts T (n,) [N] for the wrench (6,) [N m, N], Drake order, about the CB in V.
+
+        Raises SimulationError for a non-finite wrench, or when the QP fails (a clipped
+        pseudo-inverse would hide a run that has gone wrong)."""
         T = self.B_pinv @ wrench
+        if not np.all(np.isfinite(T)):
+            raise SimulationError("thrust allocation: non-finite wrench demand "
+                                  f"{np.array2string(np.asarray(wrench), precision=3)}")
         if np.all(T >= self.thrust_min_N) and np.all(T <= self.thrust_max_N):
             self.last_saturated = False
             return T
@@ -203,7 +209,9 @@ class ThrustAllocator:
         )
         result = self._solver.Solve(self._prog)
         if not result.is_success():
-            return np.clip(T, self.thrust_min_N, self.thrust_max_N)
+            raise SimulationError(
+                f"thrust allocation: the QP failed ({result.get_solution_result()}) for the "
+                f"wrench {np.array2string(wrench, precision=3)}")
         # Interior-point solutions sit a hair inside the bounds; put them on them.
         return np.clip(result.GetSolution(self._T), self.thrust_min_N, self.thrust_max_N)
 

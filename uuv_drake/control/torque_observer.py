@@ -57,8 +57,6 @@ class TorqueObserverConfig:
         default_factory=lambda: [0.2, 0.4, 0.2, 0.05, 0.05, 0.05]
     )
     """Sensor variant: standard deviation of the per-sample torque noise [N m]."""
-    seed: int = 0
-    """Sensor variant: seed of the noise generator (the diagram passes the scenario's)."""
 
 
 class TorqueObserver(LeafSystem):
@@ -74,8 +72,9 @@ class TorqueObserver(LeafSystem):
                                  along the joint axis (= drive torque in static balance) [N m]
     """
 
-    def __init__(self, config: TorqueObserverConfig, drives: JointDrivesConfig):
-        """``drives`` is the drive model the observer assumes (nominal friction, limits, N² I)."""
+    def __init__(self, config: TorqueObserverConfig, drives: JointDrivesConfig, *, seed: int = 0):
+        """``drives`` is the drive model the observer assumes (nominal friction, limits, N² I);
+        ``seed`` seeds the sensor variant's noise (the diagram passes the scenario's)."""
         super().__init__()
         if config.kind not in ("observer", "sensor"):
             raise ValueError(f"TorqueObserverConfig.kind '{config.kind}': use 'observer' or 'sensor'")
@@ -103,7 +102,8 @@ class TorqueObserver(LeafSystem):
         else:
             self._shaft = self.DeclareVectorInputPort(name="shaft_torque", size=n)
             self._noise_std = np.asarray(config.sensor_noise_std_Nm, dtype=float)
-            self._rng = np.random.default_rng(config.seed)
+            self._seed = seed
+            self._rng = np.random.default_rng(seed)
             self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize_sensor)
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=config.period_s, offset_sec=0.0, update=self._update_sensor
@@ -137,7 +137,7 @@ class TorqueObserver(LeafSystem):
 
     def _initialize_sensor(self, context: Context, state: DiscreteValues) -> None:
         # Re-seed so that every simulation from initialisation draws the same noise.
-        self._rng = np.random.default_rng(self._config.seed)
+        self._rng = np.random.default_rng(self._seed)
         self._update_sensor(context, state)
 
     def _update_sensor(self, context: Context, state: DiscreteValues) -> None:

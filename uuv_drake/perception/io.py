@@ -400,6 +400,18 @@ def _check_mesh(surface: TriangleSurface, name: str, units: UnitCheckParams) -> 
             "fix the mesh export"
         )
     check_cloud(surface.vertices, name, units)
+    V, T = surface.vertices, surface.triangles
+    if not np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]).any():
+        raise InputDataError(f"{name} has only degenerate (zero-area) faces; export the surface")
+
+
+def _check_model_cloud(points: np.ndarray, name: str, units: UnitCheckParams) -> np.ndarray:
+    P = check_cloud(points, name, units)
+    if not np.ptp(P, axis=0).any():
+        raise InputDataError(
+            f"{name} has all its {len(P)} points at one place; a model needs its surface"
+        )
+    return P
 
 
 def _obj_line_counts(path: Path) -> tuple[int, int]:
@@ -423,7 +435,7 @@ def load_model(model, *, params: ModelParams | None = None) -> ModelCloud:
         P, N = sample_surface(model, params)
         return ModelCloud(P, N, model, "TriangleSurface")
     if not isinstance(model, (str, Path)):
-        P = check_cloud(model, "model cloud", params.units)
+        P = _check_model_cloud(model, "model cloud", params.units)
         return ModelCloud(P, None, None, "array")
     path = Path(model)
     _require_file(path, "model")
@@ -463,5 +475,5 @@ def load_model(model, *, params: ModelParams | None = None) -> ModelCloud:
         P, N = sample_surface(surface, params)
         return ModelCloud(P, N, surface, str(path))
     P, _ = _read_cloud_file(path, "model")  # a PLY without faces is a cloud
-    points = check_cloud(P, f"model cloud {path.name}", params.units)
+    points = _check_model_cloud(P, f"model cloud {path.name}", params.units)
     return ModelCloud(points, None, None, str(path))

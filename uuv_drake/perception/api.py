@@ -7,14 +7,18 @@ verified" (accepted False with a reason) rather than a wrong pose.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import io
 import json
+import os
 import sys
+import tempfile
 import time
 
 import numpy as np
 
-from uuv_drake.errors import IdentificationError, InputDataError
+from uuv_drake.errors import IdentificationError, UuvDrakeError
 from uuv_drake.geometry import TriangleSurface
 from uuv_drake.perception.io import ModelParams, SceneCloud, check_cloud, load_model, load_scene
 from uuv_drake.perception.registration import (
@@ -203,22 +207,120 @@ def _facing(points: np.ndarray, camera: np.ndarray) -> np.ndarray:
     return remove_hidden_points(points, camera)
 
 
+EXIT_ACCEPTED = 0
+EXIT_NOT_ACCEPTED = 1
+# Exit status 2 (bad input) belongs to uuv_drake.cli: identify_main raises the UuvDrakeError
+# and the CLI prints it as its one error line, as for every subcommand.
+
+_IDENTIFY_EPILOG = """\
+exit status:
+  0  the object was found and verified (accepted)
+  1  it was not: not found in the scene, or the check paths did not verify it
+  2  bad input: a missing, unreadable or empty file, all-NaN points, coordinates in
+     millimetres or otherwise implausible, a bad option
+
+output:
+  Without --json, a short report on stdout.  With --json, stdout holds exactly one JSON
+  document and nothing else, whatever the exit status: for 0 and 1 the result (its first
+  keys pose, fitness, inlier_rmse_m, Q_m, accepted, time_ms); for 2 {"error": MESSAGE}.
+  Bad input is also the one line "uuv-drake: error: MESSAGE" on stderr, and nothing else
+  there.  What Open3D and Drake print themselves never reaches stdout: after a result it
+  goes to stderr, and with bad input it is dropped."""
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse whose errors are one-line UuvDrakeErrors (exit 2, no usage block)."""
+
+    def error(self, message: str):
+        raise UuvDrakeError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _wants_json(argv: list[str]) -> bool:
+    """Whether argv asks for --json (as argparse reads it, abbreviations included), so that
+    an error in the other arguments is answered in JSON too."""
+    parser = _ArgumentParser(add_help=False)
+    parser.add_argument("--json", action="store_true")
+    try:
+        return parser.parse_known_args(argv)[0].json
+    except UuvDrakeError:
+        return False
+
+
+@dataclasses.dataclass
+class _Captured:
+    text: str = ""
+
+
+@contextlib.contextmanager
+def _output_captured(captured: _Captured):
+    """Everything written inside to file descriptors 1 and 2 (Open3D's C++ log, RPly, Drake's
+    spdlog) and to sys.stdout / sys.stderr goes into ``captured.text`` instead."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        saved = (os.dup(1), os.dup(2))
+    except OSError:  # no descriptors to redirect (closed): nothing native can leak there
+        saved = None
+    python_text = io.StringIO()
+    with (
+        tempfile.TemporaryFile() as sink,
+        contextlib.redirect_stdout(python_text),
+        contextlib.redirect_stderr(python_text),
+    ):
+        if saved:
+            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            if saved:
+                os.dup2(saved[0], 1)
+                os.dup2(saved[1], 2)
+                os.close(saved[0])
+                os.close(saved[1])
+            sink.seek(0)
+            native = sink.read().decode("utf-8", errors="replace")
+            captured.text = native + python_text.getvalue()
+
+
 def identify_main(argv: list[str] | None = None) -> int:
-    """Body of ``uuv-drake identify --model FILE --scene FILE [--json]``; returns the exit code."""
-    parser = argparse.ArgumentParser(
+    """Body of ``uuv-drake identify --model FILE --scene FILE [--json]``.
+
+    Returns the exit status, 0 accepted or 1 not accepted; bad input raises the
+    UuvDrakeError that ``uuv_drake.cli.main`` prints as its one error line (exit 2), after
+    the JSON error document on stdout when --json is given.  See ``_IDENTIFY_EPILOG``.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = _ArgumentParser(
         prog="uuv-drake identify",
         description="Find a known object (mesh or cloud) in a scanned point cloud and verify it.",
+        epilog=_IDENTIFY_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--model", required=True, help="model mesh (OBJ/STL/PLY) or cloud")
     parser.add_argument("--scene", required=True, help="scene cloud (PLY/PCD/XYZ) in metres")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    parser.add_argument(
+        "--json", action="store_true",
+        help="print exactly one JSON document on stdout (the result, or {\"error\": ...})",
+    )  # fmt: skip
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the registration")
+    captured = _Captured()
     try:
-        result = identify(args.model, args.scene, seed=args.seed)
-    except InputDataError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        args = parser.parse_args(argv)
+        with _output_captured(captured):
+            import open3d as o3d
+
+            with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+                result = identify(args.model, args.scene, seed=args.seed)
+    except UuvDrakeError as exc:
+        # The error line is the whole of stderr: what the libraries said before it is dropped.
+        if _wants_json(argv):
+            print(json.dumps({"error": " ".join(str(exc).split())}))
+        raise
+    except BaseException:
+        sys.stderr.write(captured.text)  # an unexpected failure: keep what led to it
+        raise
+    sys.stderr.write(captured.text)
     if args.json:
         print(json.dumps(result.to_json_dict()))
     else:
@@ -229,4 +331,4 @@ def identify_main(argv: list[str] | None = None) -> int:
         print(f"  fitness {result.fitness:.3f}  inlier RMSE {result.inlier_rmse_m * 1e3:.2f} mm")
         print(f"  Q {result.Q_m * 1e3:.2f} mm (threshold {result.threshold_m * 1e3:.2f} mm)"
               f"  time {result.time_ms:.0f} ms")  # fmt: skip
-    return 0
+    return EXIT_ACCEPTED if result.accepted else EXIT_NOT_ACCEPTED

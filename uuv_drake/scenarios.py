@@ -7,16 +7,28 @@ dataclass of its own parameters in its own module; this module composes them.
 Overrides (``uuv-drake run NAME --set a.b=value``) are applied to the YAML tree
 before the typed load, so they are checked exactly like the file: an unknown
 key is an error naming the key (as a dotted path) and the file.
+
+Every field declares its type, unit and valid range next to it (``param`` of
+:mod:`uuv_drake.schema`); loading checks them all, then the fields against each
+other (:func:`_check_consistency`), so that a bad value is a one-line
+``ScenarioError`` (``navigation.update_rate_hz = 0: must be > 0 [Hz]``) before
+anything is built, and an unusual one a ``ScenarioWarning``. Checks that need the
+built diagram are :func:`uuv_drake.preflight.preflight`'s.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
 
 
+
+import copy
 import dataclasses
 import typing
+import warnings
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from uuv_drake.control.arm_controller import ArmControllerConfig
 from uuv_drake.control.drives import JointDrivesConfig
@@ -26,7 +38,8 @@ from uuv_drake.control.navigation import NavigationConfig
 from uuv_drake.control.navigation_filter import NavigationFilterConfig
 from uuv_drake.control.stabiliser import StabiliserConfig
 from uuv_drake.control.torque_observer import TorqueObserverConfig
-from uuv_drake.errors import ScenarioError
+from uuv_drake.diagram import KNOWN_STAGES
+from uuv_drake.errors import ScenarioError, ScenarioWarning
 from uuv_drake.perception.camera import StereoCameraConfig
 from uuv_drake.perception.identifier import IdentificationConfig
 from uuv_drake.planning.paths import PathConfig
@@ -37,23 +50,35 @@ from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicsConfig
 from uuv_drake.plant.scene import ArmConfig, ObjectConfig, PlantConfig, VehicleConfig
 from uuv_drake.plant.thrusters import ThrusterConfig
 from uuv_drake.resources import DIAGRAMS_DIR
+from uuv_drake.schema import (
+    check_tree,
+    fail,
+    field_types,
+    is_section,
+    list_item,
+    optional_inner,
+    param,
+    section,
+    show,
+    validate,
+)
 
 
 @dataclasses.dataclass
 class OutputConfig:
     """What a run writes besides metrics.json."""
 
-    recording: bool = True
+    recording: bool = param(True)
     """Write recording.html (Meshcat StaticHtml replay)."""
-    plots: bool = True
-    diagram_svg: bool = True
-    publish_period_s: float = 0.04
+    plots: bool = param(True)
+    diagram_svg: bool = param(True)
+    publish_period_s: float = param(0.04, "s", gt=0)
     """Meshcat recording frame period [s]."""
-    log_period_s: float = 0.01
+    log_period_s: float = param(0.01, "s", gt=0)
     """Period of the signal logs used for plots and metrics [s]."""
-    transient_s: float = 0.0
+    transient_s: float = param(0.0, "s", ge=0)
     """Vehicle metrics are taken over t >= transient_s (after start-up transients) [s]."""
-    settle_band_fraction: float = 0.02
+    settle_band_fraction: float = param(0.02, "", gt=0, lt=1)
     """A force segment has settled once |normal − setpoint| stays within this fraction of
     the setpoint to the segment's end; its statistics exclude the time before."""
 
@@ -63,52 +88,49 @@ class Comparison:
     """A variant of the scenario run after it, e.g. ``{name: no_feedforward,
     set: ["stabiliser.feedforward=false"]}``."""
 
-    name: str = ""
-    set: list[str] = dataclasses.field(default_factory=list)
+    name: str = param("")
+    """Its key under ``comparisons`` in metrics.json (not empty, unique)."""
+    set: list[str] = param([], min_length=0)
+    """``--set``-style overrides, ``key=value``; checked when the scenario is loaded."""
 
 
 @dataclasses.dataclass
 class Scenario:
     """One runnable experiment: the plant, the stages in the loop, and the run."""
 
-    name: str = ""
-    description: str = ""
-    seed: int = 0
+    name: str = param("")
+    description: str = param("")
+    seed: int = param(0, "", ge=0, le=2**31 - 1)
     """Seeds every random draw of the run (noise, currents, start orientations)."""
-    duration_s: float = 10.0
+    duration_s: float = param(10.0, "s", gt=0, warn_above=3600.0)
     """Simulated time [s]."""
-    stages: list[str] = dataclasses.field(default_factory=list)
+    stages: list[str] = param([], choices=KNOWN_STAGES, min_length=0)
     """Which stages are in the loop: any of stabiliser, camera, identifier, arm_control
     (path planner, trajectory, drives, observer, estimator, force PID, arm controller),
     disturbance; the plant, hydrodynamics and thrusters are always there."""
-    plant: PlantConfig = dataclasses.field(default_factory=PlantConfig)
-    vehicle: VehicleConfig = dataclasses.field(default_factory=VehicleConfig)
-    arm: ArmConfig = dataclasses.field(default_factory=ArmConfig)
-    objects: list[ObjectConfig] = dataclasses.field(default_factory=list)
-    hydrodynamics: HydrodynamicsConfig = dataclasses.field(default_factory=HydrodynamicsConfig)
-    current: CurrentConfig = dataclasses.field(default_factory=CurrentConfig)
-    thrusters: ThrusterConfig = dataclasses.field(default_factory=ThrusterConfig)
-    camera: StereoCameraConfig = dataclasses.field(default_factory=StereoCameraConfig)
-    identification: IdentificationConfig = dataclasses.field(
-        default_factory=IdentificationConfig
-    )
-    paths: list[PathConfig] = dataclasses.field(default_factory=list)
-    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
-    trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
-    navigation: NavigationConfig = dataclasses.field(default_factory=NavigationConfig)
-    navigation_filter: NavigationFilterConfig = dataclasses.field(
-        default_factory=NavigationFilterConfig)
-    stabiliser: StabiliserConfig = dataclasses.field(default_factory=StabiliserConfig)
-    drives: JointDrivesConfig = dataclasses.field(default_factory=JointDrivesConfig)
-    observer: TorqueObserverConfig = dataclasses.field(default_factory=TorqueObserverConfig)
-    force_estimator: ForceEstimatorConfig = dataclasses.field(
-        default_factory=ForceEstimatorConfig
-    )
-    force_pid: ForcePidConfig = dataclasses.field(default_factory=ForcePidConfig)
-    arm_controller: ArmControllerConfig = dataclasses.field(default_factory=ArmControllerConfig)
-    disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
-    output: OutputConfig = dataclasses.field(default_factory=OutputConfig)
-    comparisons: list[Comparison] = dataclasses.field(default_factory=list)
+    plant: PlantConfig = section(PlantConfig)
+    vehicle: VehicleConfig = section(VehicleConfig)
+    arm: ArmConfig = section(ArmConfig)
+    objects: list[ObjectConfig] = section(list, min_length=0)
+    hydrodynamics: HydrodynamicsConfig = section(HydrodynamicsConfig)
+    current: CurrentConfig = section(CurrentConfig)
+    thrusters: ThrusterConfig = section(ThrusterConfig)
+    camera: StereoCameraConfig = section(StereoCameraConfig)
+    identification: IdentificationConfig = section(IdentificationConfig)
+    paths: list[PathConfig] = section(list, min_length=0)
+    planner: PlannerConfig = section(PlannerConfig)
+    trajectory: TrajectoryConfig = section(TrajectoryConfig)
+    navigation: NavigationConfig = section(NavigationConfig)
+    navigation_filter: NavigationFilterConfig = section(NavigationFilterConfig)
+    stabiliser: StabiliserConfig = section(StabiliserConfig)
+    drives: JointDrivesConfig = section(JointDrivesConfig)
+    observer: TorqueObserverConfig = section(TorqueObserverConfig)
+    force_estimator: ForceEstimatorConfig = section(ForceEstimatorConfig)
+    force_pid: ForcePidConfig = section(ForcePidConfig)
+    arm_controller: ArmControllerConfig = section(ArmControllerConfig)
+    disturbance: DisturbanceConfig = section(DisturbanceConfig)
+    output: OutputConfig = section(OutputConfig)
+    comparisons: list[Comparison] = section(list, min_length=0)
     """Extra runs of the same scenario with overrides (e.g. feed-forward off); their
     metrics go under ``comparisons.<name>`` in metrics.json."""
 
@@ -137,26 +159,11 @@ def resolve_scenario_path(name_or_path: str) -> Path:
     return path
 
 
-def _field_types(schema: type) -> dict[str, typing.Any]:
-    hints = typing.get_type_hints(schema)
-    return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
-
-
-def _unwrap(tp: typing.Any) -> typing.Any:
-    """Optional[X] -> X; other types unchanged."""
-    args = typing.get_args(tp)
-    if typing.get_origin(tp) is typing.Union and type(None) in args:
-        rest = [a for a in args if a is not type(None)]
-        if len(rest) == 1:
-            return rest[0]
-    return tp
-
-
 def _check_keys(tree: typing.Any, schema: typing.Any, where: str, source: str) -> None:
     """Raise ScenarioError naming the first key of ``tree`` that ``schema`` lacks."""
-    schema = _unwrap(schema)
-    if dataclasses.is_dataclass(schema) and isinstance(tree, dict):
-        fields = _field_types(schema)
+    schema = optional_inner(schema) or schema
+    if is_section(schema) and isinstance(tree, dict):
+        fields = field_types(schema)
         for key, value in tree.items():
             path = f"{where}.{key}" if where else str(key)
             if key not in fields:
@@ -165,43 +172,228 @@ def _check_keys(tree: typing.Any, schema: typing.Any, where: str, source: str) -
                     + ", ".join(fields)
                 )
             _check_keys(value, fields[key], path, source)
-    elif typing.get_origin(schema) is list and isinstance(tree, list):
-        (item,) = typing.get_args(schema)
+    elif list_item(schema) is not None and isinstance(tree, list):
         for i, value in enumerate(tree):
-            _check_keys(value, item, f"{where}.{i}", source)
-    elif typing.get_origin(schema) is dict and isinstance(tree, dict):
-        _, item = typing.get_args(schema)
-        for key, value in tree.items():
-            _check_keys(value, item, f"{where}.{key}", source)
+            _check_keys(value, list_item(schema), f"{where}.{i}", source)
+
+
+def _first_line(error: BaseException) -> str:
+    lines = str(error).strip().splitlines()
+    return lines[0] if lines else type(error).__name__
+
+
+def _plain(value: typing.Any) -> typing.Any:
+    """A default value as the YAML tree holds it (config objects as mappings)."""
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    if is_section(type(value)):
+        return yaml.safe_load(yaml_dump_typed(value))
+    return value
+
+
+def _default_in_tree(schema: typing.Any, name: str) -> typing.Any:
+    """The tree value of field ``name`` of ``schema`` where the file leaves it out:
+    its default for a list or a scalar (so that ``--set a.0=1`` edits the default
+    list), an empty mapping for a section (the typed load merges onto the default)."""
+    if not is_section(schema) or name not in field_types(schema):
+        return {}
+    if dataclasses.is_dataclass(schema):
+        field = next(f for f in dataclasses.fields(schema) if f.name == name)
+        default = (field.default_factory() if field.default_factory is not dataclasses.MISSING
+                   else field.default)
+    else:
+        default = getattr(schema(), name)
+    return {} if default is None or is_section(type(default)) else _plain(default)
 
 
 def _apply_override(tree: dict, assignment: str) -> None:
-    """Apply ``a.b.0.c=value`` to the YAML tree; value is parsed as YAML."""
+    """Apply ``a.b.0.c=value`` to the YAML tree; value is parsed as YAML.
+
+    Keys are followed through the schema: a list the file leaves out is its default,
+    an index must be one of the list's, a value is no section to descend into."""
     if "=" not in assignment:
         raise ScenarioError(f"--set expects key=value, got '{assignment}'")
     key, text = assignment.split("=", 1)
-    value = yaml.safe_load(text)
-    parts = key.strip().split(".")
+    key = key.strip()
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"--set {key}: the value '{text}' is not valid YAML: "
+                            f"{_first_line(e)}")
+    parts = key.split(".")
+    if not all(parts):
+        raise ScenarioError(f"--set expects key=value with a dotted key, got '{assignment}'")
     node: typing.Any = tree
+    schema: typing.Any = Scenario
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
+        where = ".".join(parts[:i])
+        schema = optional_inner(schema) or schema
         if isinstance(node, list):
-            try:
-                index = int(part)
-                node[index]
-            except (ValueError, IndexError):
-                raise ScenarioError(f"--set {key}: '{part}' is not an index of that list")
-            if last:
-                node[index] = value
-            else:
-                node = node[index]
+            if not part.isdigit():
+                raise ScenarioError(f"--set {key}: '{part}' is not an index of {where}")
+            index = int(part)
+            if index >= len(node):
+                raise ScenarioError(f"--set {key}: index {index} is past the end of {where} "
+                                    f"({len(node)} item{'' if len(node) == 1 else 's'})")
+            schema = list_item(schema)
+        elif isinstance(node, dict):
+            index = part
+            if not last and node.get(part) is None:
+                node[part] = _default_in_tree(schema, part)
+            schema = field_types(schema).get(part) if is_section(schema) else None
         else:
-            if last:
-                node[part] = value
-            else:
-                node = node.setdefault(part, {})
-                if node is None:
-                    node = {}
+            raise ScenarioError(f"--set {key}: {where} = {show(node)} is a value, "
+                                "not a section or a list")
+        if last:
+            node[index] = value
+        else:
+            if node[index] is None:
+                node[index] = {}
+            node = node[index]
+
+
+def _typed_load(tree: dict, source: str) -> Scenario:
+    """The typed load of ``tree``; a value of the wrong type is a one-line ScenarioError
+    (``check_tree`` names the dotted key first; this catches what it lets through)."""
+    try:
+        return yaml_load_typed(schema=Scenario, data=yaml.safe_dump(tree),
+                               retain_map_defaults=True)
+    except (RuntimeError, TypeError, ValueError, AssertionError) as e:
+        # yaml_load_typed asserts that a section's YAML is a mapping.
+        raise ScenarioError(f"{source}: {_first_line(e)}")
+
+
+def _check_values(scenario: Scenario) -> list[str]:
+    """Check every value of ``scenario`` against its declaration and the fields against
+    each other (ScenarioError); the messages of the ScenarioWarnings, not yet given."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        validate(scenario)
+        _check_consistency(scenario)
+    messages = []
+    for w in caught:
+        if issubclass(w.category, ScenarioWarning):
+            messages.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return messages
+
+
+def _load_tree(tree: dict, source: str, already_warned: typing.Collection[str] = ()) -> Scenario:
+    """The scenario the YAML ``tree`` describes, every value checked against its
+    declaration (uuv_drake.schema) and the fields against each other; warns
+    (ScenarioWarning) about unusual values except those in ``already_warned``."""
+    _check_keys(tree, Scenario, "", source)
+    check_tree(tree, Scenario)
+    scenario = _typed_load(tree, source)
+    messages = _check_values(scenario)
+    for i, comparison in enumerate(scenario.comparisons):
+        variant = copy.deepcopy(tree)
+        variant.pop("comparisons", None)
+        where = f"comparisons.{i}.set ('{comparison.name}')"
+        try:
+            for assignment in comparison.set:
+                _apply_override(variant, assignment)
+            _check_keys(variant, Scenario, "", source)
+            check_tree(variant, Scenario)
+            variant_messages = _check_values(_typed_load(variant, source))
+        except ScenarioError as e:
+            raise ScenarioError(f"{where}: {e}")
+        messages += [f"{where}: {m}" for m in variant_messages if m not in messages]
+    for message in messages:
+        if message not in already_warned:
+            warnings.warn(message, ScenarioWarning, stacklevel=3)
+    return _checked(scenario, source)
+
+
+def _check_consistency(scenario: Scenario) -> None:
+    """Raise ScenarioError where fields that are valid one by one contradict each other
+    (checks that would otherwise fail only once the simulation is under way or done)."""
+    stages = set(scenario.stages)
+    names = {}
+    for i, obj in enumerate(scenario.objects):
+        key = f"objects.{i}"
+        if not obj.name:
+            fail(f"{key}.name", obj.name, "must not be empty")
+        if obj.name in names:
+            fail(f"{key}.name", obj.name, f"must differ from {names[obj.name]}.name")
+        names[obj.name] = key
+        if obj.kind != "barrel" and (obj.dents or obj.fouling):
+            fail(f"{key}.kind", obj.kind, "must be 'barrel' for an object with dents or "
+                 "fouling (modelled on barrels only)")
+    path_names = {}
+    for i, path in enumerate(scenario.paths):
+        key = f"paths.{i}"
+        if not path.name or "/" in path.name or path.name in (".", ".."):
+            fail(f"{key}.name", path.name, "must be a plain file name (paths/<name>.csv)")
+        if path.name in path_names:
+            fail(f"{key}.name", path.name, f"must differ from {path_names[path.name]}.name")
+        path_names[path.name] = key
+        n_segments = len(path.segment_forces_N)
+        if path.segment_fractions and len(path.segment_fractions) != n_segments:
+            fail(f"{key}.segment_fractions", path.segment_fractions,
+                 f"must have one share per segment ({n_segments}, as "
+                 f"{key}.segment_forces_N) or none")
+        if path.kind == "file" and not Path(path.file).is_file():
+            fail(f"{key}.file", path.file, "must name an existing CSV or YAML file "
+                 f"({key}.kind is 'file')")
+        if "arm_control" in stages and scenario.force_pid.enabled:
+            floor = scenario.force_pid.min_active_setpoint_N
+            for j, force in enumerate(path.segment_forces_N):
+                if force < floor:
+                    warnings.warn(f"{key}.segment_forces_N.{j} = {show(force)}: below "
+                                  f"force_pid.min_active_setpoint_N = {show(floor)} [N]; "
+                                  "the force loop idles on that segment", ScenarioWarning)
+    camera = scenario.camera
+    _ordered(camera.min_range_m, camera.max_range_m, "camera.min_range_m",
+             "camera.max_range_m")
+    _ordered(camera.clipping_near_m, camera.clipping_far_m, "camera.clipping_near_m",
+             "camera.clipping_far_m")
+    pid = scenario.force_pid
+    _ordered(pid.sliding_ratio_low, pid.sliding_ratio_high, "force_pid.sliding_ratio_low",
+             "force_pid.sliding_ratio_high")
+    registration = scenario.identification.registration
+    _ordered(registration.min_size_ratio, registration.max_size_ratio,
+             "identification.registration.min_size_ratio",
+             "identification.registration.max_size_ratio", strict=False)
+    thrusters = scenario.thrusters
+    _ordered(thrusters.dead_band_rps, thrusters.max_rotor_speed_rps, "thrusters.dead_band_rps",
+             "thrusters.max_rotor_speed_rps")
+    z_V = scenario.vehicle.initial_position_W_m[2]
+    if scenario.plant.seabed and z_V <= scenario.plant.seabed_z_W_m:
+        fail("vehicle.initial_position_W_m.2", z_V,
+             f"must be above plant.seabed_z_W_m = {show(scenario.plant.seabed_z_W_m)} [m]")
+    for name in ("up_W", "axis_direction_W"):
+        vector = getattr(scenario.planner, name)
+        if not any(vector):
+            fail(f"planner.{name}", vector, "must not be zero (a direction)")
+    if "arm_control" in stages:
+        for needed in ("stabiliser", "camera", "identifier"):
+            if needed not in stages:
+                fail("stages", scenario.stages, f"must include '{needed}' with 'arm_control'")
+        if not scenario.arm.tool:
+            fail("arm.tool", False, "must be true with stage 'arm_control'")
+        if (scenario.force_estimator.vehicle_acceleration_source == "imu"
+                and not (scenario.navigation_filter.enabled and scenario.navigation_filter.imu)):
+            fail("force_estimator.vehicle_acceleration_source", "imu",
+                 "needs navigation_filter.enabled and navigation_filter.imu")
+    if "identifier" in stages and scenario.identification.object_name not in names:
+        fail("identification.object_name", scenario.identification.object_name,
+             "must be one of objects[].name: " + (", ".join(names) or "none"))
+    comparison_names = {}
+    for i, comparison in enumerate(scenario.comparisons):
+        key = f"comparisons.{i}.name"
+        if not comparison.name:
+            fail(key, comparison.name, "must not be empty")
+        if comparison.name in comparison_names:
+            fail(key, comparison.name, f"must differ from {comparison_names[comparison.name]}")
+        comparison_names[comparison.name] = key
+
+
+def _ordered(low: float, high: float, low_key: str, high_key: str, strict: bool = True) -> None:
+    if low > high or (strict and low == high):
+        fail(low_key, low, f"must be {'<' if strict else '<='} {high_key} = {show(high)}")
 
 
 def load_scenario(
@@ -210,28 +402,38 @@ def load_scenario(
 ) -> Scenario:
     """Load a scenario by name (``diagrams/NAME.yaml``) or path, with ``--set`` overrides.
 
+    Every value is checked against its declaration (type, range, length, allowed
+    values; ``uuv_drake.schema``) and the fields against each other before anything
+    is built; unusual but valid values warn (``ScenarioWarning``).
+
     Raises:
-      ScenarioError: missing file, malformed YAML, unknown key, bad value.
+      ScenarioError: missing or unreadable file, malformed YAML, unknown key, bad value.
     """
     path = resolve_scenario_path(name_or_path)
     try:
-        tree = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as e:
-        first = str(e).splitlines()[0]
-        raise ScenarioError(f"{path}: malformed YAML: {first}")
-    if not isinstance(tree, dict):
-        raise ScenarioError(f"{path}: a scenario must be a mapping at the top level")
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a UTF-8 text file; a scenario is YAML text")
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read it: {e.strerror or _first_line(e)}")
+    tree = _parse_tree(text, str(path))
     tree.setdefault("name", path.stem)
     for assignment in overrides:
         _apply_override(tree, assignment)
-    _check_keys(tree, Scenario, "", str(path))
+    return _load_tree(tree, str(path))
+
+
+def _parse_tree(text: str, source: str) -> dict:
+    """The YAML mapping in ``text`` (ScenarioError naming ``source`` if it is none)."""
     try:
-        scenario = yaml_load_typed(
-            schema=Scenario, data=yaml.safe_dump(tree), retain_map_defaults=True
-        )
-    except RuntimeError as e:
-        raise ScenarioError(f"{path}: {str(e).splitlines()[0]}")
-    return _checked(scenario, str(path))
+        tree = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: malformed YAML: {_first_line(e)}")
+    if tree is None:
+        return {}
+    if not isinstance(tree, dict):
+        raise ScenarioError(f"{source}: a scenario must be a mapping at the top level")
+    return tree
 
 
 def _checked(scenario: Scenario, source: str) -> Scenario:
@@ -245,26 +447,17 @@ def _checked(scenario: Scenario, source: str) -> Scenario:
 
 
 def scenario_from_yaml(text: str, name: str = "inline") -> Scenario:
-    """A scenario from inline YAML text (tests and notebooks)."""
-    tree = yaml.safe_load(text) or {}
+    """A scenario from inline YAML text (tests and notebooks), checked as a file is."""
+    tree = _parse_tree(text, name)
     tree.setdefault("name", name)
-    _check_keys(tree, Scenario, "", name)
-    try:
-        scenario = yaml_load_typed(
-            schema=Scenario, data=yaml.safe_dump(tree), retain_map_defaults=True
-        )
-    except RuntimeError as e:
-        raise ScenarioError(f"{name}: {str(e).splitlines()[0]}")
-    return _checked(scenario, name)
+    return _load_tree(tree, name)
 
 
 def with_overrides(scenario: Scenario, overrides: typing.Sequence[str]) -> Scenario:
-    """A copy of ``scenario`` with ``--set``-style overrides applied."""
-    from pydrake.common.yaml import yaml_dump_typed
-
+    """A copy of ``scenario`` with ``--set``-style overrides applied, checked as a
+    loaded scenario is (warning only about what the overrides make unusual)."""
     tree = yaml.safe_load(yaml_dump_typed(scenario)) or {}
+    already_warned = _check_values(scenario)
     for assignment in overrides:
         _apply_override(tree, assignment)
-    _check_keys(tree, Scenario, "", scenario.name)
-    return _checked(yaml_load_typed(schema=Scenario, data=yaml.safe_dump(tree),
-                                    retain_map_defaults=True), scenario.name)
+    return _load_tree(tree, scenario.name, already_warned)

@@ -25,6 +25,9 @@ minimised over all thrusters together rather than clipped thruster by thruster.
 The program is built once; each solve only updates the linear cost term.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import dataclasses
 
@@ -32,6 +35,7 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
 from uuv_drake.errors import ScenarioError, SimulationError
+from uuv_drake.schema import param
 
 WRENCH_SIZE = 6
 """Length of a wrench in Drake SpatialForce order [m; f]."""
@@ -59,15 +63,15 @@ class ThrusterGeometryConfig:
     T5 (−k, +l, z56) +z, T6 (−k, −l, z56) +z   heave + pitch + roll
     """
 
-    k_m: float = 0.8
+    k_m: float = param(0.8, "m", gt=0)
     """Longitudinal offset of the surge and vertical thrusters from the CB [m]."""
-    l_m: float = 0.35
+    l_m: float = param(0.35, "m", gt=0)
     """Lateral offset of the surge and rear vertical thrusters [m]."""
-    h_m: float = 0.2
+    h_m: float = param(0.2, "m")
     """Depth of the sway thruster below the CB [m]."""
-    rear_vertical_z_m: float = 0.15
+    rear_vertical_z_m: float = param(0.15, "m")
     """Height of T5, T6 above the CB [m] (does not enter B: their thrust is along z)."""
-    tolerance_m: float = 1e-6
+    tolerance_m: float = param(1e-6, "m", gt=0)
     """Largest allowed difference between B from these fields and B from the SDF frames."""
 
 
@@ -75,12 +79,11 @@ class ThrusterGeometryConfig:
 class AllocationConfig:
     """Parameters of the saturation-aware allocation."""
 
-    regularisation: float = 1e-9
+    regularisation: float = param(1e-9, "", ge=0)
     """ε of the QP, relative to the largest eigenvalue of BᵀWᵀWB (only picks among
     equal-error solutions when the active set drops rank)."""
-    wrench_error_weights: list[float] = dataclasses.field(
-        default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
-    )
+    wrench_error_weights: list[float] = param([1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+                                              "1/(N·m) ×3, 1/N ×3", length=6, gt=0)
     """Diagonal of W, Drake order [mx my mz fx fy fz] [1/(N m), 1/N up to a common scale]."""
 
 

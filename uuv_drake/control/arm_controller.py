@@ -29,6 +29,9 @@ Pure numerical pieces (:func:`rotation_error`, :func:`damped_least_squares_with_
 on their own.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 import dataclasses
 from collections.abc import Callable
 from pathlib import Path
@@ -45,6 +48,7 @@ from scipy.linalg.lapack import dposv
 from uuv_drake.geometry import cross3, so3_exp, so3_log
 from uuv_drake.plant.scene import ARM_JOINTS, resolve_tool_model
 from uuv_drake.resources import MODELS_DIR
+from uuv_drake.schema import param
 
 __all__ = [
     "ArmController",
@@ -73,19 +77,19 @@ def _make_parser(plant: MultibodyPlant) -> Parser:
 class ArmControllerConfig:
     """Parameters of the arm controller (double correction, IK, joint servo)."""
 
-    enabled: bool = True
-    period_s: float = 1e-3
+    enabled: bool = param(True)
+    period_s: float = param(1e-3, "s", gt=0)
     """Update period of the controller [s] (1 kHz)."""
-    double_correction: bool = True
+    double_correction: bool = param(True)
     """Express the world target in V with the *measured* vehicle pose (the seed's
     double correction); false: with the station pose (tool fixed relative to V)."""
-    vehicle_pose_filter_time_constant_s: float = 0.15
+    vehicle_pose_filter_time_constant_s: float = param(0.15, "s", ge=0)
     """Time constant of each of the two cascaded first-order filters on the navigation's
     vehicle pose before the double correction [s]. Navigation arrives in noisy 10 Hz
     steps; fed raw (or through one first-order stage, whose output *rate* still jumps)
     into a 200/s IK gain, each step is a torque-saturating jolt of the arm. Two stages
     make the corrected target's velocity continuous. 0 = no filter."""
-    double_correction_axial_filter_s: float = 0.0
+    double_correction_axial_filter_s: float = param(0.0, "s", ge=0)
     """Along the tool axis a, the double correction takes the vehicle pose through two
     further first-order stages of this time constant [s]. Along a the force loop holds
     the tool on the surface; what the correction adds there above its bandwidth is the
@@ -94,43 +98,43 @@ class ArmControllerConfig:
     lower, the path deviation twice as large). 0 = along a as across it."""
 
     # Inverse kinematics.
-    task_position_gain_per_s: float = 60.0
+    task_position_gain_per_s: float = param(60.0, "1/s", ge=0)
     """P gain on the tool position error inside the differential IK [1/s]."""
-    task_orientation_gain_per_s: float = 60.0
+    task_orientation_gain_per_s: float = param(60.0, "1/s", ge=0)
     """P gain on the tool orientation error inside the differential IK [1/s]."""
-    tool_roll_weight: float = 0.05
+    tool_roll_weight: float = param(0.05, "", ge=0)
     """Weight of the tool's roll about its own axis in the IK (1 = full 6-DOF pose;
     small = the roll is nearly free, as it may be for a sphere-tipped tool) [-]."""
-    ik_damping: float = 1e-3
+    ik_damping: float = param(1e-3, "", ge=0)
     """Damping λ of the damped least squares, in the Jacobian's units (m, rad)."""
-    ik_singular_value_threshold: float = 0.08
+    ik_singular_value_threshold: float = param(0.08, "", ge=0)
     """Below this smallest singular value of the tool Jacobian the damping grows [-].
     Along the barrel's top line the hanging Puma's forearm sweeps through the tool
     axis (q5 = 0, σ_min ≈ 0.01 against ≈ 0.2 elsewhere); with λ = 1e-3 the IK whipped
     q4 by 1.5 rad and q6 into its limit in 0.5 s there, and the jolt lost the contact
     (a 0 → 125 N spike at 90 N)."""
-    ik_max_damping: float = 0.05
+    ik_max_damping: float = param(0.05, "", ge=0)
     """Damping added at σ_min = 0: λ² = λ₀² + (1 − (σ_min/threshold)²) λ_max² below the
     threshold [-]. The tool axis then lags by a fraction of a degree in the one
     direction the wrist cannot turn instantaneously, instead of the wrist whipping."""
-    joint_limit_margin_rad: float = 0.02
+    joint_limit_margin_rad: float = param(0.02, "rad", ge=0)
     """Commanded joint positions stay this far inside the model's joint limits [rad]."""
-    joint_speed_limit_rad_per_s: list[float] = dataclasses.field(default_factory=list)
+    joint_speed_limit_rad_per_s: list[float] = param([], "rad/s", length=(0, NUM_ARM_JOINTS),
+                                                     gt=0)
     """Commanded joint speed limits (6,) [rad/s]; empty = the model's velocity limits."""
-    ik_max_locking_passes: int = NUM_ARM_JOINTS
+    ik_max_locking_passes: int = param(NUM_ARM_JOINTS, "", ge=0)
     """How many times the IK may lock joints at a position limit and re-solve."""
 
     # Joint servo (computed torque; gains in acceleration units, independent of inertia).
-    servo_natural_frequency_rad_per_s: list[float] = dataclasses.field(
-        default_factory=lambda: [30.0] * NUM_ARM_JOINTS
-    )
+    servo_natural_frequency_rad_per_s: list[float] = param([30.0] * NUM_ARM_JOINTS, "rad/s",
+                                                           length=NUM_ARM_JOINTS, ge=0)
     """Closed-loop natural frequency ω of each joint's servo, Kp = ω² [rad/s]. Pressing
     on a stiff surface (a compliant tip of ≈ 6·10⁴ N/m) adds the contact stiffness to
     the servo loop: at 60 rad/s the arm chattered in contact (±10 rad/s² at the
     joints), which ruined the torque-based force estimate; 30 rad/s does not."""
-    servo_damping_ratio: float = 1.0
+    servo_damping_ratio: float = param(1.0, "", ge=0)
     """Damping ratio ζ of each joint's servo, Kd = 2 ζ ω [-]."""
-    servo_axial_fraction: float = 1.0
+    servo_axial_fraction: float = param(1.0, "", ge=0, le=1)
     """Fraction of the joint servo's stiffness that acts along the tool axis a (hybrid
     position/force control): the servo's proportional + integral acceleration is split
     in task space, its component along a (the tool's translation along a, at the tip)
@@ -140,22 +144,22 @@ class ArmControllerConfig:
     at ±2 N). Below 1 the arm is softer along a only, so the vehicle's motion along a
     presses the surface with less force while the force loop (its gains scaled to
     match) and the set-force feed-forward hold it there [-]."""
-    servo_integral_rate_per_s: float = 5.0
+    servo_integral_rate_per_s: float = param(5.0, "1/s", ge=0)
     """Integral action Ki = rate · Kp [1/s]; 0 disables it."""
-    servo_integral_limit_rad: float = 0.01
+    servo_integral_limit_rad: float = param(0.01, "rad·s", ge=0)
     """Anti-windup bound on each joint's integrated position error [rad·s]."""
-    force_feedforward_fraction: float = 1.0
+    force_feedforward_fraction: float = param(1.0, "", ge=0)
     """Fraction of the set contact force fed forward as joint torque J_Pᵀ F* [-] (0 = off).
     The seed's loop makes the force by position alone: the PID's k deflects the servo
     until its stiffness pushes with F*, so every change of setpoint, of configuration
     (the servo's Cartesian stiffness changes along the path) or of friction must be
     integrated out by the slow force loop. With the torque the drives push with F*
     from the start and k only trims the rest (parallel force/position control)."""
-    acceleration_feedforward: bool = True
+    acceleration_feedforward: bool = param(True)
     """Feed forward v̇_d, the filtered rate of change of the IK's v_d."""
-    acceleration_filter_time_constant_s: float = 0.01
+    acceleration_filter_time_constant_s: float = param(0.01, "s", ge=0)
     """Time constant of the first-order filter on the v̇_d feed-forward [s]."""
-    acceleration_feedforward_axial: bool = True
+    acceleration_feedforward_axial: bool = param(True)
     """False: while a force is set, the v̇_d feed-forward's tool translation along a is
     removed (the other five task directions keep it). Along a, v_d carries the force
     loop's own corrections k̇ a, and their derivative fed forward closes a second,
@@ -164,25 +168,25 @@ class ArmControllerConfig:
     feed-forward off, 24 % -> 0.8 % RMS on the longitudinal 90 N segment). The path's
     own acceleration along a (v² κ on a dent) is a few mm/s². Measured, not adopted:
     with ki 4e-3 the ring comes back on that segment (16 %) with this off."""
-    torque_limit_Nm: list[float] = dataclasses.field(default_factory=list)
+    torque_limit_Nm: list[float] = param([], "N·m", length=(0, NUM_ARM_JOINTS), gt=0)
     """Output-shaft torque limits (6,) [N·m]; empty = the model's effort limits."""
 
     # Friction compensation (the seed's "adaptive correcting devices").
-    friction_compensation_fraction: float = 1.0
+    friction_compensation_fraction: float = param(1.0, "", ge=0)
     """Fraction of the drives' nominal friction that is compensated [-]."""
-    friction_smoothing_speed_rad_per_s: float = 0.05
+    friction_smoothing_speed_rad_per_s: float = param(0.05, "rad/s", gt=0)
     """Coulomb term uses tanh(v / this): smooth through zero speed [rad/s] (set it to
     the drives' ``coulomb_velocity_scale_radps``)."""
-    friction_reference_filter_s: float = 0.0
+    friction_reference_filter_s: float = param(0.0, "s", ge=0)
     """Time constant of a first-order low-pass on the speed v_d the friction compensation
     is computed from [s]; 0 = v_d itself. Near rest v_d carries the double correction's
     navigation noise and tanh(v_d / v_s) turns it into torque (joint 1: 24.7 N·m of
     Coulomb friction over ±0.05 rad/s)."""
-    friction_adaptation_gain: float = 0.0
+    friction_adaptation_gain: float = param(0.0, "N·m/(rad·s) per rad/s", ge=0)
     """Adaptation rate of the friction estimates [N·m/(rad·s) per (rad/s)]; 0 = fixed."""
-    friction_adaptation_error_weight_per_s: float = 20.0
+    friction_adaptation_error_weight_per_s: float = param(20.0, "1/s", ge=0)
     """λ of the adaptation's sliding variable s = (v_d − v) + λ (q_d − q) [1/s]."""
-    friction_adaptation_max_factor: float = 2.0
+    friction_adaptation_max_factor: float = param(2.0, "", ge=0)
     """Adapted friction stays within [0, factor × nominal] (or factor × 1 N·m if nominal is 0)."""
 
 

@@ -30,6 +30,9 @@ Defaults: Corke & Armstrong-Helouvry's Puma 560 (gear ratios, rotor inertias
 shaft by N² and N; torque limits as in ``models/puma560.sdf``).
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import dataclasses
 
@@ -37,6 +40,8 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JointActuator, JointActuatorIndex, ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from uuv_drake.schema import param
 
 ARM_JOINT_NAMES = tuple(f"puma_joint_{i}" for i in range(1, 7))
 """The arm's joints in the order of every 6-vector of this package."""
@@ -46,31 +51,26 @@ ARM_JOINT_NAMES = tuple(f"puma_joint_{i}" for i in range(1, 7))
 class JointDrivesConfig:
     """Motor + gearbox parameters of each arm joint (order puma_joint_1 ... 6)."""
 
-    enabled: bool = True
+    enabled: bool = param(True)
     """Model the drives; False: command passes straight to the plant (no friction, no limit)."""
-    model_instance: str = "puma560"
+    model_instance: str = param("puma560")
     """Model instance whose actuators are driven."""
-    gear_ratio: list[float] = dataclasses.field(
-        default_factory=lambda: [62.61, 107.82, 53.71, 76.04, 71.92, 76.69]
-    )
+    gear_ratio: list[float] = param([62.61, 107.82, 53.71, 76.04, 71.92, 76.69], "", length=6,
+                                    gt=0)
     """Gearbox ratio N (motor turns per joint turn) [-]."""
-    rotor_inertia_kgm2: list[float] = dataclasses.field(
-        default_factory=lambda: [200e-6, 200e-6, 200e-6, 33e-6, 33e-6, 33e-6]
-    )
+    rotor_inertia_kgm2: list[float] = param([200e-6, 200e-6, 200e-6, 33e-6, 33e-6, 33e-6],
+                                            "kg·m²", length=6, ge=0)
     """Motor rotor (+ first gear stage) inertia on the motor side [kg m²]; reflected N² I."""
-    viscous_friction_Nms: list[float] = dataclasses.field(
-        default_factory=lambda: [5.80, 9.50, 3.98, 0.412, 0.427, 0.216]
-    )
+    viscous_friction_Nms: list[float] = param([5.80, 9.50, 3.98, 0.412, 0.427, 0.216],
+                                              "N·m·s/rad", length=6, ge=0)
     """Viscous friction referred to the output shaft, b [N m s/rad]."""
-    coulomb_friction_Nm: list[float] = dataclasses.field(
-        default_factory=lambda: [24.7, 13.6, 7.09, 0.852, 0.666, 0.304]
-    )
+    coulomb_friction_Nm: list[float] = param([24.7, 13.6, 7.09, 0.852, 0.666, 0.304], "N·m",
+                                             length=6, ge=0)
     """Coulomb friction referred to the output shaft, tau_c [N m]."""
-    coulomb_velocity_scale_radps: float = 0.05
+    coulomb_velocity_scale_radps: float = param(0.05, "rad/s", gt=0)
     """Velocity scale v_s of the tanh-smoothed Coulomb friction [rad/s]."""
-    torque_limit_Nm: list[float] = dataclasses.field(
-        default_factory=lambda: [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
-    )
+    torque_limit_Nm: list[float] = param([97.6, 186.4, 89.4, 24.2, 20.1, 21.3], "N·m", length=6,
+                                         gt=0)
     """Peak output-shaft torque; the command is clipped to +-this [N m]."""
 
     def reflected_inertia_kgm2(self) -> np.ndarray:

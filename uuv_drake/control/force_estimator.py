@@ -37,6 +37,9 @@ inverse dynamics, one Jacobian, a 3x3 or 6x6 solve, and the hydrodynamic callabl
 (the expensive part; every ``hydro_period_s``, its generalized forces held between).
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import dataclasses
 import math
@@ -48,6 +51,7 @@ from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, MultibodyForc
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from uuv_drake.control.drives import ARM_JOINT_NAMES, arm_actuators
+from uuv_drake.schema import param
 
 LinkHydrodynamics = Callable[[Context, np.ndarray, MultibodyForces], None]
 """``f(plant_context, vdot, forces)``: add the arm links' hydrodynamic forces
@@ -59,29 +63,29 @@ LinkHydrodynamics = Callable[[Context, np.ndarray, MultibodyForces], None]
 class ForceEstimatorConfig:
     """Force estimation from the arm's load torques (seed eq. 4-5 and F_M, M_M)."""
 
-    enabled: bool = True
+    enabled: bool = param(True)
     """False: the outputs stay zero."""
-    arm_model_instance: str = "puma560"
-    tool_model_instance: str = "tool"
-    tool_frame: str = "tool_tip"
+    arm_model_instance: str = param("puma560")
+    tool_model_instance: str = param("tool")
+    tool_frame: str = param("tool_tip")
     """The tool frame G (centre of the tip sphere, +z = approach direction)."""
-    p_GP_contact_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.025])
+    p_GP_contact_m: list[float] = param([0.0, 0.0, 0.025], "m", length=3)
     """Point P of the tool where the contact force is taken to act, in G [m]; default: the
     tip sphere's surface on its axis (tip radius of models/tool*.sdf), where a tool held
     normal to the surface touches it."""
-    model: str = "force"
+    model: str = param("force", choices=("force", "wrench"))
     """'force' (pure force at P, least squares over the 6 joints) or 'wrench' (force +
     moment at P, square 6x6)."""
-    singular_value_threshold: float = 0.05
+    singular_value_threshold: float = param(0.05, "m", ge=0)
     """Damping fades in when the smallest singular value of J_Pᵀ falls below this
     [m for 'force'; mixed m, - for 'wrench']. For 'wrench' use about 0.01 (with
     max_damping 0.005): the Puma's 6x6 Jacobian has singular values of a few 0.01 over
     much of its workspace, where 0.05 would damp and so bias the estimate."""
-    max_damping: float = 0.02
+    max_damping: float = param(0.02, "m", ge=0)
     """Damping factor lambda at a singular value of zero (same units)."""
-    period_s: float = 1e-3
+    period_s: float = param(1e-3, "s", gt=0)
     """Update period [s]."""
-    hydro_period_s: float = 1e-3
+    hydro_period_s: float = param(1e-3, "s", gt=0)
     """Period at which the links' hydrodynamic generalized forces are recomputed and then
     held [s] (a multiple of period_s). Held for 10 ms (the old default, to save the
     force law's ~150 us per call), their added-mass and drag terms lagged the arm's
@@ -89,22 +93,22 @@ class ForceEstimatorConfig:
     the tool-on-surface mode ring at 22-26 Hz (the longitudinal 90 N segment at 23 %
     RMS with the observer at 50 rad/s and ki 3e-3; 1.4 % with 1 ms) and capped the
     force loop's gains."""
-    model_filter_bandwidth_radps: float = 50.0
+    model_filter_bandwidth_radps: float = param(50.0, "rad/s", ge=0)
     """The model part M_wz (inverse dynamics, gravity, water) passes through the same
     first-order lag as the torque observer's M̂_dz (its bandwidth K_O) before the two are
     subtracted [rad/s]; 0 = no filter (for the sensor variant). Subtracting an
     instantaneous M_wz from a lagged M̂_dz leaves the lag's error of every inertial
     torque in the force estimate — and, through the force loop, in the commanded
     accelerations that make it: matched filtering removes that loop."""
-    p_VC_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    p_VC_m: list[float] = param([0.0, 0.0, 0.0], "m", length=3)
     """Centre of buoyancy C in the vehicle body frame V [m] (V's origin is at C by
     the conventions; nonzero only for a hull whose frame is elsewhere)."""
-    vehicle_acceleration_source: str = "none"
+    vehicle_acceleration_source: str = param("none", choices=("none", "imu", "plant"))
     """Where the inverse dynamics gets the hull's acceleration (the arm's base moves with
     it): 'none' (hover: zero), 'imu' (the navigation filter's IMU, linear acceleration
     with its noise; needs ``navigation_filter.imu``), 'plant' (the true one, for
     studies)."""
-    setpoint_lag_s: float = 0.05
+    setpoint_lag_s: float = param(0.05, "s", ge=0)
     """The force loop's lag behind its setpoint, as a first-order time constant [s]: the
     contact force predicted from ``F_setpoint_W`` (for ``wrench_contact_predicted_C``)
     is the setpoint through this lag. 0.05–0.08 s fits the barrel runs' press and

@@ -49,51 +49,53 @@ import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from uuv_drake.schema import param
+
 
 @dataclasses.dataclass
 class ForcePidConfig:
     """Gains and limits of the force loop (force error [N] -> displacement k [m])."""
 
-    enabled: bool = True
+    enabled: bool = param(True)
     """False: k stays zero and force_reached is 1 (position control only)."""
-    kp_m_per_N: float = 2e-5
+    kp_m_per_N: float = param(2e-5, "m/N", ge=0)
     """Proportional gain [m/N]."""
-    ki_m_per_Ns: float = 4e-4
+    ki_m_per_Ns: float = param(4e-4, "m/(N·s)", ge=0)
     """Integral gain [m/(N s)]; with an environment of stiffness k_env the loop's time
     constant is about 1 / (k_env ki)."""
-    kd_m_s_per_N: float = 0.0
+    kd_m_s_per_N: float = param(0.0, "m·s/N", ge=0)
     """Derivative gain, on the measured force [m s/N]."""
-    double_integral_corner_rad_per_s: float = 0.0
+    double_integral_corner_rad_per_s: float = param(0.0, "rad/s", ge=0)
     """A second integrator, on the integral part of k, with this corner ω₂ (k gains
     ki ω₂ ∬e: a type-2 loop, which follows a ramp of the surface with no steady error,
     where the PI lags it by (rate / ki) N) [rad/s]; 0: PID only. Keep ω₂ well under
     the loop's crossover (its phase cost there is atan(ω₂ / ω_c))."""
-    double_integral_reference_speed_mps: float = 0.0
+    double_integral_reference_speed_mps: float = param(0.0, "m/s", ge=0)
     """Run the second integrator along the path rather than in time [m/s]: its rate is
     scaled by ṡ / this (ṡ the ``path_speed_mps`` input), so it learns the surface's
     slope against the planned one per metre of path and the ramp it makes stops when
     the path stops (in time, it ran on through a slow-down and overshot). 0: in time."""
-    derivative_filter_s: float = 0.01
+    derivative_filter_s: float = param(0.01, "s", ge=0)
     """Time constant of the first-order filter on the force's derivative [s]."""
-    k_min_m: float = -0.05
+    k_min_m: float = param(-0.05, "m", le=0)
     """Lower limit of k (away from the surface) [m]."""
-    k_max_m: float = 0.05
+    k_max_m: float = param(0.05, "m", ge=0)
     """Upper limit of k (into the surface) [m]."""
-    k_rate_limit_mps: float = 0.05
+    k_rate_limit_mps: float = param(0.05, "m/s", gt=0)
     """Largest |dk/dt| [m/s]."""
-    min_active_setpoint_N: float = 1.0
+    min_active_setpoint_N: float = param(1.0, "N", ge=0)
     """Setpoints below this mean 'no contact wanted': the loop idles [N]."""
-    idle_hold_s: float = 1.0
+    idle_hold_s: float = param(1.0, "s", ge=0)
     """When the loop goes idle, a negative k (toward −a, off the surface) is held this
     long before it returns to zero [s]."""
-    idle_return_rate_mps: float = 0.002
+    idle_return_rate_mps: float = param(0.002, "m/s", ge=0)
     """Rate at which a negative k returns to zero once idle (toward the surface) [m/s];
     keep it below the trajectory's retract speed."""
-    reached_band_fraction: float = 0.05
+    reached_band_fraction: float = param(0.05, "", gt=0)
     """force_reached band: |error| < this x setpoint [-]."""
-    reached_hold_s: float = 0.5
+    reached_hold_s: float = param(0.5, "s", ge=0)
     """force_reached needs the error in band this long [s]."""
-    friction_cone: bool = False
+    friction_cone: bool = param(False)
     """Measure the normal force from the contact force's magnitude while the tool slides:
     N = |F| / sqrt(1 + μ̂²) (Coulomb: the friction μN is orthogonal to N, whatever the
     real normal's direction), instead of the force along a_j. Along a_j, where the real
@@ -101,25 +103,25 @@ class ForcePidConfig:
     leaks in as ±μN sin θ. Sliding is told from the force itself (the tangential/along-a
     ratio near μ̂): pressing still, static friction is below μN and the force along a_j
     is measured (see :func:`friction_cone_measure`)."""
-    friction_coefficient_prior: float = 0.3
+    friction_coefficient_prior: float = param(0.3, "", ge=0)
     """μ̂ at the start: the tool-on-object friction coefficient expected [-]. μ̂ is kept
     from one contact to the next (the same tool on the same object)."""
-    friction_adaptation_time_s: float = 3.0
+    friction_adaptation_time_s: float = param(3.0, "s", ge=0)
     """Time constant of μ̂'s adaptation toward the measured tangential/along-a ratio while
     sliding (scaled by the sliding weight) in firm contact (the force along a_j at least
     half the setpoint) [s]; 0: μ̂ stays at the prior."""
-    sliding_ratio_low: float = 0.6
-    sliding_ratio_high: float = 0.85
+    sliding_ratio_low: float = param(0.6, "", ge=0)
+    sliding_ratio_high: float = param(0.85, "", gt=0)
     """The friction-cone measure's weight w ramps from 0 to 1 as the tangential/along-a
     ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts at the rate w."""
-    sliding_speed_mps: float = 0.0
+    sliding_speed_mps: float = param(0.0, "m/s", ge=0)
     """With the friction cone: while the path runs at least this fast (the
     ``path_speed_mps`` input) and the force has shown the tool sliding once since it
     got that fast, the tool is taken as sliding (weight 1) whatever the force's ratio
     says [m/s]; 0: from the ratio alone. Where the real surface turns away from a_j by
     θ, the ratio is (μ ∓ tan θ)/(1 ± μ tan θ) on one side of the turn: at 9° below the
     band, and the measure fell back to the force along a_j, 2 % off, on a sliding tool."""
-    period_s: float = 1e-3
+    period_s: float = param(1e-3, "s", gt=0)
     """Update period [s]."""
 
 

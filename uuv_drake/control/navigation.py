@@ -23,6 +23,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uuv_drake.schema import param
+
 SAMPLE_SIZE = 18
 """One navigation sample: p_WV (3), R_WV row-major (9), V_WV in V [ω; v] (6)."""
 _P, _R, _V = slice(0, 3), slice(3, 12), slice(12, 18)
@@ -34,18 +36,18 @@ __all__ = ["Navigation", "NavigationConfig", "delay_samples", "pose_error"]
 class NavigationConfig:
     """Delay, rate and noise of the vehicle's own pose and velocity estimate."""
 
-    enabled: bool = True
-    delay_s: float = 0.1
+    enabled: bool = param(True)
+    delay_s: float = param(0.1, "s", ge=0, warn_above=2.0)
     """Age of a navigation sample when it is released [s] (rounded to update periods)."""
-    update_rate_hz: float = 10.0
+    update_rate_hz: float = param(10.0, "Hz", gt=0, warn_above=1000.0)
     """Rate at which new navigation samples arrive [Hz]."""
-    position_noise_m: float = 0.002
+    position_noise_m: float = param(0.002, "m", ge=0, warn_above=0.5)
     """σ of the position noise, per axis [m]."""
-    attitude_noise_rad: float = 0.0017
+    attitude_noise_rad: float = param(0.0017, "rad", ge=0, warn_above=0.2)
     """σ of the attitude noise, per axis of a small rotation in V [rad] (≈ 0.1°)."""
-    linear_velocity_noise_mps: float = 0.003
+    linear_velocity_noise_mps: float = param(0.003, "m/s", ge=0, warn_above=0.5)
     """σ of the linear-velocity noise, per axis in V [m/s] (DVL class)."""
-    angular_velocity_noise_radps: float = 0.002
+    angular_velocity_noise_radps: float = param(0.002, "rad/s", ge=0, warn_above=0.5)
     """σ of the angular-velocity noise, per axis in V [rad/s] (gyro class)."""
 
 

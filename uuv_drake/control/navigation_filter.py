@@ -38,6 +38,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from uuv_drake.control.navigation import NavigationConfig, delay_samples, pose_error
 from uuv_drake.geometry import so3_exp, so3_log
+from uuv_drake.schema import param
 
 __all__ = ["InertialNavigationFilter", "NavigationFilter", "NavigationFilterConfig",
            "attitude_gain", "steady_state_gain"]
@@ -51,10 +52,10 @@ STATE_SIZE = 19
 class NavigationFilterConfig:
     """Delay-compensating Kalman filter on the navigation samples (off by default)."""
 
-    enabled: bool = False
-    feed_arm_controller: bool = True
+    enabled: bool = param(False)
+    feed_arm_controller: bool = param(True)
     """The arm controller's double correction uses the filtered pose."""
-    feed_arm_controller_axial: bool = False
+    feed_arm_controller_axial: bool = param(False)
     """The double correction along the tool axis only uses the filtered pose (the arm
     controller's ``p_WV_axial`` / ``R_WV_axial``); across it, the pose
     ``feed_arm_controller`` says. Along a, where the contact is stiff (~75 N/mm), the
@@ -63,33 +64,33 @@ class NavigationFilterConfig:
     of a few tenths of a mm loads it sideways until it slips (a 3.4 mm lateral jump at
     the start of the longitudinal path, measured), where the raw samples' fast noise
     averages out."""
-    feed_stabiliser: bool = False
+    feed_stabiliser: bool = param(False)
     """The stabiliser's pose error and velocity come from the filter too."""
-    acceleration_noise_mps2: float = 0.01
+    acceleration_noise_mps2: float = param(0.01, "m/s²", gt=0)
     """The process model: σ of the vehicle's linear acceleration per axis, averaged over
     a navigation period (white) [m/s²]. Larger: the estimate follows the measurements
     more closely (less lag, more noise)."""
-    angular_acceleration_noise_radps2: float = 0.05
+    angular_acceleration_noise_radps2: float = param(0.05, "rad/s²", gt=0)
     """σ of the vehicle's angular acceleration per axis, likewise [rad/s²]."""
-    filter_attitude: bool = True
+    filter_attitude: bool = param(True)
     """False: only the position and linear velocity are filtered; the attitude and the
     angular velocity pass through as the navigation gives them."""
-    predict_through_delay: bool = True
+    predict_through_delay: bool = param(True)
     """Dead-reckon the estimate from the sample's time to the present; false: output
     the filtered estimate at the sample's time (noise reduction only)."""
-    update_offset_s: float = 1e-3
+    update_offset_s: float = param(1e-3, "s", ge=0)
     """The filter's update runs this long after each navigation update [s]."""
-    imu: bool = False
+    imu: bool = param(False)
     """Inertial aiding (:class:`InertialNavigationFilter`): an IMU on the hull (gyro and
     accelerometer, resolved in W) carries the estimate between the samples and through
     the delay, in place of the constant-velocity model; the acceleration and rate noise
     settings above are then unused."""
-    imu_period_s: float = 1e-3
+    imu_period_s: float = param(1e-3, "s", gt=0)
     """IMU sample period [s] (a multiple of the navigation period divides by it)."""
-    gyro_noise_radps: float = 2e-3
+    gyro_noise_radps: float = param(2e-3, "rad/s", ge=0)
     """σ of the gyro's white noise per sample, per axis [rad/s] (a MEMS gyro of
     0.005 °/s/√Hz sampled at 1 kHz)."""
-    accelerometer_noise_mps2: float = 0.02
+    accelerometer_noise_mps2: float = param(0.02, "m/s²", ge=0)
     """σ of the accelerometer's white noise per sample, per axis [m/s²] (100 µg/√Hz at
     1 kHz). Biases are not modelled (an INS estimates them over minutes)."""
 

@@ -46,6 +46,9 @@ for anti-windup. This LeafSystem is the same PID arithmetic, discrete at
 ``integral_limit`` (in wrench units) and frozen while the allocation saturates.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import dataclasses
 from collections.abc import Callable
@@ -59,6 +62,7 @@ from uuv_drake.control.allocation import (
     ThrustAllocator,
     ThrusterGeometryConfig,
 )
+from uuv_drake.schema import param, section
 
 __all__ = ["StabiliserConfig", "VehicleStabiliser", "pid_gains"]
 
@@ -67,45 +71,41 @@ __all__ = ["StabiliserConfig", "VehicleStabiliser", "pid_gains"]
 class StabiliserConfig:
     """Station-keeping controller, thrust allocation and feedforward."""
 
-    enabled: bool = True
-    update_rate_hz: float = 100.0
+    enabled: bool = param(True)
+    update_rate_hz: float = param(100.0, "Hz", gt=0, warn_above=10000.0)
     """Rate of the control update [Hz]."""
-    natural_frequency_radps: list[float] = dataclasses.field(
-        default_factory=lambda: [0.8, 0.8, 0.8, 0.8, 0.8, 0.8]
-    )
+    natural_frequency_radps: list[float] = param([0.8, 0.8, 0.8, 0.8, 0.8, 0.8], "rad/s",
+                                                 length=6, gt=0)
     """Closed-loop natural frequency per DOF, Drake order [roll pitch yaw x y z] [rad/s]."""
-    damping_ratio: list[float] = dataclasses.field(
-        default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
-    )
+    damping_ratio: list[float] = param([1.0, 1.0, 1.0, 1.0, 1.0, 1.0], "", length=6, ge=0)
     """Closed-loop damping ratio per DOF (of the PD part)."""
-    integral_ratio: float = 0.15
+    integral_ratio: float = param(0.15, "", ge=0)
     """ki = kp · ωn · integral_ratio (integral zero at integral_ratio · ωn)."""
-    kp: list[float] = dataclasses.field(default_factory=list)
+    kp: list[float] = param([], "N·m/rad ×3, N/m ×3", length=(0, 6), ge=0)
     """Explicit proportional gains [N m/rad ×3, N/m ×3]; empty = from ωn, ζ."""
-    ki: list[float] = dataclasses.field(default_factory=list)
+    ki: list[float] = param([], "N·m/(rad·s) ×3, N/(m·s) ×3", length=(0, 6), ge=0)
     """Explicit integral gains [N m/(rad s) ×3, N/(m s) ×3]; empty = from ωn, ζ."""
-    kd: list[float] = dataclasses.field(default_factory=list)
+    kd: list[float] = param([], "N·m·s/rad ×3, N·s/m ×3", length=(0, 6), ge=0)
     """Explicit derivative gains [N m s/rad ×3, N s/m ×3]; empty = from ωn, ζ."""
-    integral_limit: list[float] = dataclasses.field(
-        default_factory=lambda: [60.0, 60.0, 60.0, 150.0, 150.0, 150.0]
-    )
+    integral_limit: list[float] = param([60.0, 60.0, 60.0, 150.0, 150.0, 150.0],
+                                        "N·m ×3, N ×3", length=6, ge=0)
     """Anti-windup: |ki ∫e| per DOF at most this [N m ×3, N ×3]."""
-    feedforward: bool = True
+    feedforward: bool = param(True)
     """Cancel the input ``wrench_arm_on_vehicle_C`` open-loop."""
-    feedforward_filter_s: float = 0.0
+    feedforward_filter_s: float = param(0.0, "s", ge=0)
     """Time constant of a first-order low-pass on the feed-forward wrench before it is
     used [s] (0 = none). An *estimated* arm wrench (from joint torques, at 1 kHz) is
     noisy; the thrusters can only follow its slow part anyway."""
-    feedforward_from_setpoint: bool = False
+    feedforward_from_setpoint: bool = param(False)
     """The feed-forward's fast part from the contact wrench predicted from the force
     setpoint (the force estimator's ``wrench_contact_predicted_C``), its slow part from
     the estimate: y = w_pred + LPF(w_est − w_pred), LPF of ``feedforward_filter_s`` (at 0,
     the limit, y = w_est). The estimate's low-pass then costs no lag in the force ramps."""
-    feedforward_lead_s: float = 0.1
+    feedforward_lead_s: float = param(0.1, "s", ge=0)
     """Lead on the feed-forward's rotor commands that cancels the rotor lag [s]: the
     thrusters' ``time_constant_s``; 0 = no lead (see the module docstring)."""
-    geometry: ThrusterGeometryConfig = dataclasses.field(default_factory=ThrusterGeometryConfig)
-    allocation: AllocationConfig = dataclasses.field(default_factory=AllocationConfig)
+    geometry: ThrusterGeometryConfig = section(ThrusterGeometryConfig)
+    allocation: AllocationConfig = section(AllocationConfig)
 
 
 def pid_gains(

@@ -32,6 +32,9 @@ torque (``JointDrives.shaft_torque``) sampled at ``period_s`` plus white
 Gaussian noise (seeded).
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import dataclasses
 
@@ -39,23 +42,23 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from uuv_drake.control.drives import ARM_JOINT_NAMES, JointDrivesConfig
+from uuv_drake.schema import param
 
 
 @dataclasses.dataclass
 class TorqueObserverConfig:
     """How the load torque M_dz on the arm's output shafts is obtained."""
 
-    kind: str = "observer"
+    kind: str = param("observer", choices=("observer", "sensor"))
     """'observer' (drive load-torque / momentum observer) or 'sensor' (shaft sensor + noise)."""
-    bandwidth_radps: float = 50.0
+    bandwidth_radps: float = param(50.0, "rad/s", gt=0)
     """Observer gain K_O: the estimate lags the load torque with time constant 1/K_O [rad/s]."""
-    period_s: float = 1e-3
+    period_s: float = param(1e-3, "s", gt=0)
     """Update period [s]."""
-    initialize_to_command: bool = True
+    initialize_to_command: bool = param(True)
     """Start the observer at M̂_dz = u(0) (the drive in static balance) rather than zero."""
-    sensor_noise_std_Nm: list[float] = dataclasses.field(
-        default_factory=lambda: [0.2, 0.4, 0.2, 0.05, 0.05, 0.05]
-    )
+    sensor_noise_std_Nm: list[float] = param([0.2, 0.4, 0.2, 0.05, 0.05, 0.05], "N·m", length=6,
+                                             ge=0)
     """Sensor variant: standard deviation of the per-sample torque noise [N m]."""
 
 

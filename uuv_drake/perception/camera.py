@@ -44,6 +44,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F
 
+from uuv_drake.schema import param
+
 RENDERER_NAME = "uuv_drake_vtk"
 
 
@@ -51,47 +53,47 @@ RENDERER_NAME = "uuv_drake_vtk"
 class StereoCameraConfig:
     """The stereo camera (ZED 2 defaults at HD720) and its error model."""
 
-    frame_name: str = "camera"
+    frame_name: str = param("camera")
     """Frame of the vehicle model the left optical centre is on (Drake camera convention)."""
-    width_px: int = 1280
-    height_px: int = 720
-    focal_length_px: float = 700.0
+    width_px: int = param(1280, "px", gt=0, warn_above=8192)
+    height_px: int = param(720, "px", gt=0, warn_above=8192)
+    focal_length_px: float = param(700.0, "px", gt=0)
     """Focal length of the rectified left image [px] (square pixels, centred principal point)."""
-    baseline_m: float = 0.12
+    baseline_m: float = param(0.12, "m", gt=0)
     """Stereo baseline [m]."""
-    sigma_disparity_px: float = 0.2
+    sigma_disparity_px: float = param(0.2, "px", ge=0, warn_above=10.0)
     """Std of the disparity error after matching [px]."""
-    matching_window_px: int = 7
+    matching_window_px: int = param(7, "px", ge=1)
     """Side of the block-matching window [px]: the disparity noise is correlated over it."""
-    min_range_m: float = 0.3
-    """Nearest valid depth [m] (z along the optical axis)."""
-    max_range_m: float = 10.0
+    min_range_m: float = param(0.3, "m", gt=0)
+    """Nearest valid depth [m] (z along the optical axis; below ``max_range_m``)."""
+    max_range_m: float = param(10.0, "m", gt=0)
     """Farthest valid depth [m]."""
-    grazing_angle_max_deg: float = 80.0
+    grazing_angle_max_deg: float = param(80.0, "deg", gt=0, le=90)
     """Pixels whose surface is seen more obliquely than this (normal vs ray) are dropped [deg]."""
-    edge_jump_fraction: float = 0.03
+    edge_jump_fraction: float = param(0.03, "", ge=0)
     """A depth jump over more than this fraction of the depth marks a depth edge."""
-    edge_window_px: int = 3
+    edge_window_px: int = param(3, "px", ge=1)
     """Side of the window in which a depth edge corrupts the match [px]."""
-    flying_pixel_probability: float = 0.3
+    flying_pixel_probability: float = param(0.3, "", ge=0, le=1)
     """Probability that a corrupted edge pixel is kept as a flying pixel (else dropped)."""
-    scale_error: float = 0.003
+    scale_error: float = param(0.003, "", gt=-1, warn_above=0.1)
     """Residual calibration scale error: ranges are multiplied by (1 + scale_error)."""
-    rate_hz: float = 2.0
+    rate_hz: float = param(2.0, "Hz", gt=0, warn_above=100.0)
     """Capture rate [Hz]; the scene is rendered only at these instants."""
-    offset_s: float = 0.0
+    offset_s: float = param(0.0, "s", ge=0)
     """Time of the first capture [s]."""
-    stop_after_s: float = float("inf")
+    stop_after_s: float = param(float("inf"), "s", ge=0, finite=False)
     """No captures after this time [s] (a scan for a one-off identification need not go
-    on rendering and adding noise at the capture rate for the whole run)."""
-    render: bool = True
+    on rendering and adding noise at the capture rate for the whole run); inf: never stop."""
+    render: bool = param(True)
     """True: Drake RgbdSensor with RenderEngineVtk (headless EGL); False: Open3D ray cast of
     the scene's object meshes and seabed (same pinhole model, no renderer needed)."""
-    clipping_near_m: float = 0.05
+    clipping_near_m: float = param(0.05, "m", gt=0)
     """Renderer near clipping plane [m] (below min_range_m so noise can cross the gate)."""
-    clipping_far_m: float = 20.0
+    clipping_far_m: float = param(20.0, "m", gt=0)
     """Renderer far clipping plane [m] (beyond max_range_m)."""
-    seabed_half_size_m: float = 10.0
+    seabed_half_size_m: float = param(10.0, "m", gt=0)
     """Half-size of the seabed square in the ray-cast depth source [m] (render: false)."""
 
     def camera_info(self) -> CameraInfo:

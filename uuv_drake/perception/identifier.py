@@ -11,6 +11,9 @@ arrives (the first one at or after ``identify_at_s``, or every one with ``repeat
 holds the result in its state until the next identification.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 # No "from __future__ import annotations": yaml_load_typed needs real field types.
 import copy
 import dataclasses
@@ -37,6 +40,23 @@ from uuv_drake.perception.registration import (
     segment_object,
 )
 from uuv_drake.perception.verification import VerificationParams, grid_triangulate, verify
+from uuv_drake.schema import param, section, spec
+
+SEED = {"ge": 0, "le": 2**31 - 1}
+"""A seed's range (Open3D's and NumPy's generators take it)."""
+MODEL_PARAMS_FIELDS = {
+    "spacing_m": spec("m", gt=0, warn_below=1e-4),
+    "sampling": spec(choices=("uniform", "poisson_disk")),
+    "seed": spec("", **SEED),
+    "units": spec(fields={
+        "max_extent_m": spec("m", gt=0),
+        "max_median_spacing_m": spec("m", gt=0),
+        "spacing_sample_size": spec("", ge=1),
+        "seed": spec("", **SEED),
+    }),
+}
+"""Declarations of perception.io's ModelParams and UnitCheckParams (``identification.model``;
+that module's dataclasses are shared with the ``identify`` command and declared here)."""
 
 STARFISH_FLIP_SYMMETRY = Symmetry(
     n_fold=STARFISH_SYMMETRY.n_fold, n_fold_axis=STARFISH_SYMMETRY.n_fold_axis,
@@ -52,31 +72,31 @@ SYMMETRY_OF_KIND = {"barrel": BARREL_SYMMETRY, "starfish": STARFISH_FLIP_SYMMETR
 class IdentificationConfig:
     """Which object to look for, when, and the parameters of registration and verification."""
 
-    object_name: str = "barrel"
+    object_name: str = param("barrel")
     """Name of the scene object (``objects[].name``) whose MODEL is looked for."""
-    identify_at_s: float = 0.0
+    identify_at_s: float = param(0.0, "s", ge=0)
     """Identify on the first cloud captured at or after this time [s]."""
-    repeat: bool = False
+    repeat: bool = param(False)
     """Identify again on every later cloud (False: once, then hold the result)."""
-    check_period_s: float = 0.05
+    check_period_s: float = param(0.05, "s", gt=0)
     """How often the identifier looks for a new cloud [s] (its update period)."""
-    edge_filter_jump_fraction: float = 0.02
+    edge_filter_jump_fraction: float = param(0.02, "", ge=0)
     """Pixels whose ``edge_filter_window_px`` neighbourhood spans a depth jump larger than
     this fraction of their depth are dropped before segmentation (flying pixels between
     foreground and background would otherwise bridge the object to the seabed); 0 = off."""
-    edge_filter_window_px: int = 3
-    segmentation_spacing_fraction: float = 0.5
+    edge_filter_window_px: int = param(3, "px", ge=1)
+    segmentation_spacing_fraction: float = param(0.5, "", gt=0)
     """The grid is subsampled (every k-th pixel) so that the pixel spacing at the median
     depth stays under this fraction of the fine voxel: the voxel grid then still sees every
     voxel, at a fraction of the points (a 1280×720 scan has ~10⁶)."""
-    crop_radius_fraction: float = 0.75
+    crop_radius_fraction: float = param(0.75, "", gt=0)
     """The scan is triangulated within this fraction of the model's diameter around the
     identified centre (object plus the background around it, for verification)."""
-    triangulation_max_points: int = 40000
+    triangulation_max_points: int = param(40000, "", ge=3)
     """The triangulated window is subsampled by a pixel stride to about this many points."""
-    model: ModelParams = dataclasses.field(default_factory=ModelParams)
-    registration: RegistrationParams = dataclasses.field(default_factory=RegistrationParams)
-    verification: VerificationParams = dataclasses.field(default_factory=VerificationParams)
+    model: ModelParams = section(ModelParams, fields=MODEL_PARAMS_FIELDS)
+    registration: RegistrationParams = section(RegistrationParams)
+    verification: VerificationParams = section(VerificationParams)
 
 
 @dataclasses.dataclass

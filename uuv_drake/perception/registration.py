@@ -37,6 +37,7 @@ import time
 import numpy as np
 
 from uuv_drake.errors import IdentificationError, InputDataError
+from uuv_drake.schema import param
 
 _GOLDEN_SUPER_FIBONACCI_PSI = 1.533751168755204288118041  # Alexa (2022), root of ψ⁴ = ψ + 4
 _SQRT2 = np.sqrt(2.0)
@@ -54,55 +55,55 @@ class RegistrationParams:
     same defaults serve a 1 m barrel and a 0.3 m starfish.
     """
 
-    fine_voxel_m: float = 0.008
+    fine_voxel_m: float = param(0.008, "m", gt=0)
     """Voxel of the fine scene cloud [m]; one point per 8 mm voxel keeps ~10⁴ points on a barrel at 1 m."""
-    model_fine_voxel_m: float = 0.015
+    model_fine_voxel_m: float = param(0.015, "m", gt=0)
     """Voxel of the fine model cloud [m]; with exact normals point-to-plane needs no more."""
-    coarse_voxel_fraction: float = 0.03
+    coarse_voxel_fraction: float = param(0.03, "", gt=0)
     """Voxel of the coarse clouds (segmentation, multi-start) as a fraction of the model diameter."""
-    n_candidate_rotations: int = 72
+    n_candidate_rotations: int = param(72, "", ge=1)
     """Size of the super-Fibonacci rotation set before pruning by symmetry."""
-    min_start_spacing_deg: float = 40.0
+    min_start_spacing_deg: float = param(40.0, "deg", ge=0, le=180)
     """Starts closer than this (modulo symmetry) are dropped; ≈ the ICP basin of convergence."""
-    n_refine_best: int = 2
+    n_refine_best: int = param(2, "", ge=1)
     """At most this many of the best coarse starts are refined at the fine resolution …"""
-    refine_fitness_margin: float = 0.05
+    refine_fitness_margin: float = param(0.05, "", ge=0)
     """… namely those whose coarse fitness is within this of the best one."""
-    coarse_max_correspondence_fraction: float = 0.15
+    coarse_max_correspondence_fraction: float = param(0.15, "", gt=0)
     """Coarse ICP correspondence distance, fraction of model diameter."""
-    coarse_inlier_fraction: float = 0.03
+    coarse_inlier_fraction: float = param(0.03, "", gt=0)
     """Inlier distance used to score starts, fraction of model diameter."""
-    coarse_iterations: int = 12
-    fine_max_correspondence_m: float = 0.03
+    coarse_iterations: int = param(12, "", ge=1)
+    fine_max_correspondence_m: float = param(0.03, "m", gt=0)
     """First fine ICP correspondence distance [m]."""
-    final_max_correspondence_m: float = 0.01
+    final_max_correspondence_m: float = param(0.01, "m", gt=0)
     """Second (post hidden-point removal) ICP correspondence distance [m]; ≈ 4σ of the scan."""
-    fine_iterations: int = 15
-    icp_relative_tolerance: float = 1e-5
-    hpr_radius_factor: float = 100.0
+    fine_iterations: int = param(15, "", ge=1)
+    icp_relative_tolerance: float = param(1e-5, "", ge=0)
+    hpr_radius_factor: float = param(100.0, "", gt=0)
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
     # Segmentation.
-    plane_distance_m: float = 0.015
+    plane_distance_m: float = param(0.015, "m", gt=0)
     """RANSAC inlier distance of the seabed/table plane [m]."""
-    plane_ransac_iterations: int = 300
-    min_plane_extent_factor: float = 1.2
+    plane_ransac_iterations: int = param(300, "", ge=1)
+    min_plane_extent_factor: float = param(1.2, "", ge=0)
     """The dominant plane is removed only when its inliers span more than this × model diameter
     (a seabed or table is larger than the object; a barrel's flat end cap is not)."""
-    dbscan_eps_voxels: float = 2.5
+    dbscan_eps_voxels: float = param(2.5, "", gt=0)
     """DBSCAN neighbourhood radius in coarse voxels."""
-    dbscan_min_points: int = 8
-    min_size_ratio: float = 0.35
+    dbscan_min_points: int = param(8, "", ge=1)
+    min_size_ratio: float = param(0.35, "", gt=0)
     """A cluster's two largest extents must be at least this fraction of the model's."""
-    max_size_ratio: float = 1.3
+    max_size_ratio: float = param(1.3, "", gt=0)
     """… and at most this multiple of the model's (noise, flying pixels)."""
-    crop_margin_voxels: float = 1.5
+    crop_margin_voxels: float = param(1.5, "", ge=0)
     """Fine points within this many coarse voxels of the chosen cluster belong to the object."""
-    segmentation_max_points: int = 150000
+    segmentation_max_points: int = param(150000, "", ge=1)
     """Scene points kept (by stride) for segmentation; the object keeps ≥ 10⁴ of them."""
-    max_scene_points: int = 40000
+    max_scene_points: int = param(40000, "", ge=1)
     """Larger scene clouds are first thinned by a stride (a camera cloud is in scan order, so
     a stride is an even subsample of the image); keeps a 1280×720 frame within budget."""
-    seed: int = 0
+    seed: int = param(0, "", ge=0, le=2**31 - 1)
 
 
 @dataclasses.dataclass(frozen=True)

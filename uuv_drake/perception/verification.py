@@ -16,48 +16,52 @@ a number picked by experiment (see ``acceptance_threshold``); (c) too few rays h
 surfaces is "not verified", never a pass.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import dataclasses
 
 import numpy as np
 
 from uuv_drake.geometry import TriangleSurface
+from uuv_drake.schema import param
 
 
 @dataclasses.dataclass
 class VerificationParams:
     """Check path, acceptance rule and scan triangulation (embedded in the scenario)."""
 
-    ring_radius_fractions: list[float] = dataclasses.field(
-        default_factory=lambda: [0.1 * k for k in range(1, 15)])
+    ring_radius_fractions: list[float] = param([0.1 * k for k in range(1, 15)], "", gt=0,
+                                               min_length=1)
     """Check path: concentric circles, radii as fractions of the model's silhouette radius;
     the outer ones probe around the silhouette for scanned matter the model does not explain."""
-    foreground_margin_factor: float = 3.0
+    foreground_margin_factor: float = param(3.0, "", ge=0)
     """A ray that misses the model but meets the scan within the model's depth range ± this
     many thresholds is unexplained foreground (a box's corner around a barrel's end cap)."""
-    points_per_ring: int = 64
+    points_per_ring: int = param(64, "", ge=1)
     # Threshold rule: k_sigma σ_z(range) + k_pixel · range / f.
-    focal_length_px: float = 700.0
-    baseline_m: float = 0.12
-    sigma_disparity_px: float = 0.2
-    k_sigma: float = 1.5
+    focal_length_px: float = param(700.0, "px", gt=0)
+    baseline_m: float = param(0.12, "m", gt=0)
+    sigma_disparity_px: float = param(0.2, "px", ge=0)
+    k_sigma: float = param(1.5, "", ge=0)
     """Multiple of the stereo depth noise σ_z in the threshold."""
-    k_pixel: float = 1.0
+    k_pixel: float = param(1.0, "", ge=0)
     """Multiple of the pixel footprint z/f (triangulation / sampling error) in the threshold."""
-    occlusion_factor: float = 3.0
+    occlusion_factor: float = param(3.0, "", ge=0)
     """A scan point this many thresholds in front of the model is an occluder, not evidence."""
-    occlusion_gap_fraction: float = 0.1
+    occlusion_gap_fraction: float = param(0.1, "", ge=0)
     """… and at least this fraction of the model's diameter in front: a nearer surface is not
     an occluder but a wrong shape (a box face in front of a barrel's curve)."""
-    min_hit_fraction: float = 0.25
+    min_hit_fraction: float = param(0.25, "", ge=0, le=1)
     """Of the rays that hit the model, at least this fraction must hit both surfaces."""
-    min_hits: int = 12
-    min_support_fraction: float = 0.6
+    min_hits: int = param(12, "", ge=0)
+    min_support_fraction: float = param(0.6, "", ge=0, le=1)
     """Of the rays that hit the model, at least this fraction must agree with the scan within
     the threshold: an occluder may hide up to ~half the object, a wrong shape or pose leaves
     few rays in agreement even where it lies in front of the model."""
     # Grid triangulation.
-    max_edge_pixels: float = 8.0
+    max_edge_pixels: float = param(8.0, "", gt=0)
     """A grid triangle is kept when its edges are shorter than this many pixel footprints
     (depth discontinuities — object edges, flying pixels — are longer)."""
 

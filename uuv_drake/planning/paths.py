@@ -23,6 +23,9 @@ Tool frame G from a path sample: z_G = a (approach, the tool axis, see
 docs/conventions.md), x_G = b (along the motion), y_G = a × b.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import csv
 import dataclasses
@@ -35,6 +38,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
 from uuv_drake.errors import InputDataError, ScenarioError
+from uuv_drake.schema import param
 
 __all__ = [
     "Eq3Transforms",
@@ -70,65 +74,66 @@ class PathConfig:
     projection step puts the path onto what the camera saw.
     """
 
-    name: str = "longitudinal"
-    kind: str = "barrel_longitudinal"
+    name: str = param("longitudinal")
+    kind: str = param("barrel_longitudinal", choices=PATH_KINDS)
     """"barrel_longitudinal" (line along the top generatrix), "barrel_transverse"
     (semicircle over the top in the plane x = ``axial_position_m``) or "file"."""
-    file: str = ""
+    file: str = param("")
     """CSV (columns x,y,z,ax,ay,az,bx,by,bz,force_N[,segment]) or YAML path, model
     frame O [m]; used when kind == "file"."""
-    segment_forces_N: list[float] = dataclasses.field(default_factory=lambda: [60.0, 90.0, 60.0])
+    segment_forces_N: list[float] = param([60.0, 90.0, 60.0], "N", ge=0, min_length=1,
+                                          warn_above=500.0)
     """Force setpoint of each segment [N], pressed along a (into the surface)."""
-    segment_fractions: list[float] = dataclasses.field(default_factory=list)
-    """Share of the path length of each segment; empty = equal shares."""
-    barrel_radius_m: float = 0.29
-    barrel_length_m: float = 0.88
-    line_length_m: float = 0.38
+    segment_fractions: list[float] = param([], "", gt=0, min_length=0)
+    """Share of the path length of each segment (one per segment); empty = equal shares."""
+    barrel_radius_m: float = param(0.29, "m", gt=0)
+    barrel_length_m: float = param(0.88, "m", gt=0)
+    line_length_m: float = param(0.38, "m", gt=0)
     """Length of the longitudinal line, centred on the barrel [m]. The default stays
     between the two rolling hoops (at ±0.22 m, 30 mm wide, 12 mm high in
     ``plant/objects.py``), 15 mm clear of their flanks: a 25 mm tip sphere cannot
     follow a hoop's flank, and pressing across a 12 mm step is no cleaning stroke.
     A longer line passes over the hoops (the projection puts it onto them)."""
-    axial_position_m: float = 0.0
+    axial_position_m: float = param(0.0, "m")
     """x of the transverse semicircle's plane, model frame [m] (0 = midway between
     the two rolling hoops of a 200 L drum)."""
-    reverse: bool = False
+    reverse: bool = param(False)
     """Run the transverse arc from θ = +span/2 to −span/2 instead (which side the tool
     starts on: the wrist's tilt then grows away from its singularity, not through it)."""
-    arc_span_rad: float = math.pi
+    arc_span_rad: float = param(math.pi, "rad", gt=0, le=2 * math.pi)
     """Angular span of the transverse arc, centred on the top [rad] (π = semicircle)."""
-    point_spacing_m: float = 0.005
+    point_spacing_m: float = param(0.005, "m", gt=0, warn_below=1e-4)
     """Spacing of the model points X'_j [m]."""
-    force_ramp_s: float = 1.0
+    force_ramp_s: float = param(1.0, "s", ge=0)
     """Time over which the force setpoint blends between adjacent segments [s],
     centred on the boundary (a length of force_ramp_s × speed along the path)."""
-    projection_direction: str = "approach"
+    projection_direction: str = param("approach", choices=PROJECTION_DIRECTIONS)
     """"approach": project each point along ±a_j (the model surface normal);
     "camera": along ±o, the unit vector camera → object centre, as in the seed."""
-    projection_bound_m: float = 0.05
+    projection_bound_m: float = param(0.05, "m", gt=0)
     """Largest |offset| accepted between a transferred point and its projection [m]."""
-    hole_fill: str = "interpolate_offset"
+    hole_fill: str = param("interpolate_offset", choices=HOLE_FILLS)
     """Where the scan has a hole: "interpolate_offset" keeps the model point shifted
     by the projection offset interpolated from the neighbouring projected points;
     "model" keeps the transferred model point. Either way ``projected`` is False."""
-    normal_smoothing_radius_m: float = 0.01
+    normal_smoothing_radius_m: float = param(0.01, "m", ge=0)
     """Scan triangles within this radius of T_j are averaged (area-weighted) into
     the surface normal that gives a_j [m]."""
-    surface_fit_radius_m: float = 0.0
+    surface_fit_radius_m: float = param(0.0, "m", ge=0)
     """Where > 0, each hit T_j is moved onto a quadric fitted (least squares) to the
     scan's vertices within this radius of it, in the frame of its smoothed normal:
     the scan's noise is averaged over the patch instead of followed point by point,
     while features wider than the radius (dents, fouling) stay [m]. 0: the raw hit on
     the triangulated scan."""
-    smoothing_rms_m: float = 5e-5
+    smoothing_rms_m: float = param(5e-5, "m", ge=0)
     """RMS distance allowed between the B-spline and the points T_j [m]
     (make_splprep's s = N · smoothing_rms_m²); 0 interpolates."""
-    smoothing_max_error_m: float = 1.5e-4
+    smoothing_max_error_m: float = param(1.5e-4, "m", ge=0)
     """Largest distance allowed between the B-spline and any T_j [m]: the
     smoothing s is halved until it holds (0 = no such bound)."""
-    table_resolution_m: float = 0.0005
+    table_resolution_m: float = param(0.0005, "m", gt=0, warn_below=1e-5)
     """Spacing of the dense arc-length tables of the smoothed path [m]."""
-    tool_envelope: str = "none"
+    tool_envelope: str = param("none", choices=TOOL_ENVELOPES)
     """Where the tool's tip sphere (radius ``TrajectoryConfig.tool_tip_radius_m``) is
     commanded: "none", at T_j − r a_j (the offset of the projected point); "scan", each
     T_j lifted along −a_j until the sphere rests on the scanned surface instead of
@@ -138,17 +143,17 @@ class PathConfig:
     averaged over ``normal_smoothing_radius_m``) leans off the local slope, and where
     the quadric fit (``surface_fit_radius_m``) rounds a convex edge off: on the default
     barrel's fouling edge the offset sphere sat 2.9 mm inside the scan."""
-    orientation_spline: bool = True
+    orientation_spline: bool = param(True)
     """The approach a(s) as a cubic B-spline of the points' a_j over the position
     spline's parameter (normalised), as smooth as the positions: the tool's angular
     velocity is continuous. False: the slerp of the point frames, whose angular velocity
     is constant between points and jumps at each (every 5 mm, a jolt of the wrist: on
     the default run's transverse arc, 13.5 -> 5.8 deg/s within 30 ms, and the measured
     force 1.4 N off for a moment)."""
-    orientation_smoothing_rms_rad: float = 0.0
+    orientation_smoothing_rms_rad: float = param(0.0, "rad", ge=0)
     """RMS angle allowed between the orientation spline's a and the points' a_j [rad]
     (make_splprep's s = N · rms²); 0 interpolates."""
-    orientation_smoothing_max_error_rad: float = 0.0
+    orientation_smoothing_max_error_rad: float = param(0.0, "rad", ge=0)
     """Largest angle allowed between the orientation spline's a and any a_j [rad]: the
     smoothing is halved until it holds (0 = no such bound)."""
 

@@ -7,6 +7,9 @@ checks every point against the arm's workspace from the vehicle's pose, and
 holds the result in its state. ``ToolTrajectorySource(paths=None)`` reads it.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 import dataclasses
 
 import numpy as np
@@ -14,6 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from uuv_drake.geometry import TriangleSurface
 from uuv_drake.planning.paths import (
     PathConfig,
     SmoothPath,
@@ -24,6 +28,7 @@ from uuv_drake.planning.paths import (
     transfer_path,
 )
 from uuv_drake.planning.trajectory import TrajectoryConfig
+from uuv_drake.schema import param
 
 
 @dataclasses.dataclass
@@ -36,11 +41,12 @@ class PlannerConfig:
     is closest to ``up_W``, and flipped so that the model's symmetry axis points along
     ``axis_direction_W`` (which end the longitudinal path starts from)."""
 
-    up_W: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 1.0])
-    """World direction that the model's +z ("top") should face [-]."""
-    axis_direction_W: list[float] = dataclasses.field(default_factory=lambda: [-1.0, 0.0, 0.0])
-    """World direction the model's symmetry axis should point along after the flip [-]."""
-    check_reachability: bool = True
+    up_W: list[float] = param([0.0, 0.0, 1.0], "", length=3)
+    """World direction that the model's +z ("top") should face [-] (not zero)."""
+    axis_direction_W: list[float] = param([-1.0, 0.0, 0.0], "", length=3)
+    """World direction the model's symmetry axis should point along after the flip [-]
+    (not zero)."""
+    check_reachability: bool = param(True)
     """Check every path point against the arm's workspace before running."""
 
 
@@ -164,7 +170,10 @@ class PathPlanner(LeafSystem):
         self._X_WO = self.DeclareAbstractInputPort("X_WO_identified",
                                                    AbstractValue.Make(RigidTransform()))
         self._accepted = self.DeclareVectorInputPort("accepted", 1)
-        self._scan = self.DeclareAbstractInputPort("scanned_surface_W", AbstractValue.Make(None))
+        # The model value only types the port; Drake 1.58 (nanobind bindings) refuses Make(None).
+        self._scan = self.DeclareAbstractInputPort(
+            "scanned_surface_W",
+            AbstractValue.Make(TriangleSurface(np.zeros((0, 3)), np.zeros((0, 3)), "W")))
         self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
         self._planned = self.DeclareAbstractState(AbstractValue.Make(_Frozen([])))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=period_s, offset_sec=0.0,

@@ -30,6 +30,7 @@ from pydrake.systems.framework import (
 
 from uuv_drake.errors import ScenarioError
 from uuv_drake.planning.paths import SmoothPath, SpeedProfile
+from uuv_drake.schema import param
 
 __all__ = ["Phase", "PhaseSegment", "ToolTrajectorySource", "TrajectoryConfig", "plan_phases"]
 
@@ -38,67 +39,67 @@ __all__ = ["Phase", "PhaseSegment", "ToolTrajectorySource", "TrajectoryConfig", 
 class TrajectoryConfig:
     """Timing of the tool along its paths (scenario key ``trajectory``)."""
 
-    speed_mps: float = 0.02
+    speed_mps: float = param(0.02, "m/s", gt=0, warn_above=1.0)
     """Tool speed along a path [m/s] (seed: 2 cm/s)."""
-    start_stop_ramp_s: float = 2.0
+    start_stop_ramp_s: float = param(2.0, "s", ge=0)
     """Duration of the smooth (quintic) speed-up and slow-down at a path's ends [s]."""
-    press_ramp_s: float = 2.0
+    press_ramp_s: float = param(2.0, "s", ge=0)
     """Force ramp from 0 to the first segment's setpoint at a path's first point [s];
     the motion starts after this ramp once ``force_reached`` is true."""
-    end_dwell_s: float = 0.5
+    end_dwell_s: float = param(0.5, "s", ge=0)
     """Hold at the last point with the force applied before releasing [s]."""
-    release_ramp_s: float = 1.0
+    release_ramp_s: float = param(1.0, "s", ge=0)
     """Force ramp from the last setpoint down to 0 at a path's end [s]."""
-    approach_standoff_m: float = 0.05
+    approach_standoff_m: float = param(0.05, "m", ge=0)
     """The tool comes in along the surface normal from this far off the first point [m]."""
-    approach_speed_mps: float = 0.01
+    approach_speed_mps: float = param(0.01, "m/s", gt=0, warn_above=1.0)
     """Speed of the approach along the normal and of the retract [m/s]."""
-    retract_distance_m: float = 0.05
+    retract_distance_m: float = param(0.05, "m", ge=0)
     """Distance the tool backs off along −a after a path [m]."""
-    transit_speed_mps: float = 0.05
+    transit_speed_mps: float = param(0.05, "m/s", gt=0, warn_above=2.0)
     """Speed of the moves between paths [m/s]."""
-    transit_angular_speed_radps: float = 0.3
+    transit_angular_speed_radps: float = param(0.3, "rad/s", gt=0)
     """Largest rotation rate of the tool during moves between paths [rad/s]."""
-    transit_clearance_m: float = 0.05
+    transit_clearance_m: float = param(0.05, "m", ge=0)
     """Moves between paths go up (+z in W) to this much above the higher end, across,
     and down, so they do not cut through the object [m]."""
-    move_ramp_s: float = 1.0
+    move_ramp_s: float = param(1.0, "s", ge=0)
     """Smooth start/stop duration of approach, retract and transit moves [s]."""
-    tool_tip_radius_m: float = 0.025
+    tool_tip_radius_m: float = param(0.025, "m", ge=0)
     """Radius of the tool's tip sphere [m] (models/tool*.sdf: 0.025): the commanded G
     (the sphere's centre) is this far off the surface along −a, so the sphere just
     touches the path point."""
-    contact_clearance_m: float = 0.003
+    contact_clearance_m: float = param(0.003, "m", ge=0)
     """The position target stays this far off the planned surface along −a [m]: the
     approach ends just short of the surface and the force loop's displacement k closes
     the gap (a guarded move), so an error in the identified surface is not hit at
     approach speed under position control."""
-    joint_space_transit: bool = True
+    joint_space_transit: bool = param(True)
     """Make the move across between paths in joint space, to the configuration that
     rehearsing the next path kinematically shows to keep the wrist clear of its limits
     and its singularity (:mod:`uuv_drake.planning.rehearsal`); needs a transit planner
     (the diagram gives one). False: a Cartesian move with slerped orientation."""
-    transit_joint_speed_radps: float = 0.3
+    transit_joint_speed_radps: float = param(0.3, "rad/s", gt=0)
     """Largest joint speed of a joint-space transit [rad/s]."""
-    rehearsal_roll_samples: int = 12
+    rehearsal_roll_samples: int = param(12, "", ge=1)
     """Tool rolls about a tried for each path's start configuration [-]."""
-    rehearsal_sample_m: float = 0.005
+    rehearsal_sample_m: float = param(0.005, "m", gt=0)
     """Spacing of the poses the rehearsal follows along a path [m]."""
-    rehearsal_newton_steps: int = 10
+    rehearsal_newton_steps: int = param(10, "", ge=1)
     """Most damped Newton steps the rehearsal takes to converge each sample [-]."""
-    update_period_s: float = 0.001
+    update_period_s: float = param(0.001, "s", gt=0)
     """Period of the discrete update that advances the phase clock [s]."""
-    pause_run_on_force_loss: bool = False
+    pause_run_on_force_loss: bool = param(False)
     """If true, motion along a path also stops whenever ``force_reached`` drops."""
-    friction_feedforward_coefficient: float = 0.0
+    friction_feedforward_coefficient: float = param(0.0, "", ge=0)
     """μ of the friction in the expected contact force ``F_expected_W`` while the path
     runs [-]: F* (a + μ w t̂), t̂ the path's direction across a, w = tanh(ṡ / ``friction_
     feedforward_speed_mps``). A sliding tool drags the object along with μN; the
     stabiliser's predicted contact wrench (from ``F_expected_W``) then carries it rather
     than the estimate's lag. 0 = along a only."""
-    friction_feedforward_speed_mps: float = 0.002
+    friction_feedforward_speed_mps: float = param(0.002, "m/s", gt=0)
     """Path speed over which the expected friction fades in and out [m/s]."""
-    friction_feedforward_arm: bool = False
+    friction_feedforward_arm: bool = param(False)
     """Put the expected friction into ``F_setpoint_W`` too (the arm controller's force
     feed-forward pushes with it); False: ``F_setpoint_W`` is F* a."""
 

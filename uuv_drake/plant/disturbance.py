@@ -7,6 +7,9 @@ signal is what the stabiliser's feed-forward port receives (in the full
 experiment the force estimator supplies an estimate instead).
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 import dataclasses
 
 import numpy as np
@@ -15,18 +18,20 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uuv_drake.schema import param
+
 
 @dataclasses.dataclass
 class DisturbanceConfig:
     """A wrench applied to the hull at a hull frame, on for an interval with smooth ramps."""
 
-    frame_name: str = "arm_mount"
+    frame_name: str = param("arm_mount")
     """Hull frame whose origin is the point of application."""
-    force_V_N: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 90.0])
+    force_V_N: list[float] = param([0.0, 0.0, 90.0], "N", length=3, warn_above=2000.0)
     """Force on the vehicle in vehicle axes V [N] (+z: the object pushes the arm up)."""
-    start_s: float = 5.0
-    duration_s: float = 20.0
-    ramp_s: float = 0.5
+    start_s: float = param(5.0, "s", ge=0)
+    duration_s: float = param(20.0, "s", ge=0)
+    ramp_s: float = param(0.5, "s", ge=0)
     """Cosine ramp time at switch-on and switch-off [s]."""
 
 

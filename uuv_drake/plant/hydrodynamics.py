@@ -92,6 +92,9 @@ for all bodies together, in one cache entry shared by the outputs and the state 
 turns the body-frame wrenches into the plant's applied spatial forces.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 import dataclasses
 import math
@@ -126,19 +129,19 @@ from pydrake.systems.framework import (
 )
 
 from uuv_drake.errors import ScenarioError
+from uuv_drake.schema import param, section
 
 
 @dataclasses.dataclass
 class CurrentConfig:
     """Water current: a constant plus a first-order Gauss–Markov process per world axis."""
 
-    velocity_W_mps: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    velocity_W_mps: list[float] = param([0.0, 0.0, 0.0], "m/s", length=3, warn_above=3.0)
     """Mean current velocity in world W [m/s]."""
-    gauss_markov_std_mps: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0]
-    )
+    gauss_markov_std_mps: list[float] = param([0.0, 0.0, 0.0], "m/s", length=3, ge=0,
+                                              warn_above=1.0)
     """Stationary standard deviation of the Gauss–Markov part per world axis [m/s]."""
-    gauss_markov_time_constant_s: float = 30.0
+    gauss_markov_time_constant_s: float = param(30.0, "s", gt=0)
     """Correlation time of the Gauss–Markov part [s]."""
 
 
@@ -149,18 +152,20 @@ class BodyHydroConfig:
     Empty lists and volume ≤ 0 keep the value derived from the collision geometry.
     """
 
-    body_name: str = ""
-    model_name: str = ""
+    body_name: str = param("")
+    model_name: str = param("")
     """Model instance of the body; empty: the body name must be unique in the plant."""
-    volume_m3: float = 0.0
+    volume_m3: float = param(0.0, "m³")
     """Displaced volume [m³]; ≤ 0: from the collision geometry."""
-    center_of_buoyancy_B_m: list[float] = dataclasses.field(default_factory=list)
+    center_of_buoyancy_B_m: list[float] = param([], "m", length=(0, 3))
     """Centre of buoyancy C in the body frame B [m]."""
-    added_mass_diagonal: list[float] = dataclasses.field(default_factory=list)
+    added_mass_diagonal: list[float] = param([], "kg ×3, kg·m² ×3", length=(0, 6), ge=0)
     """Diagonal of M_A about C in B axes, Fossen order [kg, kg, kg, kg·m², kg·m², kg·m²]."""
-    linear_damping_diagonal: list[float] = dataclasses.field(default_factory=list)
+    linear_damping_diagonal: list[float] = param([], "N·s/m ×3, N·m·s/rad ×3", length=(0, 6),
+                                                 ge=0)
     """Diagonal of D_l [N·s/m ×3, N·m·s/rad ×3]."""
-    quadratic_damping_diagonal: list[float] = dataclasses.field(default_factory=list)
+    quadratic_damping_diagonal: list[float] = param([], "N·s²/m² ×3, N·m·s²/rad² ×3",
+                                                    length=(0, 6), ge=0)
     """Diagonal of D_q [N·s²/m² ×3, N·m·s²/rad² ×3]."""
 
 
@@ -168,40 +173,37 @@ class BodyHydroConfig:
 class HydrodynamicsConfig:
     """Hydrodynamic parameters of the vehicle (Fossen) and of the arm links (Morison)."""
 
-    water_density_kgpm3: float = 1025.0
-    vehicle_model_name: str = "uuv"
-    vehicle_body_name: str = "hull"
-    vehicle_volume_m3: typing.Optional[float] = None  # noqa: UP045 (yaml_load_typed needs it)
+    water_density_kgpm3: float = param(1025.0, "kg/m³", gt=0, warn_below=500.0,
+                                       warn_above=2000.0)
+    vehicle_model_name: str = param("uuv")
+    vehicle_body_name: str = param("hull")
+    vehicle_volume_m3: typing.Optional[float] = param(None, "m³")  # noqa: UP045 (yaml_load_typed needs it)
     """Displaced volume of the vehicle [m³]; null or ≤ 0: auto-trim (see net_buoyancy_fraction)."""
-    net_buoyancy_fraction: float = 0.002
+    net_buoyancy_fraction: float = param(0.002, "", gt=-1, warn_above=0.5)
     """Auto-trim: total buoyancy = (1 + this) × total weight of all hydro bodies [-]."""
-    vehicle_center_of_buoyancy_V_m: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0]
-    )
+    vehicle_center_of_buoyancy_V_m: list[float] = param([0.0, 0.0, 0.0], "m", length=3)
     """Centre of buoyancy in the hull frame V [m] (the hull origin is the CB by convention)."""
-    vehicle_added_mass_diagonal: list[float] = dataclasses.field(
-        default_factory=lambda: [90.0, 300.0, 450.0, 30.0, 120.0, 100.0]
-    )
+    vehicle_added_mass_diagonal: list[float] = param([90.0, 300.0, 450.0, 30.0, 120.0, 100.0],
+                                                     "kg ×3, kg·m² ×3", length=6, ge=0)
     """−[X_u̇, Y_v̇, Z_ẇ, K_ṗ, M_q̇, N_ṙ] about the CB [kg ×3, kg·m² ×3]."""
-    vehicle_added_mass_matrix: list[float] = dataclasses.field(default_factory=list)
+    vehicle_added_mass_matrix: list[float] = param([], "kg, kg·m, kg·m²", length=(0, 36))
     """Optional full symmetric 6×6 M_A, row-major, Fossen order; replaces the diagonal."""
-    vehicle_linear_damping_diagonal: list[float] = dataclasses.field(
-        default_factory=lambda: [60.0, 120.0, 150.0, 30.0, 60.0, 50.0]
-    )
+    vehicle_linear_damping_diagonal: list[float] = param(
+        [60.0, 120.0, 150.0, 30.0, 60.0, 50.0], "N·s/m ×3, N·m·s/rad ×3", length=6, ge=0)
     """D_l diagonal [N·s/m ×3, N·m·s/rad ×3]."""
-    vehicle_quadratic_damping_diagonal: list[float] = dataclasses.field(
-        default_factory=lambda: [370.0, 820.0, 1130.0, 120.0, 400.0, 400.0]
-    )
+    vehicle_quadratic_damping_diagonal: list[float] = param(
+        [370.0, 820.0, 1130.0, 120.0, 400.0, 400.0], "N·s²/m² ×3, N·m·s²/rad² ×3", length=6,
+        ge=0)
     """D_q diagonal (½ρC_dA: C_d ≈ 0.9–1.1 on 0.8, 1.6, 2.0 m²) [N·s²/m² ×3, N·m·s²/rad² ×3]."""
-    link_model_names: list[str] = dataclasses.field(default_factory=lambda: ["puma560", "tool"])
+    link_model_names: list[str] = param(["puma560", "tool"], min_length=0)
     """Every body of these model instances (if present) gets geometry-derived parameters."""
-    link_added_mass_coefficient: float = 1.0
+    link_added_mass_coefficient: float = param(1.0, "", ge=0)
     """Multiplier on the ideal-flow (Lamb ellipsoid) added mass of the links [-]."""
-    link_drag_coefficient: float = 1.0
+    link_drag_coefficient: float = param(1.0, "", ge=0)
     """Morison drag coefficient C_d on the projected areas of the links [-]."""
-    bodies: list[BodyHydroConfig] = dataclasses.field(default_factory=list)
+    bodies: list[BodyHydroConfig] = section(list, min_length=0)
     """Per-body overrides (and extra bodies outside link_model_names)."""
-    added_mass_extrapolation: float = 1.0
+    added_mass_extrapolation: float = param(1.0, "", ge=0, le=1)
     """β ∈ [0, 1] of the residual added-mass acceleration estimate a₁ + β(a₁ − a₂)
     (a₁, a₂ the last two steps' accelerations). 0: plain lag, monotone convergence
     but an O(h) anti-damping; 1: linear extrapolation, O(h²) [-]."""

@@ -15,6 +15,9 @@ identification and path planning use. :func:`add_object` needs pydrake; the
 generators do not.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 # No "from __future__ import annotations": yaml_load_typed needs real field types.
 import dataclasses
 import itertools
@@ -23,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from uuv_drake.errors import InputDataError, ScenarioError
+from uuv_drake.schema import param, section
 
 BARREL_RADIUS_m = 0.29
 """Nominal 200 L drum shell radius [m]."""
@@ -39,13 +43,13 @@ class Dent:
     position, arc length around), for rho < radius_m.
     """
 
-    center_axial_m: float = 0.0
+    center_axial_m: float = param(0.0, "m")
     """Dent centre along the barrel axis, from the centroid [m]."""
-    center_angle_rad: float = 0.0
+    center_angle_rad: float = param(0.0, "rad")
     """Dent centre around the axis (0 = +z, right-handed about +x) [rad]."""
-    depth_m: float = 0.02
+    depth_m: float = param(0.02, "m", ge=0, lt=BARREL_RADIUS_m, warn_above=0.1)
     """Inward displacement at the centre [m]."""
-    radius_m: float = 0.08
+    radius_m: float = param(0.08, "m", gt=0)
     """Radius of the affected patch, measured along the surface [m]."""
 
 
@@ -57,16 +61,19 @@ class Fouling:
     over the outer quarter of each half-extent.
     """
 
-    thickness_m: float = 0.01
+    thickness_m: float = param(0.01, "m", ge=0, warn_above=0.1)
     """Layer thickness in the patch core [m]."""
-    center_axial_m: float = 0.0
+    center_axial_m: float = param(0.0, "m")
     """Patch centre along the axis [m]."""
-    center_angle_rad: float = 0.0
+    center_angle_rad: float = param(0.0, "rad")
     """Patch centre around the axis (0 = +z, right-handed about +x) [rad]."""
-    extent_axial_m: float = 0.3
+    extent_axial_m: float = param(0.3, "m", gt=0)
     """Full axial length of the patch [m]."""
-    extent_angle_rad: float = 1.0
+    extent_angle_rad: float = param(1.0, "rad", gt=0, le=2 * np.pi)
     """Full angular width of the patch [rad]."""
+
+
+OBJECT_KINDS = ("barrel", "starfish", "box", "rock")
 
 
 @dataclasses.dataclass
@@ -78,29 +85,26 @@ class ObjectConfig:
     has them.
     """
 
-    kind: str = "barrel"
-    """One of "barrel", "starfish", "box", "rock"."""
-    name: str = "barrel"
-    """Model-instance and body name in the plant; also the OBJ file stem."""
-    position_W_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    kind: str = param("barrel", choices=OBJECT_KINDS)
+    name: str = param("barrel")
+    """Model-instance and body name in the plant; also the OBJ file stem (unique, not
+    empty: checked by the loader)."""
+    position_W_m: list[float] = param([0.0, 0.0, 0.0], "m", length=3)
     """Position of the object frame in the world [m]."""
-    rpy_W_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy_W_rad: list[float] = param([0.0, 0.0, 0.0], "rad", length=3)
     """Roll-pitch-yaw of the object frame in the world [rad]."""
-    size_m: list[float] = dataclasses.field(default_factory=lambda: [0.3, 0.3, 0.3])
+    size_m: list[float] = param([0.3, 0.3, 0.3], "m", length=3, gt=0, warn_above=10.0)
     """Bounding dimensions (x, y, z) for "box" and "rock" [m]; ignored for others."""
-    dents: list[Dent] = dataclasses.field(default_factory=list)
+    dents: list[Dent] = section(list, min_length=0)
     """Dents of the real barrel (absent from its model)."""
-    fouling: list[Fouling] = dataclasses.field(default_factory=list)
+    fouling: list[Fouling] = section(list, min_length=0)
     """Fouling layers on the real barrel (absent from its model)."""
-    friction_coefficient: float = 0.3
+    friction_coefficient: float = param(0.3, "", ge=0, warn_above=2.0)
     """Coulomb friction coefficient of the object's surface (static = dynamic)."""
-    mass_kg: float = 20.0
+    mass_kg: float = param(20.0, "kg", gt=0)
     """Mass of the body (welded, so it only matters if someone frees it) [kg]."""
-    seed: int = 0
+    seed: int = param(0, "", ge=0, le=2**31 - 1)
     """Seed of the random shape of a "rock"."""
-
-
-OBJECT_KINDS = ("barrel", "starfish", "box", "rock")
 _COLORS_RGBA = {
     "barrel": [0.15, 0.3, 0.6, 1.0],
     "starfish": [0.9, 0.4, 0.2, 1.0],

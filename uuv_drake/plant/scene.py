@@ -6,6 +6,9 @@ vehicle at ``arm_mount``, welds the tool on the flange, adds the *real* objects
 its added-mass bodies, and finalises the plant.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 
 
 import dataclasses
@@ -26,8 +29,23 @@ from pydrake.systems.framework import DiagramBuilder
 from uuv_drake.errors import ScenarioError
 from uuv_drake.plant.objects import ObjectConfig, add_object, add_seabed
 from uuv_drake.resources import MODELS_DIR
+from uuv_drake.schema import param, section, spec
 
 ARM_JOINTS = tuple(f"puma_joint_{i}" for i in range(1, 7))
+
+MULTIBODY_PLANT_FIELDS = {
+    # The hydrodynamics and the thrusters are discrete systems on the plant's step.
+    "time_step": spec("s", gt=0, warn_above=0.01),
+    "use_sampled_output_ports": spec(),
+    "penetration_allowance": spec("m", gt=0),
+    "stiction_tolerance": spec("m/s", gt=0),
+    "contact_model": spec(choices=("point", "hydroelastic", "hydroelastic_with_fallback")),
+    "discrete_contact_approximation": spec(choices=("", "tamsi", "sap", "similar", "lagged")),
+    "sap_near_rigid_threshold": spec("", ge=0),
+    "contact_surface_representation": spec(choices=("triangle", "polygon")),
+    "adjacent_bodies_collision_filters": spec(),
+}
+"""Declarations of Drake's MultibodyPlantConfig fields (``plant.multibody``)."""
 
 __all__ = [
     "ARM_JOINTS",
@@ -47,28 +65,28 @@ __all__ = [
 class PlantConfig:
     """The multibody plant and the water it lives in."""
 
-    multibody: MultibodyPlantConfig = dataclasses.field(
-        default_factory=lambda: MultibodyPlantConfig(
-            time_step=1e-3, discrete_contact_approximation="lagged"
-        )
+    multibody: MultibodyPlantConfig = section(
+        lambda: MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="lagged"),
+        fields=MULTIBODY_PLANT_FIELDS,
     )
-    gravity_mps2: float = 9.81
-    seabed_z_W_m: float = -1.75
+    gravity_mps2: float = param(9.81, "m/s²", ge=0, warn_above=20.0)
+    seabed_z_W_m: float = param(-1.75, "m")
     """Height of the seabed's top face in W [m]; the vehicle's CB starts at z = 0."""
-    seabed: bool = True
+    seabed: bool = param(True)
 
 
 @dataclasses.dataclass
 class VehicleConfig:
     """Where the vehicle starts and where it is asked to hold station."""
 
-    initial_position_W_m: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    initial_rpy_W_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    initial_velocity_V: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 6)
+    initial_position_W_m: list[float] = param([0.0, 0.0, 0.0], "m", length=3)
+    initial_rpy_W_rad: list[float] = param([0.0, 0.0, 0.0], "rad", length=3)
+    initial_velocity_V: list[float] = param([0.0] * 6, "rad/s ×3, m/s ×3", length=6,
+                                            warn_above=5.0)
     """Initial spatial velocity in V, Drake order [ω; v] [rad/s, m/s]."""
-    station_position_W_m: list[float] = dataclasses.field(default_factory=list)
+    station_position_W_m: list[float] = param([], "m", length=(0, 3))
     """Station-keeping set point; empty = the initial position."""
-    station_rpy_W_rad: list[float] = dataclasses.field(default_factory=list)
+    station_rpy_W_rad: list[float] = param([], "rad", length=(0, 3))
     """Station-keeping set attitude; empty = the initial attitude."""
 
     def X_WV_initial(self) -> RigidTransform:
@@ -84,18 +102,16 @@ class VehicleConfig:
 class ArmConfig:
     """The PUMA arm's start and, when no arm controller runs, how it is held."""
 
-    initial_q_rad: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    )
-    hold_kp_Nm_per_rad: list[float] = dataclasses.field(
-        default_factory=lambda: [2000.0, 4000.0, 1500.0, 200.0, 200.0, 100.0]
-    )
+    initial_q_rad: list[float] = param([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "rad", length=6)
+    """Initial joint angles (within the arm model's joint limits: checked by
+    :func:`uuv_drake.preflight.preflight`)."""
+    hold_kp_Nm_per_rad: list[float] = param([2000.0, 4000.0, 1500.0, 200.0, 200.0, 100.0],
+                                            "N·m/rad", length=6, ge=0)
     """Stiffness of the plant's built-in joint PD that holds the arm still (no arm controller)."""
-    hold_kd_Nms_per_rad: list[float] = dataclasses.field(
-        default_factory=lambda: [200.0, 400.0, 150.0, 10.0, 10.0, 5.0]
-    )
-    tool: bool = True
-    tool_model: str = "tool.sdf"
+    hold_kd_Nms_per_rad: list[float] = param([200.0, 400.0, 150.0, 10.0, 10.0, 5.0],
+                                             "N·m·s/rad", length=6, ge=0)
+    tool: bool = param(True)
+    tool_model: str = param("tool.sdf")
     """The tool welded on the flange: a file in ``models/`` or a path to an SDF whose
     model has a body ``tool_body`` (welded at the flange frame) and a frame ``tool_tip``
     (G, +z the approach direction). ``tool.sdf`` is straight (G on joint 6's axis);

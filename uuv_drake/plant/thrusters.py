@@ -15,6 +15,9 @@ order, about the hull origin (the centre of buoyancy), in hull axes V.
 ``thrust_from_rotor_speed`` is the same curve in numpy, for tests and allocation.
 """
 
+# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
+# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
+
 import dataclasses
 
 import numpy as np
@@ -26,30 +29,30 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, Saturation, SymbolicVectorSystem
 
 from uuv_drake.errors import ScenarioError
+from uuv_drake.schema import param
 
 
 @dataclasses.dataclass
 class ThrusterConfig:
     """Thruster model: rotor time constant, thrust curve, dead band and limits."""
 
-    enabled: bool = True
-    model_name: str = "uuv"
+    enabled: bool = param(True)
+    model_name: str = param("uuv")
     """Model instance that holds the thruster frames."""
-    frame_names: list[str] = dataclasses.field(
-        default_factory=lambda: [f"thruster_{i}" for i in range(1, 7)]
-    )
-    """Thruster frames (+x = direction of positive thrust on the vehicle)."""
-    time_constant_s: float = 0.1
+    frame_names: list[str] = param([f"thruster_{i}" for i in range(1, 7)], length=6)
+    """Thruster frames (+x = direction of positive thrust on the vehicle); the
+    stabiliser's allocation is for six."""
+    time_constant_s: float = param(0.1, "s", gt=0)
     """First-order rotor-speed time constant [s]."""
-    k_forward_N_per_rps2: float = 150.0 / 30.0**2
+    k_forward_N_per_rps2: float = param(150.0 / 30.0**2, "N/(rev/s)²", gt=0)
     """Forward thrust coefficient, T = k n² for n > 0 [N/(rev/s)²]."""
-    k_reverse_N_per_rps2: float = 110.0 / 30.0**2
+    k_reverse_N_per_rps2: float = param(110.0 / 30.0**2, "N/(rev/s)²", gt=0)
     """Reverse thrust coefficient, T = −k n² for n < 0 [N/(rev/s)²]."""
-    dead_band_rps: float = 1.0
-    """|n| at or below this gives no thrust [rev/s]."""
-    max_rotor_speed_rps: float = 30.0
+    dead_band_rps: float = param(1.0, "rev/s", ge=0)
+    """|n| at or below this gives no thrust [rev/s] (below ``max_rotor_speed_rps``)."""
+    max_rotor_speed_rps: float = param(30.0, "rev/s", gt=0)
     """Rotor speed limit (commands are clipped to ±this) [rev/s]."""
-    max_thrust_N: float = 150.0
+    max_thrust_N: float = param(150.0, "N", gt=0, warn_above=5000.0)
     """Thrust magnitude limit [N]."""
 
 

@@ -221,8 +221,8 @@ exit status:
 
 output:
   Without --json, a short report on stdout.  With --json, stdout holds exactly one JSON
-  document and nothing else, whatever the exit status: for 0 and 1 the result (its first
-  keys pose, fitness, inlier_rmse_m, Q_m, accepted, time_ms); for 2 {"error": MESSAGE}.
+  document and nothing else, for each of these exit statuses: for 0 and 1 the result (its
+  first keys pose, fitness, inlier_rmse_m, Q_m, accepted, time_ms); for 2 {"error": MESSAGE}.
   Bad input is also the one line "uuv-drake: error: MESSAGE" on stderr, and nothing else
   there.  What Open3D and Drake print themselves never reaches stdout: after a result it
   goes to stderr, and with bad input it is dropped."""

@@ -3,7 +3,8 @@
 Every user error (bad scenario, bad value, bad file, unreachable path, an ``--out``
 that may not be written, ...) is a ``UuvDrakeError``: one line on stderr,
 ``uuv-drake: error: ...``, exit code 2, before anything is simulated. A run that goes
-wrong (``SimulationError``: non-finite state, failed solver) exits with 3. Scenario
+wrong (``SimulationError``: non-finite state, failed solver) exits with 3; a bug (any
+other exception) prints its traceback and exits with 4. Scenario
 warnings (absurd but valid values) are one line each, ``uuv-drake: warning: ...``.
 """
 
@@ -13,6 +14,7 @@ import argparse
 import math
 import shlex
 import sys
+import traceback
 import warnings
 from pathlib import Path
 
@@ -20,6 +22,7 @@ from uuv_drake.errors import SimulationError, UuvDrakeError
 
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
+EXIT_INTERNAL_ERROR = 4
 
 
 class _Parser(argparse.ArgumentParser):
@@ -148,6 +151,11 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("uuv-drake: interrupted", file=sys.stderr)
             return 130
+        except Exception as e:  # a bug, not the user's input: keep the traceback
+            traceback.print_exc()
+            print(f"uuv-drake: internal error (please report it with the command): "
+                  f"{type(e).__name__}: {_one_line(str(e))}", file=sys.stderr)
+            return EXIT_INTERNAL_ERROR
 
 
 def _one_line(message: str) -> str:

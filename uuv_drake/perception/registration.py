@@ -496,12 +496,16 @@ def remove_hidden_points(
     approximate at the silhouette (it keeps a few points a few degrees past the horizon);
     with outward ``normals`` the points facing away from the camera are dropped as well.
     """
-    P = np.asarray(model_points_in_scene, dtype=np.float64)
+    P = np.asarray(model_points_in_scene, dtype=np.float64).reshape(-1, 3)
     camera = np.asarray(camera_position, dtype=np.float64).reshape(3)
-    radius = radius_factor * float(np.max(np.linalg.norm(P - camera, axis=1)))
-    _, visible = _pcd(P).hidden_point_removal(camera, radius)
-    mask = np.zeros(len(P), bool)
-    mask[np.asarray(visible, dtype=int)] = True
+    if len(P) < 4:
+        # No hull to flip onto: every point counts as visible (the normals still cull).
+        mask = np.ones(len(P), bool)
+    else:
+        radius = radius_factor * float(np.max(np.linalg.norm(P - camera, axis=1)))
+        _, visible = _pcd(P).hidden_point_removal(camera, radius)
+        mask = np.zeros(len(P), bool)
+        mask[np.asarray(visible, dtype=int)] = True
     if normals is not None:
         mask &= np.einsum("ij,ij->i", np.asarray(normals, dtype=float), camera - P) > 0.0
     return mask

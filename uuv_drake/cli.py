@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("uuv-drake: interrupted", file=sys.stderr)
             return 130
-        except Exception as e:  # a bug, not the user's input: keep the traceback
+        except Exception as e:  # noqa: BLE001 (a bug, not the user's input: keep the traceback)
             traceback.print_exc()
             print(f"uuv-drake: internal error (please report it with the command): "
                   f"{type(e).__name__}: {_one_line(str(e))}", file=sys.stderr)

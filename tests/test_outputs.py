@@ -175,3 +175,13 @@ def test_a_quiet_run_prints_nothing_on_stderr(tmp_path):
         capture_output=True, text=True, timeout=120, check=False, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
+
+
+def test_summary_of_a_run_that_ended_before_the_identification():
+    from uuv_drake.run import RunResult
+
+    metrics = {"scenario": "x", "sim": {"sim_s": 0.01, "wall_s": 1.0, "realtime_factor": 0.01},
+               "identification": {"accepted": False, "position_error_mm": None,
+                                  "rotation_error_deg": None, "Q_mm": None, "time_ms": None,
+                                  "reason": "not identified yet"}}
+    assert "not found (not identified yet)" in RunResult(metrics, "o", {}).summary()

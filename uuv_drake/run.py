@@ -29,6 +29,7 @@ from pydrake.systems.analysis import Simulator
 from uuv_drake.diagram import make_diagram
 from uuv_drake.errors import SimulationError
 from uuv_drake.outputs import staged_out_folder
+from uuv_drake.preflight import preflight
 from uuv_drake.scenarios import with_overrides
 
 
@@ -50,9 +51,13 @@ class RunResult:
                          f"max attitude {v['max_attitude_deviation_deg']:.3f} deg")
         if "identification" in m:
             i = m["identification"]
-            lines.append(f"  identification: accepted={i['accepted']} "
-                         f"Δp {i['position_error_mm']:.2f} mm, ΔR {i['rotation_error_deg']:.3f} deg, "
-                         f"Q {i['Q_mm']:.2f} mm, {i['time_ms']:.0f} ms")
+            if i["position_error_mm"] is None:
+                lines.append(f"  identification: not found ({i.get('reason', '')})")
+            else:
+                lines.append(f"  identification: accepted={i['accepted']} "
+                             f"Δp {i['position_error_mm']:.2f} mm, "
+                             f"ΔR {i['rotation_error_deg']:.3f} deg, "
+                             f"Q {i['Q_mm']:.2f} mm, {i['time_ms']:.0f} ms")
         for p in m.get("paths", []):
             segs = ", ".join(f"{s['setpoint_N']:.0f} N: rms {s['rms_error_N']:.2f} N"
                              for s in p["segments"])
@@ -134,6 +139,7 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
         if meshcat or scenario.output.recording:
             viewer = _meshcat(live=meshcat)
         diagram = make_diagram(scenario, meshcat=viewer, mesh_dir=staging / "meshes")
+        preflight(diagram, scenario)
         simulator, wall_s = simulate(diagram, scenario, progress=progress, meshcat=viewer)
         logs = metrics_module.collect_logs(diagram, simulator.get_context())
         metrics = metrics_module.compute_metrics(diagram, scenario, logs, wall_s)

@@ -62,3 +62,22 @@ def test_unknown_tool_model_is_a_scenario_error_naming_the_key():
     assert path.name == "tool_cranked.sdf"
     scenario = load_scenario("barrel_cleaning", [f"arm.tool_model={path}"])
     assert scenario.arm.tool_model_path() == path
+
+
+def test_bad_value_type_names_the_key_in_one_line():
+    with pytest.raises(ScenarioError, match=r"^duration_s = \[1, 2\]: must be a number \[s\]$"):
+        load_scenario("hover", ["duration_s=[1, 2]"])
+
+
+def test_set_edits_an_element_of_a_default_list():
+    """A list the file leaves out is its default; ``--set key.i=value`` edits one element."""
+    scenario = load_scenario("hover", ["vehicle.initial_position_W_m.2=-0.2"])
+    assert scenario.vehicle.initial_position_W_m == [0.0, 0.0, -0.2]
+    with pytest.raises(ScenarioError, match="index 3 is past the end of "
+                                            "vehicle.initial_position_W_m"):
+        load_scenario("hover", ["vehicle.initial_position_W_m.3=1"])
+
+
+def test_inline_yaml_is_validated():
+    with pytest.raises(ScenarioError, match=r"^camera.width_px = 0: must be > 0 \[px\]$"):
+        scenario_from_yaml("camera: {width_px: 0}\n")

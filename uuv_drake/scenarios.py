@@ -374,10 +374,7 @@ def _check_consistency(scenario: Scenario) -> None:
                 fail("stages", scenario.stages, f"must include '{needed}' with 'arm_control'")
         if not scenario.arm.tool:
             fail("arm.tool", False, "must be true with stage 'arm_control'")
-        if (scenario.force_estimator.vehicle_acceleration_source == "imu"
-                and not (scenario.navigation_filter.enabled and scenario.navigation_filter.imu)):
-            fail("force_estimator.vehicle_acceleration_source", "imu",
-                 "needs navigation_filter.enabled and navigation_filter.imu")
+        # (vehicle_acceleration_source 'imu' without the inertial filter: make_diagram.)
     if "identifier" in stages and scenario.identification.object_name not in names:
         fail("identification.object_name", scenario.identification.object_name,
              "must be one of objects[].name: " + (", ".join(names) or "none"))

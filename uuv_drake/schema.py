@@ -66,7 +66,7 @@ class Spec:
 
     def range_text(self) -> str:
         """The bounds as in a message: "> 0", ">= 0 and <= 1", or ""."""
-        parts = [f"{op} {show(bound)}" for op, bound in
+        parts = [f"{op} {_bound_text(bound)}" for op, bound in
                  ((">=", self.ge), (">", self.gt), ("<=", self.le), ("<", self.lt))
                  if bound is not None]
         return " and ".join(parts)
@@ -92,6 +92,10 @@ class Spec:
 
     def declares_length(self) -> bool:
         return (self.length, self.min_length, self.max_length) != (None, None, None)
+
+
+def _bound_text(bound: float) -> str:
+    return str(int(bound)) if float(bound).is_integer() else f"{bound:.6g}"
 
 
 def spec(

@@ -56,8 +56,17 @@ def _version() -> str:
     return f"uuv-drake {ours} (drake {drake}, Python {python})"
 
 
+_python_show_warning = warnings.showwarning
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    print(f"uuv-drake: warning: {message}", file=sys.stderr)
+    """A ScenarioWarning as one line; any other warning as Python shows it."""
+    from uuv_drake.errors import ScenarioWarning
+
+    if issubclass(category, ScenarioWarning):
+        print(f"uuv-drake: warning: {message}", file=sys.stderr)
+    else:
+        _python_show_warning(message, category, filename, lineno, file, line)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -1,6 +1,5 @@
-# Station keeping: the vehicle with the arm held still hovers in a 0.2 m/s
-# current; the stabiliser holds the pose from delayed (100 ms), noisy,
-# 10 Hz navigation.
+# Station keeping with the arm held still: the stabiliser holds the pose from
+# delayed (100 ms), noisy, 10 Hz navigation in a 0.2 m/s current.
 description: Vehicle + arm station keeping in a 0.2 m/s current (closed loop).
 seed: 1
 duration_s: 60.0

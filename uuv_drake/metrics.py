@@ -1,4 +1,4 @@
-"""metrics.json: the contract of DESIGN.md, computed from simulation ground truth.
+"""metrics.json: the contract of docs/architecture.md, computed from simulation ground truth.
 
 Errors are measured against the plant (true vehicle pose, true object pose,
 true contact force), never against the system's own estimates.
@@ -49,7 +49,7 @@ def vehicle_deviation(diagram, scenario, logs) -> tuple[np.ndarray, np.ndarray, 
 
 
 def vehicle_block(diagram, scenario, logs, after_s: float = 0.0) -> dict:
-    """DESIGN.md's ``vehicle`` block, over t ≥ after_s (transients excluded when > 0)."""
+    """The ``vehicle`` block of the contract, over t ≥ after_s (transients excluded when > 0)."""
     t, dp, dtheta = vehicle_deviation(diagram, scenario, logs)
     sel = t >= after_s
     if not np.any(sel):
@@ -213,7 +213,7 @@ def path_deviation(smooth, tip_radius_m: float, p_WG: np.ndarray, s_guess: np.nd
 
 
 def paths_block(diagram, scenario, logs, context, series: ContactSeries | None = None) -> list:
-    """DESIGN.md's ``paths`` list: per path, per force segment, from ground truth."""
+    """The ``paths`` list of the contract: per path, per force segment, from ground truth."""
     from uuv_drake.planning.trajectory import Phase
 
     planner = diagram.GetSubsystemByName("path_planner")

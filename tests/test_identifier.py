@@ -12,12 +12,12 @@ from uuv_drake.perception.identifier import (
     SYMMETRY_OF_KIND,
     IdentificationConfig,
     ObjectIdentifier,
-    add_identification_stages,
     identification_config_for_camera,
     model_for_object,
 )
 from uuv_drake.perception.io import load_scene
 from uuv_drake.perception.scenario_metrics import export_scene, identification_block
+from uuv_drake.perception.stages import add_identification_stages
 from uuv_drake.plant.objects import ObjectConfig, barrel_mesh, model_mesh
 from uuv_drake.plant.scene import add_scene
 from uuv_drake.scenarios import load_scenario

@@ -98,7 +98,7 @@ def make_diagram(
     # Add perception, path planning and the arm's position-force control.
     perception = {}
     if "camera" in scenario.stages or "identifier" in scenario.stages:
-        from uuv_drake.perception.camera import add_identification_stages
+        from uuv_drake.perception.stages import add_identification_stages
 
         perception = add_identification_stages(builder, scene, scenario)
     if "arm_control" in scenario.stages:

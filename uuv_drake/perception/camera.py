@@ -494,20 +494,12 @@ def release_renderer(scene, root_context) -> bool:
     return True
 
 
-def add_identification_stages(builder: DiagramBuilder, scene, scenario) -> dict:
-    """The camera and identifier stages; see ``identifier.add_identification_stages``."""
-    from uuv_drake.perception.identifier import add_identification_stages as add
-
-    return add(builder, scene, scenario)
-
-
 __all__ = [
     "CameraPose",
     "RaycastDepthCamera",
     "StereoCamera",
     "StereoCameraConfig",
     "StereoNoise",
-    "add_identification_stages",
     "add_stereo_camera",
     "correlated_unit_noise",
     "depth_to_points",

@@ -58,7 +58,8 @@ def main() -> None:
         in_contact = contacts.num_hydroelastic_contacts()
 
         builder = DiagramBuilder()
-        scene = add_scene(builder, scenario, mesh_dir=Path(mesh_dir) / "b")
+        scene = add_scene(builder, scenario, mesh_dir=Path(mesh_dir) / "b",
+                          arm_drives=scenario.drives)
         alone = Simulator(builder.Build())
         alone_context = alone.get_mutable_context()
         alone_plant_context = scene.plant.GetMyMutableContextFromRoot(alone_context)

@@ -21,11 +21,10 @@ from uuv_drake.control.arm_controller import (
     _make_parser,
     adaptive_damping,
     damped_least_squares_with_limits,
-    friction_compensation,
     rotation_error,
     soften_along_axis,
 )
-from uuv_drake.control.drives import JointDrives, JointDrivesConfig
+from uuv_drake.plant.drives import JointDrives, JointDrivesConfig
 
 # A non-singular working configuration (Corke's "nominal" qn), arm hanging under the hull.
 Q_NOMINAL = np.array([0.0, np.pi / 4, -np.pi, 0.0, np.pi / 4, 0.0])
@@ -428,17 +427,6 @@ def test_damped_least_squares_without_active_limits_solves_the_system():
     limit = np.full(6, 0.5 * np.max(np.abs(v_true)))
     v = damped_least_squares_with_limits(J, J @ v_true, 1e-6, -big, big, limit, 6)
     np.testing.assert_allclose(v, 0.5 * v_true, atol=1e-6)
-
-
-def test_friction_compensation_values():
-    b, fc, vs = np.array([2.0]), np.array([3.0]), 0.05
-    assert friction_compensation(np.array([1.0]), b, fc, vs)[0] == pytest.approx(
-        2.0 + 3.0 * np.tanh(20.0)
-    )
-    assert friction_compensation(np.array([0.0]), b, fc, vs)[0] == 0.0
-    assert friction_compensation(np.array([-vs]), b, fc, vs)[0] == pytest.approx(
-        -2.0 * vs - 3.0 * np.tanh(1.0)
-    )
 
 
 def test_update_cost_is_reported():

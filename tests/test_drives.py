@@ -1,4 +1,8 @@
-"""JointDrives: torque limit, viscous + Coulomb friction, reflected inertia, shaft torque."""
+"""JointDrives: torque limit, viscous + Coulomb friction, reflected inertia, shaft torque.
+
+The friction law (``drive_friction_torque``) is the one the drives, the torque observer's
+drive model and the arm controller's compensation call: tested here on known numbers and
+against each of those systems."""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ import pytest
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from uuv_drake.control.drives import (
+from uuv_drake.plant.drives import (
     JointDrives,
     JointDrivesConfig,
     configure_joint_actuators,
@@ -51,7 +55,8 @@ def test_friction_viscous_plus_coulomb_numbers():
     assert u[0] == pytest.approx(-(5.80 + 24.7), rel=1e-6)
     # At v = v_s the Coulomb part is tanh(1) = 0.7616 of its full value; odd in v.
     vs = config.coulomb_velocity_scale_radps
-    f = drive_friction_torque(np.array([vs, -vs, 0, 0, 0, 0]), config)
+    f = drive_friction_torque(np.array([vs, -vs, 0, 0, 0, 0]), np.array(config.viscous_friction_Nms),
+                              np.array(config.coulomb_friction_Nm), vs)
     assert f[0] == pytest.approx(5.80 * vs + 24.7 * np.tanh(1.0), rel=1e-12)
     assert f[1] == pytest.approx(-(9.50 * vs + 13.6 * np.tanh(1.0)), rel=1e-12)
     assert f[2] == 0.0
@@ -95,3 +100,45 @@ def test_configure_joint_actuators_sets_reflected_inertia_in_mass_matrix():
     config = JointDrivesConfig()
     difference = mass_diagonal(config) - mass_diagonal(None)
     np.testing.assert_allclose(difference, config.reflected_inertia_kgm2(), rtol=1e-9)
+
+
+def test_friction_law_known_values():
+    b, fc, vs = np.array([2.0]), np.array([3.0]), 0.05
+    assert drive_friction_torque(np.array([1.0]), b, fc, vs)[0] == pytest.approx(
+        2.0 + 3.0 * np.tanh(20.0))
+    assert drive_friction_torque(np.array([0.0]), b, fc, vs)[0] == 0.0
+    assert drive_friction_torque(np.array([-vs]), b, fc, vs)[0] == pytest.approx(
+        -2.0 * vs - 3.0 * np.tanh(1.0))
+
+
+def test_the_systems_apply_the_friction_law():
+    """JointDrives and the torque observer's drive model give exactly clip(command) −
+    drive_friction_torque(v); the arm controller compensates with the same function."""
+    from pydrake.systems.analysis import Simulator
+
+    from uuv_drake.control import arm_controller
+    from uuv_drake.control.torque_observer import TorqueObserver, TorqueObserverConfig
+
+    config = JointDrivesConfig()
+    rng = np.random.default_rng(7)
+    command = rng.uniform(-150.0, 150.0, 6)
+    v = rng.uniform(-0.1, 0.1, 6)
+    limit = np.array(config.torque_limit_Nm)
+    expected = np.clip(command, -limit, limit) - drive_friction_torque(
+        v, np.array(config.viscous_friction_Nms), np.array(config.coulomb_friction_Nm),
+        config.coulomb_velocity_scale_radps)
+    u, _ = _eval(JointDrives(config), command, v)
+    np.testing.assert_array_equal(u, expected)
+    np.testing.assert_array_equal(drive_output_torque(command, v, config), expected)
+
+    # The observer starts at its drive model's torque, M̂_dz = u(0) (initialize_to_command).
+    observer = TorqueObserver(TorqueObserverConfig(), config)
+    simulator = Simulator(observer)
+    context = simulator.get_mutable_context()
+    observer.GetInputPort("motor_torque_command").FixValue(context, command)
+    observer.GetInputPort("arm_state").FixValue(context, np.concatenate([np.zeros(6), v]))
+    simulator.Initialize()
+    np.testing.assert_array_equal(observer.GetOutputPort("tau_load_observed").Eval(context),
+                                  expected)
+
+    assert arm_controller.drive_friction_torque is drive_friction_torque

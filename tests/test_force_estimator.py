@@ -23,7 +23,6 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ExternallyAppli
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from uuv_drake.control.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
 from uuv_drake.control.force_estimator import (
     ForceEstimator,
     ForceEstimatorConfig,
@@ -34,6 +33,7 @@ from uuv_drake.control.puma_force import (
     puma_first_four_torque_map,
     seed_tool_force_first_four_joints,
 )
+from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
 from uuv_drake.plant.hydrodynamics import (
     CurrentConfig,
     HydrodynamicForces,

@@ -16,13 +16,13 @@ from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
-from uuv_drake.control.drives import (
+from uuv_drake.control.torque_observer import TorqueObserver, TorqueObserverConfig
+from uuv_drake.plant.drives import (
     ARM_JOINT_NAMES,
     JointDrives,
     JointDrivesConfig,
     configure_joint_actuators,
 )
-from uuv_drake.control.torque_observer import TorqueObserver, TorqueObserverConfig
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 TIME_STEP_s = 1e-3

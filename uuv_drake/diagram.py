@@ -38,7 +38,8 @@ def make_diagram(
     builder = DiagramBuilder()
 
     # Add the scene: vehicle, arm, tool, objects, seabed.
-    scene = add_scene(builder, scenario, mesh_dir)
+    scene = add_scene(builder, scenario, mesh_dir, arm_drives=(
+        scenario.drives if "arm_control" in scenario.stages else None))
     plant = scene.plant
 
     # Add the hydrodynamic forces on the vehicle and the arm links.
@@ -261,7 +262,6 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     → drives → plant; torque observer → underwater inverse dynamics → force estimate and
     the arm's wrench on the vehicle (fed forward to the stabiliser)."""
     from uuv_drake.control.arm_controller import ArmController, make_arm_model
-    from uuv_drake.control.drives import JointDrives
     from uuv_drake.control.force_estimator import ForceEstimator, link_hydrodynamics_from
     from uuv_drake.control.force_pid import ForcePid
     from uuv_drake.control.torque_observer import TorqueObserver
@@ -269,6 +269,7 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     from uuv_drake.planning.planner import PathPlanner
     from uuv_drake.planning.trajectory import ToolTrajectorySource
     from uuv_drake.plant.contact_truth import ArmBaseWrenchTruth, ToolContactTruth
+    from uuv_drake.plant.drives import JointDrives
 
     if navigation is None:
         raise ScenarioError("stage 'arm_control' needs the 'stabiliser' stage (navigation)")

@@ -31,7 +31,6 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from uuv_drake.control.arm_controller import ArmControllerConfig
-from uuv_drake.control.drives import JointDrivesConfig
 from uuv_drake.control.force_estimator import ForceEstimatorConfig
 from uuv_drake.control.force_pid import ForcePidConfig
 from uuv_drake.control.navigation import NavigationConfig
@@ -46,6 +45,7 @@ from uuv_drake.planning.paths import PathConfig
 from uuv_drake.planning.planner import PlannerConfig
 from uuv_drake.planning.trajectory import TrajectoryConfig
 from uuv_drake.plant.disturbance import DisturbanceConfig
+from uuv_drake.plant.drives import JointDrivesConfig
 from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicsConfig
 from uuv_drake.plant.scene import ArmConfig, ObjectConfig, PlantConfig, VehicleConfig
 from uuv_drake.plant.thrusters import ThrusterConfig

@@ -24,9 +24,9 @@ The seed's position loop of the arm (Konoplin et al.), at 1 kHz:
    drive configuration, smoothed near zero speed, optionally adapted on line),
    then clipped to the torque limits (with integrator anti-windup).
 
-Pure numerical pieces (:func:`rotation_error`, :func:`damped_least_squares_with_limits`,
-:func:`friction_compensation`) live apart from the LeafSystem and are tested
-on their own.
+Pure numerical pieces (:func:`rotation_error`, :func:`damped_least_squares_with_limits`)
+live apart from the LeafSystem and are tested on their own; the friction compensation
+is the drives' own law, :func:`uuv_drake.plant.drives.drive_friction_torque`.
 """
 
 # ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
@@ -46,6 +46,7 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from scipy.linalg.lapack import dposv
 
 from uuv_drake.geometry import cross3, so3_exp, so3_log
+from uuv_drake.plant.drives import drive_friction_torque
 from uuv_drake.plant.scene import ARM_JOINTS, resolve_tool_model
 from uuv_drake.resources import MODELS_DIR
 from uuv_drake.schema import param
@@ -56,7 +57,6 @@ __all__ = [
     "ArmModel",
     "adaptive_damping",
     "damped_least_squares_with_limits",
-    "friction_compensation",
     "make_arm_model",
     "rotation_error",
     "soften_along_axis",
@@ -296,22 +296,6 @@ def weight_tool_roll(J: np.ndarray, V: np.ndarray, a: np.ndarray, weight: float
     J[:3] -= (1.0 - weight) * np.outer(a, a @ J[:3])
     V[:3] -= (1.0 - weight) * a * (a @ V[:3])
     return J, V
-
-
-def friction_compensation(
-    v_reference: np.ndarray,
-    viscous_Nms_per_rad: np.ndarray,
-    coulomb_Nm: np.ndarray,
-    smoothing_speed_rad_per_s: float,
-) -> np.ndarray:
-    """Torque that cancels viscous + Coulomb friction at speed v_reference [N·m].
-
-    τ_f = b v + F_c tanh(v / v_s): the Coulomb step is smoothed over ±v_s so the
-    compensation does not chatter about zero speed.
-    """
-    return viscous_Nms_per_rad * v_reference + coulomb_Nm * np.tanh(
-        v_reference / smoothing_speed_rad_per_s
-    )
 
 
 # ----------------------------------------------------------------------------
@@ -819,7 +803,7 @@ class ArmController(LeafSystem):
             v_friction += self._friction_filter_alpha * (v_d - v_friction)
         else:
             v_friction[:] = v_d
-        tau += config.friction_compensation_fraction * friction_compensation(
+        tau += config.friction_compensation_fraction * drive_friction_torque(
             v_friction, b_hat, fc_hat, config.friction_smoothing_speed_rad_per_s
         )
         tau_clipped = np.minimum(np.maximum(tau, -self._torque_limit), self._torque_limit)

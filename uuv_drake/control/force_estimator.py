@@ -10,7 +10,7 @@ shaft the load torque splits as M_dz = M_wz + M_ez:
   links' buoyancy, drag and added mass (an injected callable, normally the
   hydrodynamics module's) as applied forces. The context's rotor inertias are
   zero: the rotor's share of the drive torque is already outside M_dz
-  (see :mod:`uuv_drake.control.drives`);
+  (see :mod:`uuv_drake.plant.drives`);
 * M_ez = M_dz - M_wz is then due to the contact alone: M_ez = J_Pᵀ F_imp, J_P the
   Jacobian of the tool point P (default the tip sphere's contact point on the
   tool axis) with respect to the arm's joint velocities, F_imp the force of the
@@ -50,7 +50,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, MultibodyForces, SpatialInertia
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from uuv_drake.control.drives import ARM_JOINT_NAMES, arm_actuators
+from uuv_drake.plant.drives import ARM_JOINT_NAMES, arm_actuators
 from uuv_drake.schema import param
 
 LinkHydrodynamics = Callable[[Context, np.ndarray, MultibodyForces], None]

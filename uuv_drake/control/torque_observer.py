@@ -41,7 +41,7 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from uuv_drake.control.drives import ARM_JOINT_NAMES, JointDrivesConfig
+from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, drive_output_torque
 from uuv_drake.schema import param
 
 
@@ -88,10 +88,6 @@ class TorqueObserver(LeafSystem):
         self._alpha = 1.0 - np.exp(-config.bandwidth_radps * config.period_s)
         self._drives = drives
         self._reflected = drives.reflected_inertia_kgm2() if drives.enabled else np.zeros(n)
-        self._limit = np.asarray(drives.torque_limit_Nm, dtype=float)
-        self._viscous = np.asarray(drives.viscous_friction_Nms, dtype=float)
-        self._coulomb = np.asarray(drives.coulomb_friction_Nm, dtype=float)
-        self._inv_vs = 1.0 / drives.coulomb_velocity_scale_radps
         self._estimate = self.DeclareDiscreteState(n)
         if config.kind == "observer":
             self._command = self.DeclareVectorInputPort(name="motor_torque_command", size=n)
@@ -113,16 +109,9 @@ class TorqueObserver(LeafSystem):
             )
         self.DeclareStateOutputPort("tau_load_observed", self._estimate)
 
-    def _drive_torque(self, command: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """What the drive model says it applies: clip(command) - friction(v) [N m]."""
-        if not self._drives.enabled:
-            return np.asarray(command, dtype=float)
-        friction = self._viscous * v + self._coulomb * np.tanh(v * self._inv_vs)
-        return np.clip(command, -self._limit, self._limit) - friction
-
     def _initialize_observer(self, context: Context, state: DiscreteValues) -> None:
         v = self._arm_state.Eval(context)[self._n :]
-        u = self._drive_torque(self._command.Eval(context), v)
+        u = drive_output_torque(self._command.Eval(context), v, self._drives)
         m0 = u if self._config.initialize_to_command else np.zeros(self._n)
         state.set_value(self._estimate, m0)
         state.set_value(self._memory, np.concatenate([self._reflected * v, u]))
@@ -135,7 +124,7 @@ class TorqueObserver(LeafSystem):
         p = self._reflected * v
         mean_load = memory[n:] - (p - memory[:n]) / self._h
         state.set_value(self._estimate, estimate + self._alpha * (mean_load - estimate))
-        u = self._drive_torque(self._command.Eval(context), v)
+        u = drive_output_torque(self._command.Eval(context), v, self._drives)
         state.set_value(self._memory, np.concatenate([p, u]))
 
     def _initialize_sensor(self, context: Context, state: DiscreteValues) -> None:

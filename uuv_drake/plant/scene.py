@@ -1,9 +1,11 @@
 """The scene: MultibodyPlant + SceneGraph holding vehicle, arm, tool, objects, seabed.
 
-``add_scene(builder, scenario)`` parses the models, hangs the PUMA arm under the
-vehicle at ``arm_mount``, welds the tool on the flange, adds the *real* objects
-(with their dents and fouling) and the seabed, lets the hydrodynamics module add
-its added-mass bodies, and finalises the plant.
+``add_scene(builder, scenario, arm_drives=...)`` parses the models, hangs the PUMA arm
+under the vehicle at ``arm_mount``, welds the tool on the flange, adds the *real*
+objects (with their dents and fouling) and the seabed, lets the hydrodynamics module
+add its added-mass bodies, gives the arm's actuators the drives' reflected rotor
+inertia (or, with no drives, the joint PD that holds the arm still), and finalises
+the plant.
 """
 
 # ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
@@ -27,11 +29,14 @@ from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 
 from uuv_drake.errors import ScenarioError
+from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
+from uuv_drake.plant.hydrodynamics import add_hydrodynamics
 from uuv_drake.plant.objects import ObjectConfig, add_object, add_seabed
 from uuv_drake.resources import MODELS_DIR
 from uuv_drake.schema import param, section, spec
 
-ARM_JOINTS = tuple(f"puma_joint_{i}" for i in range(1, 7))
+ARM_JOINTS = ARM_JOINT_NAMES
+"""The arm's joints in the order of every 6-vector of this package."""
 
 MULTIBODY_PLANT_FIELDS = {
     # The hydrodynamics and the thrusters are discrete systems on the plant's step.
@@ -164,10 +169,14 @@ def make_parser(plant: MultibodyPlant) -> Parser:
     return parser
 
 
-def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -> Scene:
-    """Add the plant and scene graph of ``scenario`` to ``builder``; returns the finalised Scene."""
-    from uuv_drake.plant.hydrodynamics import add_hydrodynamics
+def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None, *,
+              arm_drives: JointDrivesConfig | None = None) -> Scene:
+    """Add the plant and scene graph of ``scenario`` to ``builder``; returns the finalised Scene.
 
+    ``arm_drives``: the drive model of the arm's actuators (reflected rotor inertia in the
+    mass matrix), for an arm driven through its actuation input; None: the arm is held
+    still at its initial angles by the plant's joint PD (``scenario.arm.hold_*``).
+    """
     plant, scene_graph = AddMultibodyPlant(scenario.plant.multibody, builder)
     plant.set_name("plant")
     scene_graph.set_name("scene_graph")
@@ -201,10 +210,8 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None) -
     # Add the hydrodynamic added-mass bodies (see plant/hydrodynamics.py), then finalise.
     hydro_model = add_hydrodynamics(plant, scene_graph, scenario.hydrodynamics)
 
-    if "arm_control" in scenario.stages:
-        from uuv_drake.control.drives import configure_joint_actuators
-
-        configure_joint_actuators(plant, scenario.drives)  # reflected rotor inertia
+    if arm_drives is not None:
+        configure_joint_actuators(plant, arm_drives)  # reflected rotor inertia
     else:
         _hold_arm_with_joint_pd(plant, arm, scenario.arm)
     plant.Finalize()

@@ -23,7 +23,9 @@ M_dz in the seed, is what a one-axis shaft torque sensor would read:
 
 i.e. the torque the shaft passes on to the link after the rotor has taken its
 share. ``shaft_torque`` gives it (from the plant's arm accelerations) for the
-sensor variant of :mod:`uuv_drake.control.torque_observer`.
+sensor variant of :mod:`uuv_drake.control.torque_observer`. The friction law is
+:func:`drive_friction_torque`, the one function the drives, the torque observer's drive
+model and the arm controller's friction compensation call.
 
 Defaults: Corke & Armstrong-Helouvry's Puma 560 (gear ratios, rotor inertias
 200e-6 / 33e-6 kg m², motor viscous B and Coulomb Tc referred to the output
@@ -78,23 +80,35 @@ class JointDrivesConfig:
         return np.square(self.gear_ratio) * np.asarray(self.rotor_inertia_kgm2)
 
 
-def drive_friction_torque(v: np.ndarray, config: JointDrivesConfig) -> np.ndarray:
-    """Friction torque opposing the motion, referred to the output shaft [N m].
+def drive_friction_torque(
+    v: np.ndarray, viscous_Nms: np.ndarray, coulomb_Nm: np.ndarray, velocity_scale_radps: float
+) -> np.ndarray:
+    """The drives' friction law, referred to the output shaft [N m]: every system calls it.
 
-    tau_f = b v + tau_c tanh(v / v_s); positive for positive joint velocity v [rad/s].
+    tau_f = b v + tau_c tanh(v / v_s), opposing the joint velocity v [rad/s] (positive for
+    positive v); b ``viscous_Nms`` [N m s/rad], tau_c ``coulomb_Nm`` [N m] (per joint, or
+    the arm controller's adapted estimates), v_s ``velocity_scale_radps`` [rad/s].
     """
-    v = np.asarray(v, dtype=float)
-    return np.asarray(config.viscous_friction_Nms) * v + np.asarray(
-        config.coulomb_friction_Nm
-    ) * np.tanh(v / config.coulomb_velocity_scale_radps)
+    return viscous_Nms * v + coulomb_Nm * np.tanh(v / velocity_scale_radps)
 
 
 def drive_output_torque(
     motor_torque_command: np.ndarray, v: np.ndarray, config: JointDrivesConfig
 ) -> np.ndarray:
-    """Torque the drive applies to the joint: clip(command, +-limit) - friction(v) [N m]."""
-    limit = np.asarray(config.torque_limit_Nm)
-    return np.clip(motor_torque_command, -limit, limit) - drive_friction_torque(v, config)
+    """Torque the drive applies to the joint: clip(command, +-limit) - friction(v) [N m].
+
+    With ``config.enabled`` False the command itself (no limit, no friction).
+    """
+    if not config.enabled:
+        return np.asarray(motor_torque_command, dtype=float)
+    limit = np.asarray(config.torque_limit_Nm, dtype=float)
+    friction = drive_friction_torque(
+        np.asarray(v, dtype=float),
+        np.asarray(config.viscous_friction_Nms, dtype=float),
+        np.asarray(config.coulomb_friction_Nm, dtype=float),
+        config.coulomb_velocity_scale_radps,
+    )
+    return np.clip(motor_torque_command, -limit, limit) - friction
 
 
 def arm_actuators(
@@ -158,10 +172,6 @@ class JointDrives(LeafSystem):
         super().__init__()
         self._config = config
         n = len(ARM_JOINT_NAMES)
-        self._limit = np.asarray(config.torque_limit_Nm, dtype=float)
-        self._viscous = np.asarray(config.viscous_friction_Nms, dtype=float)
-        self._coulomb = np.asarray(config.coulomb_friction_Nm, dtype=float)
-        self._inv_vs = 1.0 / config.coulomb_velocity_scale_radps
         self._reflected = config.reflected_inertia_kgm2()
         self._command = self.DeclareVectorInputPort(name="motor_torque_command", size=n)
         self._arm_state = self.DeclareVectorInputPort(name="arm_state", size=2 * n)
@@ -181,12 +191,8 @@ class JointDrives(LeafSystem):
         self.DeclareVectorOutputPort(name="shaft_torque", size=n, calc=self._calc_shaft_torque)
 
     def _actuation(self, context: Context) -> np.ndarray:
-        command = self._command.Eval(context)
-        if not self._config.enabled:
-            return np.asarray(command, dtype=float)
         v = self._arm_state.Eval(context)[self._n :]
-        friction = self._viscous * v + self._coulomb * np.tanh(v * self._inv_vs)
-        return np.clip(command, -self._limit, self._limit) - friction
+        return drive_output_torque(self._command.Eval(context), v, self._config)
 
     def _calc_actuation(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._actuation(context))

@@ -42,11 +42,9 @@ from uuv_drake.perception.identifier import (
     identify_cloud,
     model_for_object,
 )
-from uuv_drake.perception.registration import (
-    open3d_baseline_register,
-    rotation_error_deg,
-    segment_object,
-)
+from uuv_drake.perception.registration import open3d_baseline_register
+from uuv_drake.perception.segmentation import segment_object
+from uuv_drake.perception.symmetry import rotation_error_deg
 from uuv_drake.plant.objects import BARREL_RADIUS_m, ObjectConfig, barrel_mesh
 
 RANGES_M = (0.5, 1.0, 2.0, 3.0, 5.0)

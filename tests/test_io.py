@@ -13,8 +13,8 @@ from _synthetic import barrel_mesh
 
 from uuv_drake.errors import InputDataError
 from uuv_drake.geometry import TriangleSurface
-from uuv_drake.perception import registration as reg
 from uuv_drake.perception.io import ModelParams, check_cloud, load_model, load_scene
+from uuv_drake.perception.segmentation import segment_object
 
 DATA = Path(__file__).parents[1].parent / "shared" / "data"
 MUG_SCAN = DATA / "table_scene_mug_stereo_textured.pcd"
@@ -72,7 +72,7 @@ def test_real_stereo_scan_loads_organised_and_table_found():
     assert np.isfinite(scene.points).all() and 100_000 < len(scene.points) < 640 * 480
     # The table is the dominant plane; the mug (≈ 10 cm) is the cluster of that size.
     mug_extent = np.array([0.12, 0.1, 0.1])
-    seg = reg.segment_object(scene.points, mug_extent)
+    seg = segment_object(scene.points, mug_extent)
     assert seg.plane is not None
     normal = seg.plane[:3] / np.linalg.norm(seg.plane[:3])
     on_table = np.abs(scene.points @ seg.plane[:3] + seg.plane[3]) / np.linalg.norm(seg.plane[:3])

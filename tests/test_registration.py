@@ -7,8 +7,11 @@ import pytest
 from _synthetic import barrel_mesh, finite, in_view_scan, merge, plane_mesh, scan
 
 from uuv_drake.perception import registration as reg
+from uuv_drake.perception import symmetry as sym
 from uuv_drake.perception.api import identify
+from uuv_drake.perception.clouds import axis_angle_matrix, principal_extents
 from uuv_drake.perception.io import load_model
+from uuv_drake.perception.segmentation import segment_object
 
 N_TRANSFORMS = 30
 MAX_POSITION_ERROR_M = 1e-3
@@ -19,7 +22,7 @@ MAX_ROTATION_ERROR_DEG = 0.2
 def barrel():
     surface = barrel_mesh()
     model = load_model(surface)
-    prepared = reg.prepare_model(model.points, model.normals, symmetry=reg.BARREL_SYMMETRY)
+    prepared = reg.prepare_model(model.points, model.normals, symmetry=sym.BARREL_SYMMETRY)
     return surface, model, prepared
 
 
@@ -33,7 +36,7 @@ def test_random_rigid_transforms_recovered(barrel):
         result = reg.register(prepared, finite(grid))
         errors.append((
             np.linalg.norm(result.X_SM[:3, 3] - X_CO[:3, 3]),
-            reg.rotation_error_deg(result.X_SM[:3, :3], X_CO[:3, :3], reg.BARREL_SYMMETRY),
+            sym.rotation_error_deg(result.X_SM[:3, :3], X_CO[:3, :3], sym.BARREL_SYMMETRY),
         ))  # fmt: skip
     errors = np.array(errors)
     assert errors[:, 0].max() <= MAX_POSITION_ERROR_M, errors[:, 0]
@@ -41,21 +44,21 @@ def test_random_rigid_transforms_recovered(barrel):
 
 
 def test_rotation_error_modulo_symmetry():
-    R = reg._axis_angle(np.array([1.0, 0, 0]), 1.0)  # about the barrel axis: no error
-    assert reg.rotation_error_deg(R, np.eye(3), reg.BARREL_SYMMETRY) == pytest.approx(0, abs=1e-6)
-    F = reg._axis_angle(np.array([0, 0, 1.0]), np.pi)  # end-for-end flip: no error
-    assert reg.rotation_error_deg(F, np.eye(3), reg.BARREL_SYMMETRY) == pytest.approx(0, abs=1e-6)
-    T = reg._axis_angle(np.array([0, 1.0, 0]), np.radians(10))
-    assert reg.rotation_error_deg(T, np.eye(3), reg.BARREL_SYMMETRY) == pytest.approx(10)
-    S = reg._axis_angle(np.array([0, 0, 1.0]), np.radians(72 + 3))
-    assert reg.rotation_error_deg(S, np.eye(3), reg.STARFISH_SYMMETRY) == pytest.approx(3)
-    assert reg.rotation_error_deg(S, np.eye(3)) == pytest.approx(75)
+    R = axis_angle_matrix(np.array([1.0, 0, 0]), 1.0)  # about the barrel axis: no error
+    assert sym.rotation_error_deg(R, np.eye(3), sym.BARREL_SYMMETRY) == pytest.approx(0, abs=1e-6)
+    F = axis_angle_matrix(np.array([0, 0, 1.0]), np.pi)  # end-for-end flip: no error
+    assert sym.rotation_error_deg(F, np.eye(3), sym.BARREL_SYMMETRY) == pytest.approx(0, abs=1e-6)
+    T = axis_angle_matrix(np.array([0, 1.0, 0]), np.radians(10))
+    assert sym.rotation_error_deg(T, np.eye(3), sym.BARREL_SYMMETRY) == pytest.approx(10)
+    S = axis_angle_matrix(np.array([0, 0, 1.0]), np.radians(72 + 3))
+    assert sym.rotation_error_deg(S, np.eye(3), sym.STARFISH_SYMMETRY) == pytest.approx(3)
+    assert sym.rotation_error_deg(S, np.eye(3)) == pytest.approx(75)
 
 
 def test_start_rotations_pruned_by_symmetry():
-    full = reg.start_rotations(72, 40.0)
-    barrel = reg.start_rotations(72, 40.0, reg.BARREL_SYMMETRY)
-    starfish = reg.start_rotations(72, 40.0, reg.STARFISH_SYMMETRY)
+    full = sym.start_rotations(72, 40.0)
+    barrel = sym.start_rotations(72, 40.0, sym.BARREL_SYMMETRY)
+    starfish = sym.start_rotations(72, 40.0, sym.STARFISH_SYMMETRY)
     assert len(barrel) < len(starfish) < len(full)
     for R in full:
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-9)
@@ -87,11 +90,11 @@ def test_segment_object_on_seabed_and_timing(barrel):
     seabed = plane_mesh([0.0, 0.1 + 0.3, 1.0], [0.0, -1.0, -0.3])
     grid = scan(merge([surface.transformed(X, "C"), seabed]), np.random.default_rng(1),
                 width=640, height=360)  # fmt: skip
-    seg = reg.segment_object(finite(grid), reg.principal_extents(model.points))
+    seg = segment_object(finite(grid), principal_extents(model.points))
     assert seg.plane is not None
     assert np.linalg.norm(seg.points.mean(axis=0) - X[:3, 3]) < 0.25
     t0 = time.perf_counter()
-    result = identify(surface, grid, symmetry=reg.BARREL_SYMMETRY)
+    result = identify(surface, grid, symmetry=sym.BARREL_SYMMETRY)
     elapsed = time.perf_counter() - t0
     assert result.accepted, result.reason
     assert np.linalg.norm(result.pose[:3, 3] - X[:3, 3]) < 2e-3

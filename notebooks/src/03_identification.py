@@ -32,8 +32,8 @@ from pydrake.perception import BaseField, Fields, PointCloud
 import uuv_drake
 from uuv_drake.diagram import make_diagram
 from uuv_drake.perception.identifier import SYMMETRY_OF_KIND, identification_config_for_camera
-from uuv_drake.perception.registration import rotation_error_deg
 from uuv_drake.perception.scenario_metrics import export_scene
+from uuv_drake.perception.symmetry import rotation_error_deg
 from uuv_drake.perception.verification import verify
 from uuv_drake.plant.objects import model_mesh
 from uuv_drake.run import simulate

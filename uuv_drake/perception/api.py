@@ -20,16 +20,11 @@ import numpy as np
 
 from uuv_drake.errors import IdentificationError, UuvDrakeError
 from uuv_drake.geometry import TriangleSurface
+from uuv_drake.perception.clouds import principal_extents
 from uuv_drake.perception.io import ModelParams, SceneCloud, check_cloud, load_model, load_scene
-from uuv_drake.perception.registration import (
-    NO_SYMMETRY,
-    RegistrationParams,
-    Symmetry,
-    prepare_model,
-    principal_extents,
-    register,
-    segment_object,
-)
+from uuv_drake.perception.registration import RegistrationParams, prepare_model, register
+from uuv_drake.perception.segmentation import segment_object
+from uuv_drake.perception.symmetry import NO_SYMMETRY, Symmetry
 from uuv_drake.perception.verification import (
     VerificationParams,
     grid_triangulate,

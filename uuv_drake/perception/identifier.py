@@ -26,19 +26,16 @@ from pydrake.systems.framework import LeafSystem
 
 from uuv_drake.errors import IdentificationError, InputDataError
 from uuv_drake.geometry import TriangleSurface
+from uuv_drake.perception.clouds import principal_extents
 from uuv_drake.perception.io import ModelParams, sample_surface
 from uuv_drake.perception.registration import (
-    BARREL_SYMMETRY,
-    NO_SYMMETRY,
-    STARFISH_SYMMETRY,
     PreparedModel,
     RegistrationParams,
-    Symmetry,
     prepare_model,
-    principal_extents,
     register,
-    segment_object,
 )
+from uuv_drake.perception.segmentation import segment_object
+from uuv_drake.perception.symmetry import BARREL_SYMMETRY, NO_SYMMETRY, STARFISH_SYMMETRY, Symmetry
 from uuv_drake.perception.verification import VerificationParams, grid_triangulate, verify
 from uuv_drake.schema import param, section, spec
 

@@ -28,6 +28,10 @@ estimated on the noisy scan.  The seed's hidden-point step is kept: after the
 first ICP the model is moved into the scene, the points the camera cannot see
 are removed (Open3D ``hidden_point_removal``), and the second ICP runs against
 the visible part only, which rejects scene points that matched the far side.
+
+Segmentation (:mod:`uuv_drake.perception.segmentation`), the symmetry group and the start
+rotations (:mod:`uuv_drake.perception.symmetry`) and the cloud helpers
+(:mod:`uuv_drake.perception.clouds`) are modules of their own.
 """
 
 
@@ -36,15 +40,31 @@ import time
 
 import numpy as np
 
-from uuv_drake.errors import IdentificationError, InputDataError
+from uuv_drake.perception.clouds import (
+    finite_points,
+    homogeneous,
+    invert_homogeneous,
+    model_diameter,
+    open3d_cloud,
+    stride_subsample,
+    thin_per_voxel,
+    unit,
+    voxel_down,
+)
+from uuv_drake.perception.symmetry import NO_SYMMETRY, Symmetry, start_rotations
 from uuv_drake.schema import param
 
-_GOLDEN_SUPER_FIBONACCI_PSI = 1.533751168755204288118041  # Alexa (2022), root of ψ⁴ = ψ + 4
-_SQRT2 = np.sqrt(2.0)
-
-
-# ---------------------------------------------------------------------------------------------
-# Parameters and results.
+__all__ = [
+    "PreparedModel",
+    "RegistrationParams",
+    "RegistrationResult",
+    "icp",
+    "open3d_baseline_register",
+    "prealign_centroid",
+    "prepare_model",
+    "register",
+    "remove_hidden_points",
+]
 
 
 @dataclasses.dataclass
@@ -106,48 +126,6 @@ class RegistrationParams:
     seed: int = param(0, "", ge=0, le=2**31 - 1)
 
 
-@dataclasses.dataclass(frozen=True)
-class Symmetry:
-    """Rotational symmetry of an object, in its model frame.
-
-    continuous_axis: the object is unchanged by any rotation about this axis (barrel: x).
-    n_fold, n_fold_axis: unchanged by rotations of 2π/n about n_fold_axis (starfish: 5, z).
-    flip_axis: additionally unchanged by a 180° rotation about this axis (barrel: z).
-    """
-
-    continuous_axis: tuple[float, float, float] | None = None
-    n_fold: int = 1
-    n_fold_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    flip_axis: tuple[float, float, float] | None = None
-
-    def discrete_elements(self) -> np.ndarray:
-        """The finite part of the symmetry group as (G, 3, 3) rotation matrices."""
-        axis = _unit(np.asarray(self.n_fold_axis, dtype=float))
-        elems = [_axis_angle(axis, 2.0 * np.pi * k / self.n_fold) for k in range(self.n_fold)]
-        if self.flip_axis is not None:
-            F = _axis_angle(_unit(np.asarray(self.flip_axis, dtype=float)), np.pi)
-            elems += [E @ F for E in elems]
-        return np.array(elems)
-
-
-NO_SYMMETRY = Symmetry()
-BARREL_SYMMETRY = Symmetry(continuous_axis=(1.0, 0.0, 0.0), flip_axis=(0.0, 0.0, 1.0))
-STARFISH_SYMMETRY = Symmetry(n_fold=5, n_fold_axis=(0.0, 0.0, 1.0))
-
-
-@dataclasses.dataclass
-class SegmentationResult:
-    """The object's points cut out of a scene cloud."""
-
-    points: np.ndarray
-    """(K, 3) object points at the fine voxel resolution [m]."""
-    plane: np.ndarray | None
-    """Removed plane (a, b, c, d), ax + by + cz + d = 0, or None when no dominant plane."""
-    n_clusters: int
-    size_ratio: np.ndarray
-    """The chosen cluster's two largest extents over the model's."""
-
-
 @dataclasses.dataclass
 class RegistrationResult:
     """Outcome of ``register``: the pose of eq. (1) and its quality.
@@ -177,244 +155,6 @@ class RegistrationResult:
         return self.X_SM[:3, 3] + self.M_k @ H_k - H_k
 
 
-# ---------------------------------------------------------------------------------------------
-# Small helpers.
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
-
-
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions [w, x, y, z] → (N, 3, 3)."""
-    w, x, y, z = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
-
-
-def _homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    X = np.eye(4)
-    X[:3, :3] = R
-    X[:3, 3] = p
-    return X
-
-
-def _invert(X: np.ndarray) -> np.ndarray:
-    R = X[:3, :3]
-    return _homogeneous(R.T, -R.T @ X[:3, 3])
-
-
-def _as_points(points, name: str) -> np.ndarray:
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    P = P[np.isfinite(P).all(axis=1)]
-    if len(P) == 0:
-        raise InputDataError(
-            f"{name} has no finite points; pass a non-empty (N, 3) cloud in metres"
-        )
-    return P
-
-
-def _pcd(points: np.ndarray, normals: np.ndarray | None = None):
-    import open3d as o3d
-
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    if normals is not None:
-        pcd.normals = o3d.utility.Vector3dVector(normals)
-    return pcd
-
-
-def _voxel_down(points: np.ndarray, normals: np.ndarray | None, voxel_m: float):
-    """Voxel downsampling: centroids for a scan; for a model with normals, one member point
-    per voxel (averaging would cancel opposite normals at thin walls and edges)."""
-    if normals is None:
-        return np.asarray(_pcd(points).voxel_down_sample(voxel_m).points), None
-    first = _first_per_voxel(np.asarray(points), voxel_m)
-    return np.asarray(points)[first], np.asarray(normals)[first]
-
-
-def _stride(points: np.ndarray, max_points: int) -> np.ndarray:
-    """Every k-th point, so that at most max_points remain."""
-    k = max(1, int(np.ceil(len(points) / max_points)))
-    return points[::k]
-
-
-def _first_per_voxel(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Indices of the first point in each occupied voxel (1-D keys: much faster than rows)."""
-    keys = np.floor(points / voxel_m).astype(np.int64)
-    keys -= keys.min(axis=0)
-    span = keys.max(axis=0) + 1
-    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
-    _, first = np.unique(flat, return_index=True)
-    return first
-
-
-def _thin(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """One measured point per voxel (not the voxel centroid: centroids round off edges and
-    rims, which biases the pose where an edge is what fixes it)."""
-    return points[_first_per_voxel(points, voxel_m)]
-
-
-def model_diameter(model_points: np.ndarray) -> float:
-    """Bounding-box diagonal of the model [m]."""
-    P = np.asarray(model_points)
-    return float(np.linalg.norm(P.max(axis=0) - P.min(axis=0)))
-
-
-def principal_extents(points: np.ndarray) -> np.ndarray:
-    """Extents of the cloud along its principal axes, largest first [m]."""
-    P = np.asarray(points) - np.mean(points, axis=0)
-    _, _, Vt = np.linalg.svd(P, full_matrices=False)
-    Q = P @ Vt.T
-    return np.sort(Q.max(axis=0) - Q.min(axis=0))[::-1]
-
-
-# ---------------------------------------------------------------------------------------------
-# Symmetry-aware rotation error and start rotations.
-
-
-def rotation_error_deg(
-    R_est: np.ndarray, R_true: np.ndarray, symmetry: Symmetry | None = None
-) -> float | np.ndarray:
-    """Smallest rotation angle [deg] between R_est and any symmetric equivalent of R_true.
-
-    With a continuous axis a the rotation about a is free, and the distance from R_est to the
-    coset {R_true g Rot(a, θ)} is the angle between R_est a and R_true g a.  R_est may be a
-    stack (N, 3, 3); the result then has shape (N,).
-    """
-    symmetry = symmetry or NO_SYMMETRY
-    R_est = np.asarray(R_est, dtype=float)
-    stacked = R_est.ndim == 3
-    R_est = R_est.reshape(-1, 3, 3)
-    best = np.full(len(R_est), np.inf)
-    for g in symmetry.discrete_elements():
-        R_g = np.asarray(R_true) @ g
-        if symmetry.continuous_axis is not None:
-            a = _unit(np.asarray(symmetry.continuous_axis, dtype=float))
-            cos = np.clip((R_est @ a) @ (R_g @ a), -1.0, 1.0)
-        else:
-            trace = np.einsum("nij,ij->n", R_est, R_g)
-            cos = np.clip((trace - 1.0) / 2.0, -1.0, 1.0)
-        best = np.minimum(best, np.degrees(np.arccos(cos)))
-    return best if stacked else float(best[0])
-
-
-def start_rotations(
-    n_candidates: int, min_spacing_deg: float, symmetry: Symmetry | None = None
-) -> np.ndarray:
-    """A fixed, well-spread set of rotations (N, 3, 3), pruned so no two are symmetric twins.
-
-    Candidates are the super-Fibonacci spiral on the unit quaternions (Alexa, CVPR 2022), a
-    deterministic near-uniform covering of SO(3); greedily a candidate is kept when it is at
-    least ``min_spacing_deg`` (modulo ``symmetry``) from every one kept before.
-    """
-    s = np.arange(n_candidates) + 0.5
-    r = np.sqrt(s / n_candidates)
-    R_ = np.sqrt(1.0 - s / n_candidates)
-    alpha = 2.0 * np.pi * s / _SQRT2
-    beta = 2.0 * np.pi * s / _GOLDEN_SUPER_FIBONACCI_PSI
-    q = np.stack([r * np.sin(alpha), r * np.cos(alpha), R_ * np.sin(beta), R_ * np.cos(beta)], 1)
-    candidates = np.concatenate([np.eye(3)[None], _quat_to_matrix(q)])
-    kept: list[np.ndarray] = []
-    for R in candidates:
-        if not kept or np.all(rotation_error_deg(np.array(kept), R, symmetry) >= min_spacing_deg):
-            kept.append(R)
-    return np.array(kept)
-
-
-# ---------------------------------------------------------------------------------------------
-# Segmentation.
-
-
-def segment_object(
-    scene_points: np.ndarray,
-    model_extent: np.ndarray,
-    params: RegistrationParams | None = None,
-) -> SegmentationResult:
-    """Cut the object out of a scene: drop the dominant plane, cluster, pick by size.
-
-    model_extent: the model's principal extents (``principal_extents(model)``), largest first.
-    Raises IdentificationError when no cluster is the model's size.
-    """
-    import open3d as o3d
-
-    params = params or RegistrationParams()
-    P = _stride(_as_points(scene_points, "scene cloud"), params.segmentation_max_points)
-    model_extent = np.sort(np.asarray(model_extent, dtype=float))[::-1]
-    diameter = float(np.linalg.norm(model_extent))
-    coarse_voxel = params.coarse_voxel_fraction * diameter
-    fine, _ = _voxel_down(P, None, params.fine_voxel_m)
-    coarse = _pcd(fine).voxel_down_sample(coarse_voxel)
-    C = np.asarray(coarse.points)
-    if len(C) < params.dbscan_min_points:
-        raise IdentificationError(
-            "scene cloud too sparse to hold the object; scan closer or denser"
-        )
-
-    plane = None
-    keep = np.ones(len(C), bool)
-    if len(C) >= 3:
-        o3d.utility.random.seed(params.seed)
-        plane_model, inliers = coarse.segment_plane(
-            distance_threshold=max(params.plane_distance_m, coarse_voxel / 2.0),
-            ransac_n=3,
-            num_iterations=params.plane_ransac_iterations,
-        )
-        inliers = np.asarray(inliers)
-        if len(inliers) >= 3 and np.linalg.norm(np.ptp(C[inliers], axis=0)) > (
-            params.min_plane_extent_factor * diameter
-        ):
-            plane = np.asarray(plane_model)
-            keep[inliers] = False
-    C_obj = C[keep]
-    if len(C_obj) < params.dbscan_min_points:
-        raise IdentificationError("no object above the dominant plane; check the scene and model")
-    labels = np.asarray(
-        _pcd(C_obj).cluster_dbscan(
-            eps=params.dbscan_eps_voxels * coarse_voxel, min_points=params.dbscan_min_points
-        )
-    )
-    n_clusters = int(labels.max()) + 1 if len(labels) else 0
-    best, best_score, best_ratio = None, np.inf, None
-    for k in range(n_clusters):
-        members = C_obj[labels == k]
-        if len(members) < params.dbscan_min_points:
-            continue
-        ratio = principal_extents(members)[:2] / model_extent[:2]
-        if np.any(ratio < params.min_size_ratio) or np.any(ratio > params.max_size_ratio):
-            continue
-        score = float(np.sum(np.abs(np.log(ratio))))
-        if score < best_score:
-            best, best_score, best_ratio = members, score, ratio
-    if best is None:
-        raise IdentificationError(
-            f"no cluster of the model's size among {n_clusters}; check the model or scan range"
-        )
-    # Fine points near the chosen coarse cluster (and off the plane) are the object.
-    from scipy.spatial import cKDTree
-
-    dist, _ = cKDTree(best).query(
-        fine, distance_upper_bound=params.crop_margin_voxels * coarse_voxel
-    )
-    mask = np.isfinite(dist)
-    if plane is not None:
-        mask &= np.abs(fine @ plane[:3] + plane[3]) > max(params.plane_distance_m, coarse_voxel / 2)
-    return SegmentationResult(fine[mask], plane, n_clusters, best_ratio)
-
-
-# ---------------------------------------------------------------------------------------------
-# Registration steps.
-
 
 def prealign_centroid(
     model_points: np.ndarray,
@@ -443,7 +183,7 @@ def prealign_centroid(
         w = np.clip((np.asarray(model_normals) @ R.T) @ toward, 0.0, None)
         if w.sum() > 0:
             model_centroid = (w @ M) / w.sum()
-    return _homogeneous(R, scene_centroid - model_centroid)
+    return homogeneous(R, scene_centroid - model_centroid)
 
 
 def icp(
@@ -465,9 +205,9 @@ def icp(
     import open3d as o3d
 
     reg = o3d.pipelines.registration
-    target = target_pcd if target_pcd is not None else _pcd(target_points, target_normals)
+    target = target_pcd if target_pcd is not None else open3d_cloud(target_points, target_normals)
     result = reg.registration_icp(
-        _pcd(source_points),
+        open3d_cloud(source_points),
         target,
         max_correspondence_m,
         np.asarray(X_init, dtype=np.float64),
@@ -503,7 +243,7 @@ def remove_hidden_points(
         mask = np.ones(len(P), bool)
     else:
         radius = radius_factor * float(np.max(np.linalg.norm(P - camera, axis=1)))
-        _, visible = _pcd(P).hidden_point_removal(camera, radius)
+        _, visible = open3d_cloud(P).hidden_point_removal(camera, radius)
         mask = np.zeros(len(P), bool)
         mask[np.asarray(visible, dtype=int)] = True
     if normals is not None:
@@ -540,16 +280,16 @@ def prepare_model(
     """Downsample the model once (coarse and fine levels) and build its start rotations."""
     params = params or RegistrationParams()
     symmetry = symmetry or NO_SYMMETRY
-    K = _as_points(model_points, "model cloud")
+    K = finite_points(model_points, "model cloud")
     if model_normals is None:
         model_normals = _estimate_outward_normals(K)
-    N = _unit(np.asarray(model_normals, dtype=float).reshape(-1, 3))
+    N = unit(np.asarray(model_normals, dtype=float).reshape(-1, 3))
     diameter = model_diameter(K)
-    K_f, N_f = _voxel_down(K, N, params.model_fine_voxel_m)
-    K_c, N_c = _voxel_down(K, N, params.coarse_voxel_fraction * diameter)
+    K_f, N_f = voxel_down(K, N, params.model_fine_voxel_m)
+    K_c, N_c = voxel_down(K, N, params.coarse_voxel_fraction * diameter)
     starts = start_rotations(params.n_candidate_rotations, params.min_start_spacing_deg, symmetry)
     return PreparedModel(
-        K, N, K_f, N_f, K_c, N_c, diameter, starts, symmetry, _pcd(K_c, N_c), _pcd(K_f, N_f)
+        K, N, K_f, N_f, K_c, N_c, diameter, starts, symmetry, open3d_cloud(K_c, N_c), open3d_cloud(K_f, N_f)
     )
 
 
@@ -579,11 +319,11 @@ def register(
     if not isinstance(model, PreparedModel):
         model = prepare_model(model, model_normals, symmetry=symmetry, params=params)
     camera = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
-    S = _stride(_as_points(scene_points, "scene object cloud"), params.max_scene_points)
+    S = stride_subsample(finite_points(scene_points, "scene object cloud"), params.max_scene_points)
     diameter = model.diameter_m
     coarse_voxel = params.coarse_voxel_fraction * diameter
-    S_c, _ = _voxel_down(S, None, coarse_voxel)
-    S_f = _thin(S, params.fine_voxel_m)
+    S_c, _ = voxel_down(S, None, coarse_voxel)
+    S_f = thin_per_voxel(S, params.fine_voxel_m)
     K_c, N_c = model.coarse_points, model.coarse_normals
 
     scored = []
@@ -591,7 +331,7 @@ def register(
     for R in model.starts:
         X_SM0 = prealign_centroid(K_c, S_c, R, model_normals=N_c, camera_position=camera)
         X_MS, _, _ = icp(
-            S_c, K_c, N_c, _invert(X_SM0),
+            S_c, K_c, N_c, invert_homogeneous(X_SM0),
             params.coarse_max_correspondence_fraction * diameter,
             iterations=params.coarse_iterations, target_pcd=model.coarse_pcd,
         )  # fmt: skip
@@ -617,7 +357,7 @@ def register(
 
     # Seed step 3: drop the model points the camera cannot see, then ICP again (step 4).
     # Back faces are culled first (cheap and exact), HPR then removes self-occluded fronts.
-    X_SM = _invert(X_MS)
+    X_SM = invert_homogeneous(X_MS)
     D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]
     facing = np.einsum("ij,ij->i", N_f @ X_SM[:3, :3].T, camera - D_f) > 0.0
     visible = np.zeros(len(K_f), bool)
@@ -628,7 +368,7 @@ def register(
         S_f, K_f[visible], N_f[visible], X_MS, params.final_max_correspondence_m,
         iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,
     )  # fmt: skip
-    X_SM = _invert(X_MS)
+    X_SM = invert_homogeneous(X_MS)
     return RegistrationResult(
         X_SM=X_SM,
         fitness=fitness,
@@ -642,7 +382,7 @@ def register(
 
 def _estimate_outward_normals(points: np.ndarray) -> np.ndarray:
     """Normals of a model cloud without a mesh, oriented away from its centroid."""
-    pcd = _pcd(points)
+    pcd = open3d_cloud(points)
     pcd.estimate_normals()
     N = np.asarray(pcd.normals)
     flip = np.einsum("ij,ij->i", N, points - points.mean(axis=0)) < 0
@@ -672,7 +412,7 @@ def open3d_baseline_register(
     o3d.utility.random.seed(seed)
 
     def prepare(points):
-        pcd = _pcd(_as_points(points, "cloud")).voxel_down_sample(voxel_m)
+        pcd = open3d_cloud(finite_points(points, "cloud")).voxel_down_sample(voxel_m)
         pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel_m, max_nn=30))
         fpfh = reg.compute_fpfh_feature(
             pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel_m, max_nn=100)
@@ -689,12 +429,12 @@ def open3d_baseline_register(
          reg.CorrespondenceCheckerBasedOnDistance(distance)],
         reg.RANSACConvergenceCriteria(ransac_iterations, ransac_confidence),
     )  # fmt: skip
-    fine_target = _pcd(_as_points(scene_points, "scene cloud"))
+    fine_target = open3d_cloud(finite_points(scene_points, "scene cloud"))
     fine_target.estimate_normals(
         o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel_m, max_nn=30)
     )
     result = reg.registration_icp(
-        _pcd(_as_points(model_points, "model cloud")), fine_target, fine_max_correspondence_m,
+        open3d_cloud(finite_points(model_points, "model cloud")), fine_target, fine_max_correspondence_m,
         ransac.transformation, reg.TransformationEstimationPointToPlane(),
     )  # fmt: skip
     return (

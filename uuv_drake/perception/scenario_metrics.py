@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RigidTransform
 
-from uuv_drake.perception.registration import Symmetry, rotation_error_deg
+from uuv_drake.perception.symmetry import Symmetry, rotation_error_deg
 
 
 def identification_block(

@@ -24,7 +24,8 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.solvers import Solve
 
-from uuv_drake.errors import InputDataError, UnreachablePathError
+from uuv_drake.errors import UnreachablePathError
+from uuv_drake.plant.arm_model import TOOL_FRAME, add_arm, make_parser
 from uuv_drake.resources import MODELS_DIR
 
 __all__ = ["ArmIkModel", "ReachabilityConfig", "check_reachable", "path_tool_poses"]
@@ -78,36 +79,18 @@ class ArmIkModel:
         self._q_index = np.array([j.position_start() for j in self.joints])
 
     @classmethod
-    def from_models(
-        cls,
-        puma_sdf: str | Path | None = None,
-        tool_sdf: str | Path | None = None,
-    ) -> ArmIkModel:
-        """Arm-only plant from models/puma560.sdf and a tool (default models/tool.sdf) on the flange.
+    def from_models(cls, tool_sdf: str | Path | None = None) -> ArmIkModel:
+        """The arm of :func:`uuv_drake.plant.arm_model.add_arm` with its base welded to the
+        world and a tool (default models/tool.sdf) on the flange.
 
-        Without a tool model the target frame is ``puma_flange``.
+        Without a tool model (``tool_sdf`` not a file) the target frame is ``puma_flange``.
         """
-        from pydrake.multibody.parsing import Parser
-
-        puma_sdf = Path(puma_sdf) if puma_sdf else MODELS_DIR / "puma560.sdf"
         tool_sdf = Path(tool_sdf) if tool_sdf else MODELS_DIR / "tool.sdf"
-        if not puma_sdf.is_file():
-            raise InputDataError(f"arm model not found: {puma_sdf}")
         plant = MultibodyPlant(time_step=0.0)
-        parser = Parser(plant)
-        package_xml = puma_sdf.parent / "package.xml"
-        if package_xml.is_file():
-            parser.package_map().AddPackageXml(str(package_xml))
-        (arm,) = parser.AddModels(str(puma_sdf))
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("puma_base", arm))
-        tool_frame = "puma_flange"
-        if tool_sdf.is_file():
-            (tool,) = parser.AddModels(str(tool_sdf))
-            plant.WeldFrames(plant.GetFrameByName("puma_flange", arm),
-                             plant.GetFrameByName("tool_body", tool))
-            tool_frame = "tool_tip"
+        added = add_arm(plant, make_parser(plant), plant.world_frame(),
+                        tool_model=tool_sdf if tool_sdf.is_file() else None)
         plant.Finalize()
-        return cls(plant, tool_frame)
+        return cls(plant, TOOL_FRAME if added.tool is not None else "puma_flange")
 
     def fk(self, q: np.ndarray) -> RigidTransform:
         """X_BG at joint angles q."""

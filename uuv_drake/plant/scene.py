@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     MultibodyPlant,
@@ -28,9 +27,10 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 
-from uuv_drake.errors import ScenarioError
+from uuv_drake.plant.arm_model import add_arm, make_parser, resolve_tool_model
 from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
-from uuv_drake.plant.hydrodynamics import add_hydrodynamics
+from uuv_drake.plant.hydro_bodies import add_hydrodynamics
+from uuv_drake.plant.hydro_config import HydrodynamicModel
 from uuv_drake.plant.objects import ObjectConfig, add_object, add_seabed
 from uuv_drake.resources import MODELS_DIR
 from uuv_drake.schema import param, section, spec
@@ -128,20 +128,6 @@ class ArmConfig:
         return resolve_tool_model(self.tool_model)
 
 
-def resolve_tool_model(name: str | Path) -> Path:
-    """A tool model's SDF: ``name`` in ``models/``, else ``name`` as a path.
-
-    Raises:
-      ScenarioError: no such file.
-    """
-    for path in (MODELS_DIR / str(name), Path(name)):
-        if path.is_file():
-            return path
-    known = ", ".join(sorted(p.name for p in MODELS_DIR.glob("tool*.sdf")))
-    raise ScenarioError(f"arm.tool_model: '{name}' is neither a file in models/ ({known}) "
-                        "nor an existing path")
-
-
 @dataclasses.dataclass
 class Scene:
     """Handles to what ``add_scene`` built."""
@@ -154,19 +140,12 @@ class Scene:
     objects: dict[str, ModelInstanceIndex]
     object_configs: dict[str, ObjectConfig]
     mesh_dir: Path
-    hydro_model: object
-    """The resolved hydrodynamic parameters (plant/hydrodynamics.py HydrodynamicModel)."""
+    hydro_model: HydrodynamicModel
+    """The resolved hydrodynamic parameters (vehicle first, then the links)."""
 
     @property
     def hull(self):
         return self.plant.GetBodyByName("hull", self.vehicle)
-
-
-def make_parser(plant: MultibodyPlant) -> Parser:
-    """A Parser that resolves ``package://uuv_drake/...``."""
-    parser = Parser(plant)
-    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
-    return parser
 
 
 def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None, *,
@@ -185,16 +164,9 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None, *
 
     # Add the vehicle, the arm hanging under it, and the tool on the flange.
     (vehicle,) = parser.AddModels(str(MODELS_DIR / "uuv.sdf"))
-    (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
-    plant.WeldFrames(
-        plant.GetFrameByName("arm_mount", vehicle), plant.GetFrameByName("puma_base", arm)
-    )
-    tool = None
-    if scenario.arm.tool:
-        (tool,) = parser.AddModels(str(scenario.arm.tool_model_path()))
-        plant.WeldFrames(
-            plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body", tool)
-        )
+    added = add_arm(plant, parser, plant.GetFrameByName("arm_mount", vehicle),
+                    tool_model=scenario.arm.tool_model_path() if scenario.arm.tool else None)
+    arm, tool = added.arm, added.tool
 
     # Add the real objects (with their deviations from the models) and the seabed.
     if mesh_dir is None:
@@ -207,7 +179,7 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None, *
     if scenario.plant.seabed:
         add_seabed(plant, scenario.plant.seabed_z_W_m)
 
-    # Add the hydrodynamic added-mass bodies (see plant/hydrodynamics.py), then finalise.
+    # Add the hydrodynamic added-mass bodies (see plant/hydro_bodies.py), then finalise.
     hydro_model = add_hydrodynamics(plant, scene_graph, scenario.hydrodynamics)
 
     if arm_drives is not None:

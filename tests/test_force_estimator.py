@@ -34,12 +34,9 @@ from uuv_drake.control.puma_force import (
     seed_tool_force_first_four_joints,
 )
 from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
-from uuv_drake.plant.hydrodynamics import (
-    CurrentConfig,
-    HydrodynamicForces,
-    HydrodynamicsConfig,
-    add_hydrodynamics,
-)
+from uuv_drake.plant.hydro_bodies import add_hydrodynamics
+from uuv_drake.plant.hydro_config import CurrentConfig, HydrodynamicsConfig
+from uuv_drake.plant.hydrodynamics import HydrodynamicForces
 from uuv_drake.plant.puma import PUMA560_QLIM_rad
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"

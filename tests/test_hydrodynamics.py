@@ -1,4 +1,5 @@
-"""Tests of plant/hydrodynamics.py on small self-built plants (no model files needed)."""
+"""Tests of the plant's hydrodynamics (plant/hydro_*.py, plant/hydrodynamics.py) on small
+self-built plants (no model files needed)."""
 
 import math
 
@@ -28,15 +29,10 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from uuv_drake.plant.hydrodynamics import (
-    CurrentConfig,
-    HydrodynamicForces,
-    HydrodynamicsConfig,
-    add_hydrodynamics,
-    ellipsoid_added_mass,
-    fold_in_inertia,
-    generalized_hydro_forces,
-)
+from uuv_drake.plant.hydro_bodies import add_hydrodynamics, fold_in_inertia
+from uuv_drake.plant.hydro_coefficients import ellipsoid_added_mass
+from uuv_drake.plant.hydro_config import CurrentConfig, HydrodynamicsConfig
+from uuv_drake.plant.hydrodynamics import HydrodynamicForces, generalized_hydro_forces
 
 H = 1e-3
 RHO = 1025.0

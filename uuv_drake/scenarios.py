@@ -46,7 +46,7 @@ from uuv_drake.planning.planner import PlannerConfig
 from uuv_drake.planning.trajectory import TrajectoryConfig
 from uuv_drake.plant.disturbance import DisturbanceConfig
 from uuv_drake.plant.drives import JointDrivesConfig
-from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicsConfig
+from uuv_drake.plant.hydro_config import CurrentConfig, HydrodynamicsConfig
 from uuv_drake.plant.scene import ArmConfig, ObjectConfig, PlantConfig, VehicleConfig
 from uuv_drake.plant.thrusters import ThrusterConfig
 from uuv_drake.resources import DIAGRAMS_DIR

@@ -4,7 +4,6 @@ set -euo pipefail
 source "$(cd "$(dirname "$0")/.." && pwd)/scripts/bootstrap.sh"
 cd "$ROOT"
 python -m pytest -q -m slow "$@" || [ $? -eq 5 ]
-python benchmarks/hover_rtf.py --duration 60
+python benchmarks/realtime.py
 python benchmarks/identification.py --quick
-python benchmarks/plant_step_cost.py
 python benchmarks/force_error_sources.py

@@ -13,14 +13,11 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
-from uuv_drake.analysis.linearize import (
-    DOF_NAMES,
+from uuv_drake.analysis.linearize import DOF_NAMES, format_report, linearize_hover, linearize_loop
+from uuv_drake.analysis.plant_side import (
     PlantSide,
     build_minimal_plant_side,
     build_scene_plant_side,
-    format_report,
-    linearize_hover,
-    linearize_loop,
 )
 from uuv_drake.control.navigation import NavigationConfig
 from uuv_drake.control.stabiliser import StabiliserConfig
@@ -96,7 +93,7 @@ def test_stand_in_destabilising_gain_gives_an_unstable_eigenvalue():
 
 def test_finite_differences_match_drake_linearize_on_a_bare_plant():
     """The fallback route agrees with Drake's Linearize where both apply."""
-    from uuv_drake.analysis.linearize import _discrete_jacobians, _linearize_plant_side
+    from uuv_drake.analysis.linear_parts import discrete_jacobians, linearize_plant_side
 
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(
@@ -107,11 +104,11 @@ def test_finite_differences_match_drake_linearize_on_a_bare_plant():
     plant.Finalize()
     side = PlantSide(plant, plant.get_applied_generalized_force_input_port(), plant, body,
                      RigidTransform(), np.zeros(6), np.ones(6), "bare plant")
-    A, B, _, _, method = _linearize_plant_side(side)
+    A, B, _, _, method = linearize_plant_side(side)
     assert method == "drake Linearize"
     context = plant.CreateDefaultContext()
     plant.get_applied_generalized_force_input_port().FixValue(context, np.zeros(6))
-    A_fd, (B_fd,) = _discrete_jacobians(plant, context,
+    A_fd, (B_fd,) = discrete_jacobians(plant, context,
                                         [plant.get_applied_generalized_force_input_port()])
     kept = [i for i in range(13) if i != body.floating_positions_start()]
     np.testing.assert_allclose(A_fd[np.ix_(kept, kept)], A, atol=1e-6)

@@ -5,7 +5,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from uuv_drake.analysis.linearize import MinimalVehicleConfig, build_minimal_plant_side
+from uuv_drake.analysis.plant_side import MinimalVehicleConfig, build_minimal_plant_side
 from uuv_drake.control.navigation import Navigation, NavigationConfig, delay_samples
 
 RAMP_MPS = 0.5

@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import DiscreteDerivative, MatrixGain, Sine
 
-from uuv_drake.analysis.linearize import MinimalVehicleConfig, build_minimal_plant_side
+from uuv_drake.analysis.plant_side import MinimalVehicleConfig, build_minimal_plant_side
 from uuv_drake.control.navigation import Navigation, NavigationConfig
 from uuv_drake.control.navigation_filter import (
     InertialNavigationFilter,

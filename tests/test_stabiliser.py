@@ -6,7 +6,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from uuv_drake.analysis.linearize import build_minimal_hover_loop
+from uuv_drake.analysis.plant_side import build_minimal_hover_loop
 from uuv_drake.control.allocation import ThrustAllocator, allocation_matrix_from_geometry
 from uuv_drake.control.navigation import NavigationConfig
 from uuv_drake.control.stabiliser import StabiliserConfig, VehicleStabiliser, pid_gains

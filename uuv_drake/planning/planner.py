@@ -18,16 +18,12 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from uuv_drake.geometry import TriangleSurface
-from uuv_drake.planning.paths import (
-    PathConfig,
-    SmoothPath,
-    drop_tool_sphere,
-    load_path,
-    make_model_path,
-    project_path,
-    transfer_path,
-)
+from uuv_drake.planning.path_io import load_path
+from uuv_drake.planning.path_kinds import PathConfig, make_model_path
+from uuv_drake.planning.projection import drop_tool_sphere, project_path
+from uuv_drake.planning.smoothing import SmoothPath
 from uuv_drake.planning.trajectory import TrajectoryConfig
+from uuv_drake.planning.transfer import transfer_path
 from uuv_drake.schema import param
 
 

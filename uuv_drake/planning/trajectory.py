@@ -2,7 +2,7 @@
 release and retract phases, and the force setpoint profile.
 
 The paths arrive already transferred (eq. 3), projected and smoothed
-(``planning.paths.SmoothPath`` in W). The seed's rule that the tool moves along
+(``planning.smoothing.SmoothPath`` in W). The seed's rule that the tool moves along
 the path only once the set force is established at its first point is the
 PRESS phase: the system holds the pose there until its ``force_reached`` input
 is true. The progress through the phases is discrete state advanced by a
@@ -29,7 +29,7 @@ from pydrake.systems.framework import (
 )
 
 from uuv_drake.errors import ScenarioError
-from uuv_drake.planning.paths import SmoothPath, SpeedProfile
+from uuv_drake.planning.smoothing import SmoothPath, SpeedProfile
 from uuv_drake.schema import param
 
 __all__ = ["Phase", "PhaseSegment", "ToolTrajectorySource", "TrajectoryConfig", "plan_phases"]

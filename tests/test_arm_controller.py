@@ -14,17 +14,18 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from uuv_drake.control.arm_controller import (
-    MODELS_DIR,
-    ArmController,
-    ArmControllerConfig,
-    _make_parser,
+from uuv_drake.control.arm_controller import ArmController, ArmControllerConfig
+from uuv_drake.control.arm_ik import (
     adaptive_damping,
     damped_least_squares_with_limits,
+    filter_vehicle_pose,
+    filtered_vehicle_pose,
+    pose_filter_memory,
     rotation_error,
-    soften_along_axis,
 )
+from uuv_drake.plant.arm_model import add_arm, make_parser
 from uuv_drake.plant.drives import JointDrives, JointDrivesConfig
+from uuv_drake.resources import MODELS_DIR
 
 # A non-singular working configuration (Corke's "nominal" qn), arm hanging under the hull.
 Q_NOMINAL = np.array([0.0, np.pi / 4, -np.pi, 0.0, np.pi / 4, 0.0])
@@ -177,18 +178,13 @@ def _build(
     """
     builder = DiagramBuilder()
     plant = builder.AddSystem(MultibodyPlant(time_step=1e-3))
-    parser = _make_parser(plant)
+    parser = make_parser(plant)
     (vehicle,) = parser.AddModels(str(MODELS_DIR / "uuv.sdf"))
-    (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
-    (tool,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
     if X_WV_true is not None:
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("hull", vehicle), X_WV_true)
-    plant.WeldFrames(
-        plant.GetFrameByName("arm_mount", vehicle), plant.GetFrameByName("puma_base", arm)
-    )
-    plant.WeldFrames(
-        plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body", tool)
-    )
+    added = add_arm(plant, parser, plant.GetFrameByName("arm_mount", vehicle),
+                    tool_model=MODELS_DIR / "tool.sdf")
+    arm, tool = added.arm, added.tool
     drives_config = JointDrivesConfig(enabled=use_drives)
     if use_drives:
         _configure_reflected_inertia(plant, drives_config)
@@ -509,94 +505,6 @@ def test_adaptive_damping_grows_only_near_a_singularity():
     assert adaptive_damping(J, 1e-3, 0.08, 0.05) == pytest.approx(np.sqrt(1e-6 + 0.05**2))
 
 
-def test_axial_filter_leaves_the_correction_along_the_tool_axis_slow():
-    # The drift of the test above, with the correction along a through a 0.3 s filter:
-    # across a the tool holds as before; along a it lags the drift (that part is the
-    # force loop's in contact) and catches up once the vehicle is still.
-    X_WG_target = _X_VG_nominal()
-    a_W = X_WG_target.rotation().matrix()[:, 2]
-    config = ArmControllerConfig(double_correction=True, vehicle_pose_filter_time_constant_s=0.0,
-                                 double_correction_axial_filter_s=0.3)
-    diagram, context, plant, plant_context, G, _ = _build(config, None, X_WG_target)
-    simulator = Simulator(diagram, context)
-    across = along = 0.0
-    t, sample, t_end = 0.0, 0.01, DRIFT_START_s + DRIFT_DURATION_s + 3.0
-    while t < t_end - 1e-9:
-        t += sample
-        simulator.AdvanceTo(t)
-        e = plant.CalcRelativeTransform(plant_context, plant.world_frame(), G).translation() \
-            - X_WG_target.translation()
-        along = max(along, abs(float(e @ a_W)))
-        across = max(across, float(np.linalg.norm(e - (e @ a_W) * a_W)))
-    print(f"axial filter: max error across a {across * 1e3:.3f} mm, along a {along * 1e3:.2f} mm, "
-          f"final {np.linalg.norm(e) * 1e3:.3f} mm")
-    assert across < TOLERANCE_m
-    assert along > 2 * TOLERANCE_m
-    assert np.linalg.norm(e) < TOLERANCE_m
-
-
-def test_soften_along_axis_scales_only_the_tool_translation_along_the_axis():
-    rng = np.random.default_rng(5)
-    J = rng.normal(size=(6, 6))
-    a = rng.normal(size=3)
-    a /= np.linalg.norm(a)
-    qdd = rng.normal(size=6)
-    softened = soften_along_axis(J, qdd, a, 0.3, damping=0.0)
-    V, V_soft = J @ qdd, J @ softened
-    np.testing.assert_allclose(a @ V_soft[3:], 0.3 * (a @ V[3:]), rtol=1e-12)
-    # Rotation and the translation across a are unchanged.
-    np.testing.assert_allclose(V_soft[:3], V[:3], atol=1e-12)
-    across = np.eye(3) - np.outer(a, a)
-    np.testing.assert_allclose(across @ V_soft[3:], across @ V[3:], atol=1e-12)
-    np.testing.assert_array_equal(soften_along_axis(J, qdd, a, 1.0), qdd)
-
-
-def _tool_jacobian(model, q) -> np.ndarray:
-    """The tool frame's spatial Jacobian [ω; v] (6, 6) in the arm model at q."""
-    plant_context = model.plant.CreateDefaultContext()
-    model.plant.SetPositions(plant_context, q)
-    return model.plant.CalcJacobianSpatialVelocity(
-        plant_context, JacobianWrtVariable.kV, model.tool_frame, np.zeros(3),
-        model.plant.world_frame(), model.plant.world_frame())
-
-
-def test_servo_axial_fraction_softens_the_servo_along_the_tool_axis_while_pressing():
-    """With the arm displaced from its commanded configuration along a and across it, the
-    servo's commanded tool acceleration along a is the fraction of the full servo's
-    while a force is set; across a, and with no force set, it is the full servo's."""
-    X_WG = _X_VG_nominal()
-    a = X_WG.rotation().matrix()[:, 2]
-    across = X_WG.rotation().matrix()[:, 0]
-
-    def tool_acceleration(fraction, F_W):
-        config = ArmControllerConfig(servo_axial_fraction=fraction,
-                                     force_feedforward_fraction=0.0,
-                                     acceleration_feedforward=False,
-                                     task_position_gain_per_s=0.0,
-                                     task_orientation_gain_per_s=0.0)
-        model = ArmController(config).arm_model
-        J = _tool_jacobian(model, Q_NOMINAL)
-        # The arm stands 2 mm along a and 1 mm across from where it is commanded.
-        dq = np.linalg.solve(J, np.concatenate([np.zeros(3), -2e-3 * a - 1e-3 * across]))
-        controller, context = _controller_alone(config, Q_NOMINAL + dq, X_WG)
-        controller.GetInputPort("F_setpoint_W").FixValue(context, F_W)
-        context.SetDiscreteState(controller._q_d_index, Q_NOMINAL)
-        update = controller.AllocateDiscreteVariables()
-        controller._update(context, update)  # one servo period from this state
-        vdot = update.get_vector(controller._vdot_index).value()
-        return (_tool_jacobian(model, Q_NOMINAL + dq) @ vdot)[3:]
-
-    pressing = -60.0 * a
-    full = tool_acceleration(1.0, pressing)
-    soft = tool_acceleration(0.25, pressing)
-    assert a @ full > 1.0  # the servo pulls the tool back toward where it is commanded
-    # To within what the pseudo-inverse's damping (λ = 0.01) leaves, here < 1 %.
-    np.testing.assert_allclose(a @ soft, 0.25 * (a @ full), rtol=1e-2)
-    np.testing.assert_allclose(across @ soft, across @ full, rtol=1e-2)
-    # Free motion (no force set): the full servo.
-    np.testing.assert_allclose(tool_acceleration(0.25, np.zeros(3)), full, rtol=1e-9)
-
-
 def test_axial_pose_source_sets_the_correction_along_the_tool_axis_only():
     # Main pose at the station, the axial source (e.g. the inertial navigation) 5 mm
     # off: the commanded tool moves along a by that offset's component along a, and
@@ -616,42 +524,6 @@ def test_axial_pose_source_sets_the_correction_along_the_tool_axis_only():
     expected = X_WG.translation() - float(offset @ a) * a
     np.testing.assert_allclose(p_VG, expected, atol=2e-5)
     assert abs(float(offset @ a)) > 1e-3  # the test moves the target by a measurable amount
-
-
-def test_axial_acceleration_feedforward_can_be_left_out_while_pressing():
-    """acceleration_feedforward_axial=False: while a force is set, the v̇_d feed-forward
-    loses its tool translation along a and keeps it across a; with no force set it is
-    applied whole."""
-    X_WG = _X_VG_nominal()
-    a = X_WG.rotation().matrix()[:, 2]
-    across = X_WG.rotation().matrix()[:, 0]
-
-    def tool_acceleration(axial, F_W):
-        config = ArmControllerConfig(acceleration_feedforward_axial=axial,
-                                     force_feedforward_fraction=0.0,
-                                     task_position_gain_per_s=0.0,
-                                     task_orientation_gain_per_s=0.0)
-        controller, context = _controller_alone(config, Q_NOMINAL, X_WG)
-        J = _tool_jacobian(controller.arm_model, Q_NOMINAL)
-        # A filtered v̇_d feed-forward that accelerates the tool along a and across it.
-        vdot_ff = np.linalg.solve(J, np.concatenate([np.zeros(3), 0.3 * a + 0.2 * across]))
-        memory = context.get_discrete_state(controller._memory_index).value().copy()
-        memory[:6] = vdot_ff
-        context.SetDiscreteState(controller._memory_index, memory)
-        context.SetDiscreteState(controller._q_d_index, Q_NOMINAL)
-        controller.GetInputPort("F_setpoint_W").FixValue(context, F_W)
-        update = controller.AllocateDiscreteVariables()
-        controller._update(context, update)  # the servo error is zero: v̇_cmd = feed-forward
-        return (J @ update.get_vector(controller._vdot_index).value())[3:]
-
-    pressing = -60.0 * a
-    whole = tool_acceleration(True, pressing)
-    cut = tool_acceleration(False, pressing)
-    assert a @ whole > 0.2
-    assert abs(a @ cut) < 1e-2 * (a @ whole)
-    np.testing.assert_allclose(across @ cut, across @ whole, rtol=1e-2)
-    np.testing.assert_allclose(tool_acceleration(False, np.zeros(3)), whole, rtol=1e-9,
-                               atol=1e-12)
 
 
 def test_friction_reference_filter_smooths_the_coulomb_term_near_rest():
@@ -704,3 +576,49 @@ def test_friction_reference_filter_smooths_the_coulomb_term_near_rest():
     expected = coulomb[0] * np.tanh(1.0 - np.exp(-t / tau_f))
     np.testing.assert_allclose(friction_torque(tau_f, held), expected, atol=1e-9 * coulomb[0])
     np.testing.assert_allclose(friction_torque(0.0, held), coulomb[0] * np.tanh(1.0), rtol=1e-9)
+
+
+def test_vehicle_pose_filter_is_two_first_order_stages():
+    """A position step through the two stages: after k steps the second stage holds
+    1 − (1 − α)^k − k α (1 − α)^k of it (the discrete second-order step response); a
+    rotation step about a fixed axis follows the same law in its angle."""
+    alpha, steps = 0.2, 12
+    memory = pose_filter_memory(np.zeros(3), np.eye(3))
+    p_in = np.array([1.0, -2.0, 0.5])
+    R_in = RotationMatrix.MakeZRotation(0.3).matrix()
+    for _ in range(steps):
+        p, R, memory = filter_vehicle_pose(memory, p_in, R_in, alpha)
+    share = 1.0 - (1.0 - alpha) ** steps - steps * alpha * (1.0 - alpha) ** steps
+    np.testing.assert_allclose(p, share * p_in, rtol=1e-12)
+    np.testing.assert_allclose(rotation_error(R, np.eye(3)), [0.0, 0.0, 0.3 * share],
+                               atol=1e-12)
+    p_last, R_last = filtered_vehicle_pose(memory)
+    np.testing.assert_array_equal(p_last, p)
+    np.testing.assert_allclose(R_last, R, atol=1e-15)
+    # At rest on its input it stays there.
+    rest = pose_filter_memory(p_in, R_in)
+    np.testing.assert_allclose(filter_vehicle_pose(rest, p_in, R_in, alpha)[2], rest,
+                               atol=1e-15)
+
+
+def test_private_arm_model_is_the_scenes_arm():
+    """The controller's private plant (world = V) and the scene's plant get the arm and
+    tool from the same add_arm: the tool pose in V agrees at any configuration."""
+    from uuv_drake.plant.scene import add_scene
+    from uuv_drake.scenarios import load_scenario
+
+    scenario = load_scenario("hover", ["arm.tool_model=tool_cranked.sdf"])
+    scene = add_scene(DiagramBuilder(), scenario)
+    context = scene.plant.CreateDefaultContext()
+    q = np.array([0.3, -0.6, 0.4, 0.7, 0.9, -0.2])
+    scene.plant.SetPositions(context, scene.arm, q)
+    X_VG_scene = scene.plant.CalcRelativeTransform(
+        context, scene.hull.body_frame(), scene.plant.GetFrameByName("tool_tip", scene.tool))
+    from uuv_drake.plant.arm_model import make_arm_model
+
+    model = make_arm_model(tool_model="tool_cranked.sdf")
+    model_context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(model_context, q)
+    X_VG_model = model.tool_frame.CalcPoseInWorld(model_context)
+    np.testing.assert_allclose(X_VG_model.GetAsMatrix4(), X_VG_scene.GetAsMatrix4(),
+                               atol=1e-12)

@@ -46,14 +46,14 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from uuv_drake.control.arm_controller import (
-    ArmControllerConfig,
-    ArmModel,
+from uuv_drake.control.arm_controller import ArmControllerConfig
+from uuv_drake.control.arm_ik import (
     adaptive_damping,
     damped_least_squares_with_limits,
     rotation_error,
     weight_tool_roll,
 )
+from uuv_drake.plant.arm_model import ArmModel
 
 __all__ = ["Rehearsal", "TransitPlanner", "wrist_flipped"]
 

@@ -93,7 +93,7 @@ def _make(config=None, tau_B=None, gravity=True, arm=False, current=None, mass=M
                                                      RigidTransform([0, 0, 0.4])))
     if not gravity:
         plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
-    model = add_hydrodynamics(plant, scene_graph, config or HydrodynamicsConfig())
+    model = add_hydrodynamics(plant, scene_graph, hull, config or HydrodynamicsConfig())
     plant.Finalize()
     hydro = builder.AddSystem(HydrodynamicForces(plant, model, current, seed=1))
     builder.Connect(plant.get_body_poses_output_port(), hydro.get_input_port(0))
@@ -318,8 +318,8 @@ def test_large_anisotropic_added_mass_conserves_energy_for_60_s():
                      vehicle_quadratic_damping_diagonal=[0.0] * 6)
     sim = _make(config, gravity=False, r_g=np.zeros(3))
     plant, ctx, hull = sim["plant"], sim["plant_context"], sim["hull"]
-    plant.SetFreeBodySpatialVelocity(hull, SpatialVelocity([0.2, -0.15, 0.3], [0.5, 0.2, -0.1]),
-                                     ctx)
+    plant.SetFreeBodySpatialVelocity(ctx, hull,
+                                     SpatialVelocity([0.2, -0.15, 0.3], [0.5, 0.2, -0.1]))
     M = np.diag(M_RB + M_A)
 
     def energy():

@@ -55,7 +55,7 @@ def _vehicle_with_filter(navigation: NavigationConfig, config: NavigationFilterC
         builder.Connect(nav.GetOutputPort(name), nav_filter.GetInputPort(name))
     amplitude = np.zeros(6) if wrench_amplitude is None else np.asarray(wrench_amplitude)
     sine = builder.AddSystem(Sine(amplitude, np.full(6, 2 * np.pi * frequency_hz),
-                                  np.zeros(6), 6))
+                                  np.zeros(6)))
     builder.Connect(sine.get_output_port(0), plant_side.GetInputPort("wrench_V"))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()

@@ -38,7 +38,6 @@ from uuv_drake.perception.camera import StereoCameraConfig, pixel_rays, raycast_
 from uuv_drake.perception.identifier import (
     SYMMETRY_OF_KIND,
     IdentificationConfig,
-    identification_config_for_camera,
     identify_cloud,
     model_for_object,
 )
@@ -101,7 +100,7 @@ def targets(model, config, camera) -> None:
         cloud = stereo_cloud(depth, cam, np.random.default_rng(0))
         times, result = [], None
         for _ in range(TIMING_REPEATS):
-            result = identify_cloud(cloud, model, config)
+            result = identify_cloud(cloud, model, config, cam)
             times.append(result.time_ms)
         p, r = errors(result.X_CO.GetAsMatrix4(), X_CO, symmetry)
         print(f"{label:18s}: accepted={result.accepted}  position {1e3 * p:6.2f} mm "
@@ -124,7 +123,7 @@ def sweep(model, config, camera, ranges, n_seeds) -> list[dict]:
             R = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
             cloud = stereo_cloud(depth, camera, rng) @ R.T.astype(np.float32)
             X_true = RigidTransform(RotationMatrix(R), np.zeros(3)) @ X_CO
-            ours = identify_cloud(cloud, model, config)
+            ours = identify_cloud(cloud, model, config, camera)
             p, r = errors(ours.X_CO.GetAsMatrix4(), X_true, symmetry) if ours.found else (
                 np.inf, np.inf)
             row = {"standoff_m": standoff, "range_m": range_m, "seed": seed, "method": "ours",
@@ -217,7 +216,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("out/benchmarks/identification"))
     args = parser.parse_args()
     camera = StereoCameraConfig()
-    config = identification_config_for_camera(IdentificationConfig(), camera)
+    config = IdentificationConfig()
     t0 = time.perf_counter()
     model = model_for_object(ObjectConfig(kind="barrel"), config)
     print(f"model preparation {1e3 * (time.perf_counter() - t0):.0f} ms "

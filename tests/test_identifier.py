@@ -12,7 +12,6 @@ from uuv_drake.perception.identifier import (
     SYMMETRY_OF_KIND,
     IdentificationConfig,
     ObjectIdentifier,
-    identification_config_for_camera,
     model_for_object,
 )
 from uuv_drake.perception.io import load_scene
@@ -46,14 +45,14 @@ def barrel_cloud():
 
 @pytest.fixture(scope="module")
 def barrel_model(barrel_cloud):
-    config = identification_config_for_camera(IdentificationConfig(), barrel_cloud[1])
+    config = IdentificationConfig()
     return model_for_object(ObjectConfig(kind="barrel"), config), config
 
 
 def test_identifier_holds_result_between_identifications(barrel_cloud, barrel_model):
     cloud, _ = barrel_cloud
     model, config = barrel_model
-    identifier = ObjectIdentifier(model, config)
+    identifier = ObjectIdentifier(model, config, camera=barrel_cloud[1])
     simulator = Simulator(identifier)
     context = simulator.get_mutable_context()
     assert identifier.GetOutputPort("accepted").Eval(context)[0] == 0.0
@@ -84,7 +83,8 @@ def test_identifier_repeats_on_new_clouds_when_asked(barrel_cloud, barrel_model)
 
     cloud, _ = barrel_cloud
     model, config = barrel_model
-    identifier = ObjectIdentifier(model, dataclasses.replace(config, repeat=True))
+    identifier = ObjectIdentifier(model, dataclasses.replace(config, repeat=True),
+                                  camera=barrel_cloud[1])
     simulator = Simulator(identifier)
     context = simulator.get_mutable_context()
     identifier.GetInputPort("point_cloud_C").FixValue(context, cloud)
@@ -103,7 +103,7 @@ def test_identifier_answers_not_found_without_the_object(barrel_cloud, barrel_mo
     cloud, _ = barrel_cloud
     model, config = barrel_model
     seabed_only = np.where(cloud[..., 2:] < 1.15, np.nan, cloud)  # cut all above the seabed
-    identifier = ObjectIdentifier(model, config)
+    identifier = ObjectIdentifier(model, config, camera=barrel_cloud[1])
     simulator = Simulator(identifier)
     context = simulator.get_mutable_context()
     identifier.GetInputPort("point_cloud_C").FixValue(context, seabed_only)

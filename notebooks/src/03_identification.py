@@ -31,7 +31,7 @@ from pydrake.perception import BaseField, Fields, PointCloud
 
 import uuv_drake
 from uuv_drake.diagram import make_diagram
-from uuv_drake.perception.identifier import SYMMETRY_OF_KIND, identification_config_for_camera
+from uuv_drake.perception.identifier import SYMMETRY_OF_KIND
 from uuv_drake.perception.scenario_metrics import export_scene
 from uuv_drake.perception.symmetry import rotation_error_deg
 from uuv_drake.perception.verification import verify
@@ -148,8 +148,7 @@ fig.tight_layout()
 # the identified pose differs slightly from the identifier's.
 
 # %%
-verification = identification_config_for_camera(scenario.identification,
-                                                 scenario.camera).verification
+verification = scenario.identification.verification
 surface_O = identifier.model.surface
 center_C = X_CO.translation()
 
@@ -157,7 +156,7 @@ center_C = X_CO.translation()
 def Q_for(X_CO_trial):
     model_C = surface_O.transformed(X_CO_trial, "C")
     v = verify(result.scanned_surface_C, model_C, np.zeros(3), center=center_C,
-               params=verification)
+               params=verification, camera=scenario.camera)
     return v.Q_m, v.accepted
 
 
@@ -299,7 +298,7 @@ def small_table(standoffs, n_seeds, with_baseline):
     from uuv_drake.plant.objects import ObjectConfig
 
     cam = StereoCameraConfig()
-    config = identification_config_for_camera(IdentificationConfig(), cam)
+    config = IdentificationConfig()
     model = model_for_object(ObjectConfig(kind="barrel"), config)
     if with_baseline:
         return bench.sweep(model, config, cam, standoffs, n_seeds)
@@ -316,7 +315,7 @@ def small_table(standoffs, n_seeds, with_baseline):
             R = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
             cloud = stereo_cloud(depth, cam, rng) @ R.T.astype(np.float32)
             X_true = RigidTransform(RotationMatrix(R), np.zeros(3)) @ X_CO_b
-            ours = identify_cloud(cloud, model, config)
+            ours = identify_cloud(cloud, model, config, cam)
             p, r = (bench.errors(ours.X_CO.GetAsMatrix4(), X_true, bench.SYMMETRY_OF_KIND["barrel"])
                     if ours.found else (np.inf, np.inf))
             table.append({

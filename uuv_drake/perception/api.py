@@ -26,6 +26,7 @@ from uuv_drake.perception.registration import RegistrationParams, prepare_model,
 from uuv_drake.perception.segmentation import segment_object
 from uuv_drake.perception.symmetry import NO_SYMMETRY, Symmetry
 from uuv_drake.perception.verification import (
+    StereoDepthModel,
     VerificationParams,
     grid_triangulate,
     triangulate_unorganised,
@@ -35,11 +36,14 @@ from uuv_drake.perception.verification import (
 
 @dataclasses.dataclass
 class IdentificationParams:
-    """All parameters of one identification (embedded in the scenario)."""
+    """All parameters of one identification from files or arrays (``identify``,
+    ``uuv-drake identify``); the simulation's identifier takes ``IdentificationConfig``."""
 
     model: ModelParams = dataclasses.field(default_factory=ModelParams)
     registration: RegistrationParams = dataclasses.field(default_factory=RegistrationParams)
     verification: VerificationParams = dataclasses.field(default_factory=VerificationParams)
+    camera: StereoDepthModel = dataclasses.field(default_factory=StereoDepthModel)
+    """The depth error of the camera that took the scene (the verification threshold)."""
     scan_crop_margin_fraction: float = 0.5
     """Scan points farther than (1 + this) × model radius from the line S–H_D in the image are
     left out of the triangulated scan (keeps verification cheap on full frames)."""
@@ -178,7 +182,8 @@ def identify(
         result = not_found("no scan surface around the identified pose; object out of view")
         result.pose = X
         return result
-    v = verify(scan_surface, model_surface, camera, center=center, params=params.verification)
+    v = verify(scan_surface, model_surface, camera, center=center, params=params.verification,
+               camera=params.camera)
     return IdentificationResult(
         pose=X,
         fitness=reg.fitness,

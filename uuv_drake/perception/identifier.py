@@ -36,7 +36,12 @@ from uuv_drake.perception.registration import (
 )
 from uuv_drake.perception.segmentation import segment_object
 from uuv_drake.perception.symmetry import BARREL_SYMMETRY, NO_SYMMETRY, STARFISH_SYMMETRY, Symmetry
-from uuv_drake.perception.verification import VerificationParams, grid_triangulate, verify
+from uuv_drake.perception.verification import (
+    StereoDepthModel,
+    VerificationParams,
+    grid_triangulate,
+    verify,
+)
 from uuv_drake.schema import param, section, spec
 
 SEED = {"ge": 0, "le": 2**31 - 1}
@@ -156,18 +161,22 @@ def make_identification_model(
 
 
 def identify_cloud(
-    grid_C: np.ndarray, model: IdentificationModel, config: IdentificationConfig
+    grid_C: np.ndarray, model: IdentificationModel, config: IdentificationConfig,
+    camera: StereoDepthModel | None = None,
 ) -> IdentificationResult:
     """Identify and verify the model in one organised cloud (H, W, 3) in the camera frame.
 
-    Never raises for "not there": a scene without the object gives ``found = False`` and the
+    camera: the camera's f, b and σ_d (a ``StereoCameraConfig`` serves; default
+    ``StereoDepthModel()``, the ZED 2): the pixel footprint of the segmentation stride
+    and the verification threshold scale with them. Never raises for "not there": a scene without the object gives ``found = False`` and the
     reason. Raises InputDataError for a cloud that is empty or all NaN.
     """
     t0 = time.perf_counter()
     grid = np.asarray(grid_C)
     if grid.ndim != 3 or grid.shape[-1] != 3:
         raise InputDataError(f"camera cloud must be organised (H, W, 3), got {grid.shape}")
-    stride = segmentation_stride(grid, config)
+    camera = camera or StereoDepthModel()
+    stride = segmentation_stride(grid, config, camera.focal_length_px)
     sub = grid[::stride, ::stride]
     finite = np.isfinite(sub).all(axis=-1)
     if not finite.any():
@@ -191,7 +200,8 @@ def identify_cloud(
     scan = _triangulate_around(grid, sub, finite, stride, center_C, model, config,
                                segment.plane)
     model_C = model.surface.transformed(X_CO, "C")
-    check = verify(scan, model_C, np.zeros(3), center=center_C, params=config.verification)
+    check = verify(scan, model_C, np.zeros(3), center=center_C, params=config.verification,
+                   camera=camera)
     return IdentificationResult(
         X_CO=RigidTransform(X_CO),
         found=True,
@@ -236,17 +246,18 @@ def depth_edge_mask(z: np.ndarray, config: IdentificationConfig) -> np.ndarray:
     return edge & np.isfinite(z)
 
 
-def segmentation_stride(grid: np.ndarray, config: IdentificationConfig) -> int:
+def segmentation_stride(grid: np.ndarray, config: IdentificationConfig,
+                        focal_length_px: float) -> int:
     """Pixel stride keeping the pixel spacing at the median range under the voxel fraction.
 
     grid: the (H, W, 3) organised cloud, camera at the origin; the median range is taken
-    over a sparse sample of its pixels.
+    over a sparse sample of its pixels. focal_length_px: the camera's [px].
     """
     sample = np.linalg.norm(grid[:: _DEPTH_SAMPLE_STRIDE_PX, :: _DEPTH_SAMPLE_STRIDE_PX], axis=-1)
     sample = sample[np.isfinite(sample)]
     if len(sample) == 0:
         return 1
-    pixel_m = float(np.median(sample)) / config.verification.focal_length_px
+    pixel_m = float(np.median(sample)) / focal_length_px
     target_m = config.segmentation_spacing_fraction * config.registration.fine_voxel_m
     return max(1, int(target_m / pixel_m))
 
@@ -302,12 +313,15 @@ class ObjectIdentifier(LeafSystem):
 
     A periodic check (``check_period_s``) compares capture_time_s with the last cloud it
     used; the identification runs in that unrestricted update, so outputs change only then.
+    ``camera``: the f, b and σ_d of the camera that took the clouds (``identify_cloud``).
     """
 
-    def __init__(self, model: IdentificationModel, config: IdentificationConfig):
+    def __init__(self, model: IdentificationModel, config: IdentificationConfig,
+                 camera: StereoDepthModel | None = None):
         super().__init__()
         self._model = model
         self._config = config
+        self._camera = camera or StereoDepthModel()
         self.identification_count = 0
         self._cloud = self.DeclareAbstractInputPort(
             "point_cloud_C", AbstractValue.Make(np.zeros((0, 0, 3), dtype=np.float32))
@@ -364,7 +378,8 @@ class ObjectIdentifier(LeafSystem):
         if not due or (held.count > 0 and not self._config.repeat):
             return
         X_WC = RigidTransform(self._X_WC.Eval(context))  # a copy: the port's value is reused
-        result = identify_cloud(self._cloud.Eval(context), self._model, self._config)
+        result = identify_cloud(self._cloud.Eval(context), self._model, self._config,
+                                self._camera)
         self.identification_count += 1
         new = _Held(
             result=result, X_WC=X_WC, cloud_time_s=capture_time, count=held.count + 1,
@@ -395,15 +410,6 @@ class _Held:
         # replaced, so sharing is safe — and the surfaces' Open3D ray-casting scenes
         # cannot be copied.
         return copy.copy(self)
-
-
-def identification_config_for_camera(config: IdentificationConfig, camera) -> IdentificationConfig:
-    """``config`` with the verification's camera model (f, b, σ_d) taken from the camera."""
-    verification = dataclasses.replace(
-        config.verification, focal_length_px=camera.focal_length_px,
-        baseline_m=camera.baseline_m, sigma_disparity_px=camera.sigma_disparity_px,
-    )  # fmt: skip
-    return dataclasses.replace(config, verification=verification)
 
 
 def model_for_object(object_config, config: IdentificationConfig) -> IdentificationModel:

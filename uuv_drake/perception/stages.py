@@ -9,11 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from uuv_drake.errors import ScenarioError
 from uuv_drake.perception.camera import add_stereo_camera
-from uuv_drake.perception.identifier import (
-    ObjectIdentifier,
-    identification_config_for_camera,
-    model_for_object,
-)
+from uuv_drake.perception.identifier import ObjectIdentifier, model_for_object
 
 __all__ = ["add_identification_stages"]
 
@@ -38,7 +34,7 @@ def add_identification_stages(builder: DiagramBuilder, scene, scenario) -> dict:
     if "identifier" not in scenario.stages:
         return systems
     # Add the object identifier.
-    config = identification_config_for_camera(scenario.identification, scenario.camera)
+    config = scenario.identification
     name = config.object_name
     if name not in scene.object_configs:
         known = ", ".join(scene.object_configs) or "none"
@@ -46,7 +42,7 @@ def add_identification_stages(builder: DiagramBuilder, scene, scenario) -> dict:
             f"identification.object_name '{name}' is not a scene object; objects: {known}"
         )
     model = model_for_object(scene.object_configs[name], config)
-    identifier = builder.AddSystem(ObjectIdentifier(model, config))
+    identifier = builder.AddSystem(ObjectIdentifier(model, config, camera=scenario.camera))
     identifier.set_name("identifier")
     builder.Connect(camera.noise.GetOutputPort("point_cloud_C"),
                     identifier.GetInputPort("point_cloud_C"))

@@ -40,10 +40,7 @@ class VerificationParams:
     """A ray that misses the model but meets the scan within the model's depth range ± this
     many thresholds is unexplained foreground (a box's corner around a barrel's end cap)."""
     points_per_ring: int = param(64, "", ge=1)
-    # Threshold rule: k_sigma σ_z(range) + k_pixel · range / f.
-    focal_length_px: float = param(700.0, "px", gt=0)
-    baseline_m: float = param(0.12, "m", gt=0)
-    sigma_disparity_px: float = param(0.2, "px", ge=0)
+    # Threshold rule: k_sigma σ_z(range) + k_pixel · range / f (f, b, σ_d: StereoDepthModel).
     k_sigma: float = param(1.5, "", ge=0)
     """Multiple of the stereo depth noise σ_z in the threshold."""
     k_pixel: float = param(1.0, "", ge=0)
@@ -64,6 +61,22 @@ class VerificationParams:
     max_edge_pixels: float = param(8.0, "", gt=0)
     """A grid triangle is kept when its edges are shorter than this many pixel footprints
     (depth discontinuities — object edges, flying pixels — are longer)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StereoDepthModel:
+    """The stereo camera's depth error that the acceptance threshold scales with.
+
+    Defaults: the ZED 2 at HD720, as ``StereoCameraConfig``; any object with these three
+    attributes serves (a scenario passes its ``camera``, a StereoCameraConfig).
+    """
+
+    focal_length_px: float = 700.0
+    """Focal length of the rectified image [px]."""
+    baseline_m: float = 0.12
+    """Stereo baseline [m]."""
+    sigma_disparity_px: float = 0.2
+    """Std of the disparity error after matching [px]."""
 
 
 @dataclasses.dataclass
@@ -111,10 +124,12 @@ def ray_triangle_intersect(origin, direction, v0, v1, v2, *, eps: float = 1e-12)
     return t if t >= 0.0 else np.inf
 
 
-def acceptance_threshold(range_m: float, params: VerificationParams | None = None) -> float:
+def acceptance_threshold(range_m: float, params: VerificationParams | None = None,
+                         camera: StereoDepthModel | None = None) -> float:
     """Largest Q [m] accepted at a camera–object range.
 
-    threshold = k_sigma · σ_z + k_pixel · z / f,  σ_z = z² σ_d / (f b).
+    threshold = k_sigma · σ_z + k_pixel · z / f,  σ_z = z² σ_d / (f b), with f, b and σ_d
+    of ``camera`` (default ``StereoDepthModel()``).
 
     Why it separates: at the correct pose E_i is the scan's depth noise (RMS ≈ σ_z, the
     triangulated surface averaging a little) plus the sampling error of a grid whose pixels
@@ -123,9 +138,10 @@ def acceptance_threshold(range_m: float, params: VerificationParams | None = Non
     of the path, several times the threshold (≈ 6 mm at 1 m, 1.8 cm at 3 m).
     """
     params = params or VerificationParams()
+    camera = camera or StereoDepthModel()
     z = float(range_m)
-    sigma_z = z * z * params.sigma_disparity_px / (params.focal_length_px * params.baseline_m)
-    return params.k_sigma * sigma_z + params.k_pixel * z / params.focal_length_px
+    sigma_z = z * z * camera.sigma_disparity_px / (camera.focal_length_px * camera.baseline_m)
+    return params.k_sigma * sigma_z + params.k_pixel * z / camera.focal_length_px
 
 
 def grid_triangulate(
@@ -252,6 +268,7 @@ def verify(
     *,
     center: np.ndarray | None = None,
     params: VerificationParams | None = None,
+    camera: StereoDepthModel | None = None,
 ) -> VerificationResult:
     """Eq. (2) check of an identified pose: Q over concentric check circles, and acceptance.
 
@@ -259,6 +276,7 @@ def verify(
     moved by the identified pose (``TriangleSurface.transformed``); both in the camera frame
     when camera_position is None (then S is the origin).  center: H_D, the centroid of the
     aligned model cloud D_q (default: the area-weighted centroid of model_surface).
+    camera: the depth error model of the threshold (``acceptance_threshold``).
     """
     params = params or VerificationParams()
     S = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
@@ -266,7 +284,7 @@ def verify(
         center = _area_centroid(model_surface)
     H_D = np.asarray(center, dtype=float)
     range_m = float(np.linalg.norm(H_D - S))
-    threshold = acceptance_threshold(range_m, params)
+    threshold = acceptance_threshold(range_m, params, camera)
     o = (H_D - S) / range_m
     # Silhouette radius of the model seen along o.
     rel = model_surface.vertices - H_D

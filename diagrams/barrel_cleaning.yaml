@@ -44,18 +44,8 @@ navigation_filter:
   feed_stabiliser: true
 force_estimator:
   vehicle_acceleration_source: imu
-force_pid:
-  kp_m_per_N: 1.0e-5
-  ki_m_per_Ns: 4.0e-3
-  kd_m_s_per_N: 1.0e-7
-  double_integral_corner_rad_per_s: 3.5
-  friction_cone: true
-  sliding_speed_mps: 0.01
 observer:
   bandwidth_radps: 40.0
-arm_controller:
-  servo_natural_frequency_rad_per_s: [38.0, 38.0, 38.0, 38.0, 38.0, 38.0]
-  friction_reference_filter_s: 0.01
 trajectory:
   friction_feedforward_coefficient: 0.3
 stabiliser:

@@ -21,6 +21,10 @@ from uuv_drake.control.force_pid import (
 K_ENV_N_per_m = 2.0e4
 GAP_m = 0.004
 ESTIMATE_LAG_s = 0.02  # the torque observer's 1/K_O
+# A plain PI, slow against this spring and lag: the adopted defaults are tuned for the
+# arm, whose servo compliance in series with the contact this bare spring lacks.
+PLAIN_PI = {"kp_m_per_N": 2e-5, "ki_m_per_Ns": 4e-4, "kd_m_s_per_N": 0.0,
+            "double_integral_corner_rad_per_s": 0.0}
 
 
 def _run_pure(config, setpoints, duration_s):
@@ -41,7 +45,7 @@ def _run_pure(config, setpoints, duration_s):
 
 
 def test_converges_without_overshoot_and_reached_after_hold():
-    config = ForcePidConfig()
+    config = ForcePidConfig(**PLAIN_PI)
     log = _run_pure(config, [(0.0, 60.0), (4.0, 90.0)], 8.0)
     t, setpoint, force, _k, reached = log.T
     first = t <= 4.0
@@ -202,7 +206,7 @@ def test_friction_coefficient_adapts_while_sliding_and_the_loop_regulates_the_co
     goes from the 0.3 prior to μ (the tilt's first-order share of the ratio averages
     out), and the measured force to N on both slopes."""
     contacts = [_sliding_contact(np.radians(theta), N=60.0, mu=0.25) for theta in (4.0, -4.0)]
-    config = ForcePidConfig(friction_cone=True, friction_adaptation_time_s=0.5,
+    config = ForcePidConfig(friction_adaptation_time_s=0.5,
                             sliding_ratio_low=0.3, sliding_ratio_high=0.5)
     pid = ForcePid(config)
     context = pid.CreateDefaultContext()
@@ -221,7 +225,7 @@ def test_friction_coefficient_adapts_while_sliding_and_the_loop_regulates_the_co
     assert pid.GetOutputPort("friction_coefficient").Eval(context)[0] == pytest.approx(
         0.25, abs=0.01)
     # Off, the same contact is measured along a.
-    plain = ForcePid(ForcePidConfig())
+    plain = ForcePid(ForcePidConfig(friction_cone=False))
     plain_context = plain.CreateDefaultContext()
     for name, value in (("force_setpoint_N", [60.0]), ("approach_W", [0.0, 0.0, 1.0]),
                         ("F_W_estimated", contacts[0])):
@@ -254,16 +258,15 @@ def test_a_moving_tool_stays_sliding_where_the_tilt_hides_its_friction():
             simulator.AdvanceTo(0.01 * (k + 1))
         return pid.GetOutputPort("force_measured_N").Eval(context)[0]
 
-    config = ForcePidConfig(friction_cone=True, friction_adaptation_time_s=0.0,
-                            sliding_speed_mps=0.01)
+    config = ForcePidConfig(friction_adaptation_time_s=0.0, sliding_speed_mps=0.01)
     flat_then_hidden = [_sliding_contact(0.0), hidden]
     assert measured_after(config, 0.02, flat_then_hidden) == pytest.approx(90.0, rel=1e-9)
     # Not moving (or too slowly), or never seen sliding: the ratio decides.
     along_a = float(hidden @ a)
     assert measured_after(config, 0.005, flat_then_hidden) == pytest.approx(along_a)
     assert measured_after(config, 0.02, [hidden, hidden]) == pytest.approx(along_a)
-    # Off (the default): the ratio decides while moving too.
-    off = ForcePidConfig(friction_cone=True, friction_adaptation_time_s=0.0)
+    # Off: the ratio decides while moving too.
+    off = ForcePidConfig(friction_adaptation_time_s=0.0, sliding_speed_mps=0.0)
     assert measured_after(off, 0.02, flat_then_hidden) == pytest.approx(along_a)
 
 
@@ -289,43 +292,3 @@ def test_double_integrator_follows_a_surface_ramp_the_pi_lags():
     pi_error = final_error(0.0)
     assert pi_error == pytest.approx(rate / 4e-3, rel=0.05)  # 0.5 N: rate / ki
     assert abs(final_error(2.0)) < 0.02 * pi_error
-
-
-def test_double_integrator_along_the_path_stops_its_ramp_with_the_path():
-    """The tool runs at 2 cm/s over a surface that falls away at 0.1 mm per mm of path,
-    then the path slows to a stop over 1 s (the surface stops receding with it). Run in
-    time, the second integrator's ramp runs on through the slow-down and overshoots;
-    along the path (``double_integral_reference_speed_mps``) it ramps with ṡ: the same
-    ramp followed, a smaller overshoot."""
-    speed, slope, t_stop = 0.02, 0.1, 6.0
-
-    def run(reference_speed):
-        config = ForcePidConfig(kp_m_per_N=1e-5, ki_m_per_Ns=4e-3,
-                                double_integral_corner_rad_per_s=2.0,
-                                double_integral_reference_speed_mps=reference_speed)
-        h = config.period_s
-        x, estimate, s, errors = force_pid_initial_state(), 0.0, 0.0, []
-        a = 1.0 - np.exp(-h / ESTIMATE_LAG_s)
-        for step in range(round(10.0 / h)):
-            t = step * h
-            # ṡ: 0 for 2 s (pressing), 2 cm/s, then a cosine slow-down to rest at t_stop.
-            s_dot = (0.0 if t < 2.0 else speed if t < t_stop - 1.0 else
-                     speed * 0.5 * (1.0 + np.cos(np.pi * min(1.0, t - t_stop + 1.0))))
-            x = force_pid_step(x, 60.0, estimate, config, s_dot)
-            s += s_dot * h
-            force = K_ENV_N_per_m * max(0.0, ForcePidState(x).k - (GAP_m + slope * s))
-            estimate += a * (force - estimate)
-            errors.append(force - 60.0)
-        errors = np.array(errors)
-        t = h * np.arange(len(errors))
-        return errors[(t > 4.0) & (t < t_stop - 1.0)], errors[t >= t_stop - 1.0]
-
-    in_time_ramp, in_time_stop = run(0.0)
-    along_ramp, along_stop = run(speed)
-    # At full speed the two are the same loop: both follow the ramp.
-    # (The PI alone would lag by rate / ki = 0.5 N.)
-    assert np.max(np.abs(along_ramp)) < 0.1 and np.max(np.abs(in_time_ramp)) < 0.1
-    # Through the stop, the ramp in time overshoots (force too high: k ran on) by half
-    # the PI's lag; along the path hardly at all.
-    assert np.max(in_time_stop) > 0.15
-    assert np.max(along_stop) < 0.1 * np.max(in_time_stop)

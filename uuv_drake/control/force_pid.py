@@ -1,6 +1,6 @@
 """PID force loop: the extra tool displacement k along the approach direction a_j.
 
-The seed's stage three: the difference F*_imp - F_imp between the set and the
+The paper's stage three: the difference F*_imp - F_imp between the set and the
 estimated force of the tool on the object, taken along the approach direction
 a_j (the direction the tool presses into the surface), drives a PID whose
 output is the extra displacement k of the tool along a_j, toward the surface
@@ -14,20 +14,18 @@ Details a real loop needs:
   rate limit and the error would push it further, the integrator stops and
   tracks the limited output (so it never holds more than k itself);
 * a rate limit on k (the arm is asked for no faster correction than this);
-* optionally a second integrator (``double_integral_corner_rad_per_s``): where the
-  real surface leaves the planned one at a steady rate, a PI lags it by rate / ki;
-  the type-2 loop does not. With ``double_integral_reference_speed_mps`` it runs along
-  the path (its rate scaled by the ``path_speed_mps`` input; unconnected, it stands);
+* a second integrator (``double_integral_corner_rad_per_s``): where the real
+  surface leaves the planned one at a steady rate (the tool climbing onto a fouling
+  patch), a PI lags it by rate / ki; the type-2 loop does not;
 * below ``min_active_setpoint_N`` (approach, retract) the loop is idle: the
   integrator resets and k returns to zero. A positive k (the target beyond the
   planned surface) goes back at once at the rate limit: that is away from the
   surface. A negative k (left by the release, which backs the tool off until the
   force is gone) is held for ``idle_hold_s`` and then returned at
   ``idle_return_rate_mps``, slower than the retract moves away: returning it at
-  once would throw the tool back into the surface it has just left (a 115 N
-  spike at the start of every retract, measured before this rule);
-* the force measured (``friction_cone``, off by default, on in barrel_cleaning): the
-  seed's F_imp along a_j, or, while the tool slides, the normal reaction from the
+  once would throw the tool back into the surface it has just left;
+* the force measured (``friction_cone``): the paper's F_imp along a_j
+  (``friction_cone: false``), or, while the tool slides, the normal reaction from the
   friction cone, |F| / sqrt(1 + μ̂²), which the friction does not leak into where the
   real surface turns away from the planned a_j (:func:`friction_cone_measure`); with
   ``sliding_speed_mps`` the path's speed (input ``path_speed_mps``) keeps a tool that
@@ -39,7 +37,8 @@ Details a real loop needs:
 
 The step is the pure function :func:`force_pid_step` on a (8,) state vector
 (:data:`ForcePidState` names its elements); :class:`ForcePid` is the 1 kHz
-discrete LeafSystem around it.
+discrete LeafSystem around it, with the friction cone's memory named by
+:data:`ForceMeasureState`.
 """
 
 
@@ -58,23 +57,20 @@ class ForcePidConfig:
 
     enabled: bool = param(True)
     """False: k stays zero and force_reached is 1 (position control only)."""
-    kp_m_per_N: float = param(2e-5, "m/N", ge=0)
-    """Proportional gain [m/N]."""
-    ki_m_per_Ns: float = param(4e-4, "m/(N·s)", ge=0)
+    kp_m_per_N: float = param(1e-5, "m/N", ge=0)
+    """Proportional gain [m/N]; small, so that little of the estimate's noise reaches k."""
+    ki_m_per_Ns: float = param(4e-3, "m/(N·s)", ge=0)
     """Integral gain [m/(N s)]; with an environment of stiffness k_env the loop's time
-    constant is about 1 / (k_env ki)."""
-    kd_m_s_per_N: float = param(0.0, "m·s/N", ge=0)
-    """Derivative gain, on the measured force [m s/N]."""
-    double_integral_corner_rad_per_s: float = param(0.0, "rad/s", ge=0)
+    constant is about 1 / (k_env ki), and it tracks a ramp of the surface with an error
+    of about (rate / ki) N. Higher, the loop limit-cycles against the estimate's lag."""
+    kd_m_s_per_N: float = param(1e-7, "m·s/N", ge=0)
+    """Derivative gain, on the measured force [m s/N]: damps the tool-on-surface contact
+    mode (22-26 Hz) that a stronger integral would excite."""
+    double_integral_corner_rad_per_s: float = param(3.5, "rad/s", ge=0)
     """A second integrator, on the integral part of k, with this corner ω₂ (k gains
     ki ω₂ ∬e: a type-2 loop, which follows a ramp of the surface with no steady error,
     where the PI lags it by (rate / ki) N) [rad/s]; 0: PID only. Keep ω₂ well under
     the loop's crossover (its phase cost there is atan(ω₂ / ω_c))."""
-    double_integral_reference_speed_mps: float = param(0.0, "m/s", ge=0)
-    """Run the second integrator along the path rather than in time [m/s]: its rate is
-    scaled by ṡ / this (ṡ the ``path_speed_mps`` input), so it learns the surface's
-    slope against the planned one per metre of path and the ramp it makes stops when
-    the path stops (in time, it ran on through a slow-down and overshot). 0: in time."""
     derivative_filter_s: float = param(0.01, "s", ge=0)
     """Time constant of the first-order filter on the force's derivative [s]."""
     k_min_m: float = param(-0.05, "m", le=0)
@@ -95,7 +91,7 @@ class ForcePidConfig:
     """force_reached band: |error| < this x setpoint [-]."""
     reached_hold_s: float = param(0.5, "s", ge=0)
     """force_reached needs the error in band this long [s]."""
-    friction_cone: bool = param(False)
+    friction_cone: bool = param(True)
     """Measure the normal force from the contact force's magnitude while the tool slides:
     N = |F| / sqrt(1 + μ̂²) (Coulomb: the friction μN is orthogonal to N, whatever the
     real normal's direction), instead of the force along a_j. Along a_j, where the real
@@ -114,13 +110,14 @@ class ForcePidConfig:
     sliding_ratio_high: float = param(0.85, "", gt=0)
     """The friction-cone measure's weight w ramps from 0 to 1 as the tangential/along-a
     ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts at the rate w."""
-    sliding_speed_mps: float = param(0.0, "m/s", ge=0)
+    sliding_speed_mps: float = param(0.01, "m/s", ge=0)
     """With the friction cone: while the path runs at least this fast (the
     ``path_speed_mps`` input) and the force has shown the tool sliding once since it
     got that fast, the tool is taken as sliding (weight 1) whatever the force's ratio
     says [m/s]; 0: from the ratio alone. Where the real surface turns away from a_j by
-    θ, the ratio is (μ ∓ tan θ)/(1 ± μ tan θ) on one side of the turn: at 9° below the
-    band, and the measure fell back to the force along a_j, 2 % off, on a sliding tool."""
+    θ, the ratio is (μ ∓ tan θ)/(1 ± μ tan θ) on one side of the turn (at 9° below the
+    band): from the ratio alone the measure would fall back to the force along a_j on a
+    sliding tool."""
     period_s: float = param(1e-3, "s", gt=0)
     """Update period [s]."""
 
@@ -161,14 +158,18 @@ ForcePidState = namedview(
 setpoint of the current segment [N], double-integral part of k [m]."""
 
 
+ForceMeasureState = namedview("ForceMeasureState", ["force", "mu_hat", "sliding"])
+"""Names of the (3,) memory of :class:`ForcePid`'s force measure: the measured force
+[N], μ̂ [-], the sliding latch (0/1)."""
+
+
 def force_pid_initial_state() -> np.ndarray:
     """The idle state: k = 0, nothing integrated, not reached."""
     return np.zeros(len(ForcePidState.get_fields()))
 
 
 def force_pid_step(
-    x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig,
-    path_speed_mps: float = 0.0,
+    x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig
 ) -> np.ndarray:
     """One step of ``config.period_s``: state x -> next state (see :data:`ForcePidState`).
 
@@ -177,7 +178,6 @@ def force_pid_step(
       setpoint_N: F*_imp along a_j [N] (>= 0: pressing).
       force_N: estimated F_imp along a_j [N] (force of the tool on the object).
       config: gains and limits.
-      path_speed_mps: ṡ, for ``double_integral_reference_speed_mps`` [m/s].
     """
     # Plain floats: namedview access costs more than the arithmetic here.
     h = config.period_s
@@ -203,10 +203,7 @@ def force_pid_step(
     derivative += a * ((force_N - force_previous) / h - derivative)
 
     integral_new = integral + config.ki_m_per_Ns * error * h
-    corner = config.double_integral_corner_rad_per_s
-    if config.double_integral_reference_speed_mps > 0.0:
-        corner *= path_speed_mps / config.double_integral_reference_speed_mps
-    integral2_new = integral2 + corner * integral * h
+    integral2_new = integral2 + config.double_integral_corner_rad_per_s * integral * h
     proportional_derivative = config.kp_m_per_N * error - config.kd_m_s_per_N * derivative
     k_wanted = proportional_derivative + integral_new + integral2_new
     k = min(max(k_wanted, k_previous - max_step), k_previous + max_step)
@@ -236,7 +233,7 @@ class ForcePid(LeafSystem):
       F_W_estimated (3,)     estimated force of the tool on the object, world W [N]
       approach_W (3,)        unit approach direction a_j (into the surface), world W [-]
       path_speed_mps (1,)    speed of the path's point (``sliding_speed_mps``; optional:
-                             unconnected reads 0) [m/s]
+                             unconnected reads 0, the tool taken as not moving) [m/s]
     Output ports:
       k_displacement_m (1,)  extra tool displacement along a_j (+: toward the surface) [m]
       force_reached (1,)     1 once |error| < band x setpoint for the hold time, latched
@@ -254,9 +251,9 @@ class ForcePid(LeafSystem):
         self._approach = self.DeclareVectorInputPort(name="approach_W", size=3)
         self._speed = self.DeclareVectorInputPort(name="path_speed_mps", size=1)
         self._state = self.DeclareDiscreteState(force_pid_initial_state())
-        # [measured force, μ̂, sliding latch (0/1)]
-        self._measure = self.DeclareDiscreteState(
-            [0.0, config.friction_coefficient_prior, 0.0])
+        measure = ForceMeasureState(np.zeros(len(ForceMeasureState.get_fields())))
+        measure.mu_hat = config.friction_coefficient_prior
+        self._measure = self.DeclareDiscreteState(measure[:])
         self._mu_alpha = (0.0 if config.friction_adaptation_time_s <= 0 else
                           1.0 - np.exp(-config.period_s / config.friction_adaptation_time_s))
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -276,7 +273,8 @@ class ForcePid(LeafSystem):
             calc=self._calc_reached,
             prerequisites_of_calc={self.xd_ticket()},
         )
-        for index, name in enumerate(("force_measured_N", "friction_coefficient")):
+        for name, field in (("force_measured_N", "force"), ("friction_coefficient", "mu_hat")):
+            index = ForceMeasureState.get_fields().index(field)
             self.DeclareVectorOutputPort(
                 name=name, size=1,
                 calc=lambda context, output, index=index: output.SetAtIndex(
@@ -291,8 +289,8 @@ class ForcePid(LeafSystem):
         a = a / max(float(np.sqrt(a @ a)), 1e-12)
         F_W = self._F_W.Eval(context)
         setpoint = float(self._setpoint.Eval(context)[0])
-        memory = context.get_discrete_state(self._measure)
-        mu_hat, latch = memory.GetAtIndex(1), memory.GetAtIndex(2)
+        memory = ForceMeasureState(context.get_discrete_state(self._measure).get_value())
+        mu_hat, latch = float(memory.mu_hat), float(memory.sliding)
         speed = float(self._speed.Eval(context)[0]) if self._speed.HasValue(context) else 0.0
         if config.friction_cone:
             moving = config.sliding_speed_mps > 0.0 and speed >= config.sliding_speed_mps
@@ -302,16 +300,15 @@ class ForcePid(LeafSystem):
             # The latch: set once the ratio shows sliding while moving, cleared on stopping.
             latch = 1.0 if moving and (latch > 0.5 or w >= 1.0) else 0.0
             # Only in firm contact (at the first touch the ratio of two small, noisy
-            # forces is anything: 0.29 -> 0.44 in one blip, seed 5, before this gate),
-            # and as fast as the contact is sliding (w): the stick at a path's start
-            # (ratio 0.12-0.17 for 1 s) had pulled 0.30 down to 0.275.
+            # forces is anything), and as fast as the contact is sliding (w): a stick at
+            # a path's start would pull μ̂ toward its low ratio.
             if setpoint >= config.min_active_setpoint_N and float(F_W @ a) >= 0.5 * setpoint:
                 mu_hat += self._mu_alpha * w * (ratio - mu_hat)
         else:
             force = float(F_W @ a)
-        state.set_value(self._measure, [force, mu_hat, latch])
+        state.set_value(self._measure, [force, mu_hat, latch])  # ForceMeasureState
         x = context.get_discrete_state(self._state).get_value()
-        state.set_value(self._state, force_pid_step(x, setpoint, force, config, speed))
+        state.set_value(self._state, force_pid_step(x, setpoint, force, config))
 
     def _calc_k(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()

@@ -91,6 +91,13 @@ class SpeedProfile:
 
 _MAX_SMOOTHING_HALVINGS = 12
 
+# Columns of SmoothPath's per-step lookup table, one row per table arc length.
+_ROW_P = slice(0, 3)            # position p (3) [m]
+_ROW_TANGENT = slice(3, 6)      # unit tangent (3)
+_ROW_QUAT_XYZW = slice(6, 10)   # tool orientation as a quaternion x, y, z, w (4)
+_ROW_OMEGA_S = slice(10, 13)    # angular velocity per unit arc length ω_s (3) [rad/m]
+_ROW_FORCE = 13                 # force setpoint (1) [N]
+
 
 def _approach_spline(a_points: np.ndarray, u_points: np.ndarray, config: PathConfig):
     """u ↦ unit a(u): a cubic B-spline of the unit vectors a_points (N, 3) over the
@@ -201,8 +208,7 @@ class SmoothPath:
         self.force_ramp_m = config.force_ramp_s * speed_mps
         self.timing = SpeedProfile(self.length_m, speed_mps, start_stop_ramp_s)
 
-        # One uniform table for the per-step lookups of ``lookup``:
-        # [p (3), tangent (3), quaternion xyzw (4), ω_s (3), force (1)].
+        # One uniform table for the per-step lookups of ``lookup`` (columns _ROW_*).
         self._ds_tab = self._s_tab[1] - self._s_tab[0]
         self._table = np.hstack([
             self.position(self._s_tab), tangent_tab, self._quat_tab, self._omega_s_tab,
@@ -282,14 +288,16 @@ class SmoothPath:
         i = min(int(x), len(self._table) - 2)
         f = x - i
         row = (1.0 - f) * self._table[i] + f * self._table[i + 1]
-        qx, qy, qz, qw = row[6:10] / math.sqrt(row[6:10] @ row[6:10])
+        q = row[_ROW_QUAT_XYZW]
+        qx, qy, qz, qw = q / math.sqrt(q @ q)
         R = np.array([
             [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
             [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
             [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)],
         ])
-        t = row[3:6] / math.sqrt(row[3:6] @ row[3:6])
-        return row[0:3], R, t, row[10:13], float(row[13])
+        t = row[_ROW_TANGENT]
+        t = t / math.sqrt(t @ t)
+        return row[_ROW_P], R, t, row[_ROW_OMEGA_S], float(row[_ROW_FORCE])
 
     @property
     def segment_edges_m(self) -> np.ndarray:

@@ -17,6 +17,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
@@ -32,7 +33,15 @@ from uuv_drake.errors import ScenarioError
 from uuv_drake.planning.smoothing import SmoothPath, SpeedProfile
 from uuv_drake.schema import param
 
-__all__ = ["Phase", "PhaseSegment", "ToolTrajectorySource", "TrajectoryConfig", "plan_phases"]
+__all__ = [
+    "JOINT_MOVE_SIZE",
+    "Phase",
+    "PhaseSegment",
+    "ToolTrajectorySource",
+    "TrajectoryConfig",
+    "TrajectoryState",
+    "plan_phases",
+]
 
 
 @dataclasses.dataclass
@@ -301,6 +310,52 @@ def plan_phases(
     return plan
 
 
+TrajectoryState = namedview("TrajectoryState", ["phase_number", "tau_s"])
+"""Names of the (2,) discrete state: the number of the current phase in the plan (−1: WAIT,
+no plan yet) and the time spent in it τ [s]."""
+
+
+def _state(phase_number: int, tau_s: float) -> np.ndarray:
+    """The discrete state vector (``TrajectoryState``) of a phase number and τ."""
+    state = TrajectoryState(np.zeros(len(TrajectoryState.get_fields())))
+    state.phase_number = float(phase_number)
+    state.tau_s = tau_s
+    return state[:]
+
+
+# The joint_move output: [active (0/1), λ, dλ/dt, q_end (6)] (the arm controller reads it).
+_MOVE_ACTIVE, _MOVE_FRACTION, _MOVE_RATE, _MOVE_Q_END = 0, 1, 2, slice(3, 9)
+JOINT_MOVE_SIZE = 9
+
+
+def _joint_move_vector(fraction: float, rate: float, q_end: np.ndarray) -> np.ndarray:
+    """The joint_move output of a joint-space transit at λ = fraction, dλ/dt = rate."""
+    move = np.zeros(JOINT_MOVE_SIZE)
+    move[_MOVE_ACTIVE] = 1.0
+    move[_MOVE_FRACTION] = fraction
+    move[_MOVE_RATE] = rate
+    move[_MOVE_Q_END] = q_end
+    return move
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """The run-time paths and the phases planned through them (a cache entry's value).
+
+    Never mutated once made, so a copy of a Context may share it."""
+
+    paths: tuple = ()
+    phases: tuple = ()
+
+    def made_from(self, paths) -> bool:
+        """Whether this plan was made from these very path objects."""
+        return len(paths) == len(self.paths) and all(
+            new is old for new, old in zip(paths, self.paths))
+
+    def __deepcopy__(self, memo) -> "_Plan":
+        return self
+
+
 @dataclasses.dataclass
 class _Sample:
     X_WG: RigidTransform
@@ -316,7 +371,7 @@ class _Sample:
     """The set force of the tool on the object, W [N]; None = force_N a_W."""
 
 
-_NO_JOINT_MOVE = np.zeros(9)
+_NO_JOINT_MOVE = np.zeros(JOINT_MOVE_SIZE)
 
 
 class ToolTrajectorySource(LeafSystem):
@@ -392,7 +447,6 @@ class ToolTrajectorySource(LeafSystem):
         else:
             self._paths = list(paths)
             self._plan = plan_phases(self._paths, self._config, X_WG_initial, *self._transit)
-        self._plans: dict[int, tuple[list, list[PhaseSegment]]] = {}
         self._period = self._config.update_period_s
 
         self._force_reached = self.DeclareVectorInputPort(name="force_reached", size=1)
@@ -400,11 +454,19 @@ class ToolTrajectorySource(LeafSystem):
         if self._dynamic:
             self._planned_paths = self.DeclareAbstractInputPort(
                 "planned_paths", AbstractValue.Make([]))
-        # [phase number (−1: WAIT, no plan yet), τ]
-        self._state_index = self.DeclareDiscreteState([-1.0 if self._dynamic else 0.0, 0.0])
+        self._state_index = self.DeclareDiscreteState(_state(-1 if self._dynamic else 0, 0.0))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=self._period, update=self._advance
         )
+        # The plan through the run-time paths, in the Context: a cache entry of the
+        # planned_paths input (made once when the paths arrive, see _calc_plan).
+        self._plan_entry = None
+        if self._dynamic:
+            self._plan_entry = self.DeclareCacheEntry(
+                description="plan of the planned paths",
+                value_producer=ValueProducer(
+                    allocate=lambda: AbstractValue.Make(_Plan()), calc=self._calc_plan),
+                prerequisites_of_calc={self._planned_paths.ticket()})
         # One evaluation per step, whichever of the eleven outputs asks first (a cache
         # entry: the others read it without calling back into Python's evaluate).
         self._sample_entry = self.DeclareCacheEntry(
@@ -413,7 +475,7 @@ class ToolTrajectorySource(LeafSystem):
                 allocate=lambda: AbstractValue.Make(_Sample(
                     RigidTransform(), np.zeros(6), 0.0, np.zeros(3), 0.0, int(Phase.WAIT), 0)),
                 calc=lambda context, value: value.set_value(self._evaluate_in(context))),
-            prerequisites_of_calc=({self.xd_ticket(), self._planned_paths.ticket()}
+            prerequisites_of_calc=({self.xd_ticket(), self._plan_entry.ticket()}
                                    if self._dynamic else {self.xd_ticket()}))
         deps = {self._sample_entry.ticket()}
         self.DeclareAbstractOutputPort(
@@ -441,7 +503,7 @@ class ToolTrajectorySource(LeafSystem):
         self._declare_vector("path_speed_mps", 1, lambda s: [s.s_dot_mps], deps)
         self._declare_vector("phase", 1, lambda s: [float(s.phase)], deps)
         self._declare_vector("path_index", 1, lambda s: [float(s.path_index)], deps)
-        self._declare_vector("joint_move", 9, lambda s: s.joint_move, deps)
+        self._declare_vector("joint_move", JOINT_MOVE_SIZE, lambda s: s.joint_move, deps)
 
     def _declare_vector(self, name: str, size: int, getter, deps) -> None:
         def calc(context: Context, output: BasicVector) -> None:
@@ -451,23 +513,31 @@ class ToolTrajectorySource(LeafSystem):
 
     @property
     def plan(self) -> list[PhaseSegment]:
-        """The phase sequence (read-only use); with run-time paths, the latest plan made."""
-        if self._dynamic and self._plans:
-            return list(self._plans.values())[-1][1]
+        """The phase sequence of the paths given at construction (read-only use); with
+        run-time paths see :meth:`plan_in`."""
         return self._plan
 
+    def plan_in(self, context: Context) -> list[PhaseSegment]:
+        """The phase sequence in force in ``context`` (empty while no paths have arrived)."""
+        return list(self._paths_and_plan(context)[1])
+
+    def _calc_plan(self, context: Context, value: AbstractValue) -> None:
+        # Planning rehearses each path (inverse kinematics), so a plan is made once per
+        # set of paths: the planner's output is marked changed at each of its updates,
+        # but while it holds the same path objects the plan already made stands.
+        paths = self._planned_paths.Eval(context)
+        if value.get_value().made_from(paths):
+            return
+        phases = plan_phases(paths, self._config, self._X_WG_initial, *self._transit) \
+            if paths else []
+        value.set_value(_Plan(tuple(paths), tuple(phases)))
+
     def _paths_and_plan(self, context: Context):
-        """(paths, plan) in force in ``context``; ([], []) while no paths have arrived."""
+        """(paths, plan) in force in ``context``; ((), ()) while no paths have arrived."""
         if not self._dynamic:
             return self._paths, self._plan
-        paths = self._planned_paths.Eval(context)
-        if not paths:
-            return [], []
-        key = id(paths)
-        if key not in self._plans:
-            self._plans[key] = (paths, plan_phases(paths, self._config, self._X_WG_initial,
-                                                   *self._transit))
-        return self._plans[key]
+        plan = self._plan_entry.Eval(context)
+        return plan.paths, plan.phases
 
     def nominal_duration_s(self) -> float:
         """Time to DONE if ``force_reached`` comes true as soon as each press ramp ends [s]."""
@@ -476,12 +546,12 @@ class ToolTrajectorySource(LeafSystem):
     # -- state update --
 
     def _advance(self, context: Context, discrete_state: DiscreteValues) -> None:
-        k_float, tau = context.get_discrete_state(self._state_index).get_value()
-        k = int(k_float)
+        state = TrajectoryState(context.get_discrete_state(self._state_index).get_value())
+        k, tau = int(state.phase_number), float(state.tau_s)
         _, plan = self._paths_and_plan(context)
         if k < 0:
             if plan:
-                discrete_state.set_value(self._state_index, [0.0, 0.0])
+                discrete_state.set_value(self._state_index, _state(0, 0.0))
             return
         segment = plan[k]
         dt = self._period
@@ -503,7 +573,7 @@ class ToolTrajectorySource(LeafSystem):
                 k += 1
             if plan[k].phase == Phase.PRESS:
                 tau = min(tau, plan[k].duration_s)
-        discrete_state.set_value(self._state_index, [float(k), tau])
+        discrete_state.set_value(self._state_index, _state(k, tau))
 
     # -- outputs --
 
@@ -511,9 +581,9 @@ class ToolTrajectorySource(LeafSystem):
         return self._sample_entry.Eval(context)
 
     def _evaluate_in(self, context: Context) -> _Sample:
-        k_float, tau = context.get_discrete_state(self._state_index).get_value()
+        state = TrajectoryState(context.get_discrete_state(self._state_index).get_value())
         paths, plan = self._paths_and_plan(context)
-        return self.evaluate(int(k_float), tau, paths, plan)
+        return self.evaluate(int(state.phase_number), float(state.tau_s), paths, plan)
 
     def evaluate(self, k: int, tau: float, paths=None, plan=None) -> _Sample:
         """Outputs in phase number k after τ seconds in it (pure; used by the ports)."""
@@ -560,7 +630,7 @@ class ToolTrajectorySource(LeafSystem):
             V = np.concatenate([axis_W * angle * lam_dot, (p1 - p0) * lam_dot])
             joint_move = _NO_JOINT_MOVE
             if seg.q_end is not None:
-                joint_move = np.concatenate([[1.0, lam, lam_dot], seg.q_end])
+                joint_move = _joint_move_vector(lam, lam_dot, seg.q_end)
             return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2],
                            self._s_outside(seg, paths), int(seg.phase), seg.path_index,
                            joint_move)

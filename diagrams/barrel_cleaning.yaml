@@ -46,8 +46,6 @@ force_estimator:
   vehicle_acceleration_source: imu
 observer:
   bandwidth_radps: 40.0
-trajectory:
-  friction_feedforward_coefficient: 0.3
 stabiliser:
   feedforward: true
   feedforward_from_setpoint: true

@@ -6,12 +6,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from uuv_drake.errors import UnreachablePathError
 from uuv_drake.planning.paths import PathConfig, SmoothPath, make_model_path, transfer_path
-from uuv_drake.planning.trajectory import Phase, ToolTrajectorySource, TrajectoryConfig
+from uuv_drake.planning.trajectory import (
+    Phase,
+    ToolTrajectorySource,
+    TrajectoryConfig,
+    plan_phases,
+)
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 X_WO = RigidTransform(RollPitchYaw(0.0, 0.0, 0.3), [0.8, 0.1, -1.1])
@@ -234,11 +241,12 @@ def test_reachability_leaves_the_tool_roll_free_by_default():
 def test_friction_feedforward_adds_the_sliding_friction_along_the_motion():
     """friction_feedforward_coefficient μ: while the path runs, F_expected_W is F* along a
     plus μ F* along the motion (across a); at rest, or with μ = 0, it is F* a.
-    F_setpoint_W carries the friction only with friction_feedforward_arm."""
+    F_setpoint_W (the arm's) stays F* a."""
     mu = 0.3
     config = TrajectoryConfig(**{**CONFIG.__dict__, "friction_feedforward_coefficient": mu})
-    plain, with_friction = ToolTrajectorySource(short_paths(), CONFIG), ToolTrajectorySource(
-        short_paths(), config)
+    plain = ToolTrajectorySource(short_paths(), TrajectoryConfig(
+        **{**CONFIG.__dict__, "friction_feedforward_coefficient": 0.0}))
+    with_friction = ToolTrajectorySource(short_paths(), config)
     k = next(i for i, seg in enumerate(with_friction.plan) if seg.phase == Phase.RUN)
     cruising = CONFIG.start_stop_ramp_s + 0.5  # past the speed-up: ṡ = speed_mps
     sample = with_friction.evaluate(k, cruising)
@@ -261,9 +269,62 @@ def test_friction_feedforward_adds_the_sliding_friction_along_the_motion():
                                atol=1e-12)
     np.testing.assert_allclose(with_friction.GetOutputPort("F_setpoint_W").Eval(context),
                                sample.force_N * a, atol=1e-12)
-    arm = ToolTrajectorySource(short_paths(), TrajectoryConfig(
-        **{**config.__dict__, "friction_feedforward_arm": True}))
-    context = arm.CreateDefaultContext()
-    context.SetDiscreteState([float(k), cruising])
-    arm.GetInputPort("force_reached").FixValue(context, [1.0])
-    np.testing.assert_allclose(arm.GetOutputPort("F_setpoint_W").Eval(context), F, atol=1e-12)
+
+
+class _HeldPaths:
+    """A list of paths in abstract state, shared (not copied) when Drake copies the state."""
+
+    def __init__(self, paths):
+        self.paths = paths
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+class _PathSource(LeafSystem):
+    """Outputs the path objects held in its abstract state, as PathPlanner does."""
+
+    def __init__(self):
+        super().__init__()
+        self.index = self.DeclareAbstractState(AbstractValue.Make(_HeldPaths([])))
+        self.DeclareAbstractOutputPort(
+            "planned_paths", lambda: AbstractValue.Make([]),
+            lambda context, output: output.set_value(
+                context.get_abstract_state(self.index).get_value().paths),
+            prerequisites_of_calc={self.abstract_state_ticket(self.index)})
+
+
+def test_run_time_plan_is_made_once_per_set_of_paths_and_follows_new_ones(monkeypatch):
+    """paths=None: the plan is a cache entry of planned_paths, made once for the path
+    objects that arrive, however often their port is marked changed, and made anew when
+    other paths arrive (never a stale plan of earlier ones)."""
+    from uuv_drake.planning import trajectory
+
+    made = []
+    monkeypatch.setattr(trajectory, "plan_phases",
+                        lambda paths, *args: made.append(paths) or plan_phases(paths, *args))
+    builder = DiagramBuilder()
+    held = builder.AddSystem(_PathSource())
+    source = builder.AddSystem(ToolTrajectorySource(
+        None, CONFIG, X_WG_initial=RigidTransform([0.5, 0.0, -0.6])))
+    builder.Connect(held.GetOutputPort("planned_paths"), source.GetInputPort("planned_paths"))
+    diagram = builder.Build()
+    root = diagram.CreateDefaultContext()
+    context = source.GetMyContextFromRoot(root)
+    source.GetInputPort("force_reached").FixValue(context, [0.0])
+    held_context = held.GetMyMutableContextFromRoot(root)
+
+    def hold(paths):
+        held_context.get_mutable_abstract_state(held.index).set_value(_HeldPaths(paths))
+
+    assert source.plan_in(context) == [] and not made
+    assert source.GetOutputPort("phase").Eval(context)[0] == Phase.WAIT
+    both = short_paths()
+    hold(both)
+    plan = source.plan_in(context)
+    assert sum(seg.phase == Phase.RUN for seg in plan) == 2 and len(made) == 1
+    hold(both)  # the same path objects again (the planner's every update): no new plan
+    assert all(a is b for a, b in zip(source.plan_in(context), plan)) and len(made) == 1
+    hold(both[:1])
+    assert sum(seg.phase == Phase.RUN for seg in source.plan_in(context)) == 1
+    assert len(made) == 2

@@ -100,17 +100,15 @@ class TrajectoryConfig:
     """Period of the discrete update that advances the phase clock [s]."""
     pause_run_on_force_loss: bool = param(False)
     """If true, motion along a path also stops whenever ``force_reached`` drops."""
-    friction_feedforward_coefficient: float = param(0.0, "", ge=0)
+    friction_feedforward_coefficient: float = param(0.3, "", ge=0)
     """μ of the friction in the expected contact force ``F_expected_W`` while the path
     runs [-]: F* (a + μ w t̂), t̂ the path's direction across a, w = tanh(ṡ / ``friction_
     feedforward_speed_mps``). A sliding tool drags the object along with μN; the
     stabiliser's predicted contact wrench (from ``F_expected_W``) then carries it rather
-    than the estimate's lag. 0 = along a only."""
+    than the estimate's lag. 0 = along a only. ``F_setpoint_W``, which the arm
+    controller pushes with, stays F* a."""
     friction_feedforward_speed_mps: float = param(0.002, "m/s", gt=0)
     """Path speed over which the expected friction fades in and out [m/s]."""
-    friction_feedforward_arm: bool = param(False)
-    """Put the expected friction into ``F_setpoint_W`` too (the arm controller's force
-    feed-forward pushes with it); False: ``F_setpoint_W`` is F* a."""
 
 
 class Phase(enum.IntEnum):
@@ -412,8 +410,7 @@ class ToolTrajectorySource(LeafSystem):
       V_WG_desired (6,)       desired spatial velocity of G in W, Drake order
                               [ω_WG_W (rad/s), v_WG_W (m/s)]
       F_setpoint_W (3,)       force the tool is to exert on the object, W [N]
-                              (= force_setpoint_N · a; F_expected_W with
-                              ``friction_feedforward_arm``)
+                              (= force_setpoint_N · a)
       force_setpoint_N (1,)   its magnitude along a [N]
       F_expected_W (3,)       the force with the expected sliding friction
                               (``friction_feedforward_coefficient``), W [N]
@@ -493,9 +490,7 @@ class ToolTrajectorySource(LeafSystem):
         def expected(s: _Sample) -> np.ndarray:
             return along_a(s) if s.F_W is None else s.F_W
 
-        self._declare_vector(
-            "F_setpoint_W", 3, expected if self._config.friction_feedforward_arm else along_a,
-            deps)
+        self._declare_vector("F_setpoint_W", 3, along_a, deps)
         self._declare_vector("F_expected_W", 3, expected, deps)
         self._declare_vector("approach_W", 3, lambda s: s.a_W, deps)
         self._declare_vector("force_setpoint_N", 1, lambda s: [s.force_N], deps)

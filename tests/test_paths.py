@@ -14,6 +14,9 @@ from uuv_drake.planning.paths import (
     PathConfig,
     SmoothPath,
     SpeedProfile,
+    ToolPath,
+    barrel_transverse_path,
+    drop_tool_sphere,
     eq3_transforms,
     load_path,
     make_model_path,
@@ -291,8 +294,6 @@ def test_force_profile_switches_at_segment_boundaries_with_the_ramp(smooth):
 
 
 def test_reversed_transverse_arc_is_the_same_arc_travelled_backwards():
-    from uuv_drake.planning.paths import PathConfig, barrel_transverse_path
-
     forward = barrel_transverse_path(PathConfig(name="t", kind="barrel_transverse",
                                                 segment_forces_N=[60.0, 90.0]))
     backward = barrel_transverse_path(PathConfig(name="t", kind="barrel_transverse",
@@ -348,8 +349,6 @@ def _noisy_arc_path(seed: int = 2):
     tilt = np.deg2rad(1.5) * rng.normal(size=(len(theta), 2))
     approach = -points / 0.3 + np.stack([tilt[:, 0], tilt[:, 1] * np.cos(theta),
                                          -tilt[:, 1] * np.sin(theta)], axis=1)
-    from uuv_drake.planning.paths import ToolPath
-
     return ToolPath("arc", points, approach, along=[0.0, 1.0, 0.0], segment=0, force_N=60.0,
                     frame="W")
 
@@ -360,25 +359,31 @@ def _angular_rate_jumps(path: SmoothPath) -> float:
     return float(np.linalg.norm(np.diff(path.omega_per_m(s), axis=0), axis=1).max())
 
 
+def _slerp_rate_jumps(path: ToolPath, s_points: np.ndarray) -> float:
+    """Largest jump of dθ/ds at a point of a tool turned point to point at constant rate
+    (a slerp of the approach vectors a_j at arc lengths s_points) [rad/m]."""
+    a = path.approach
+    angle = np.arccos(np.clip(np.einsum("ij,ij->i", a[1:], a[:-1]), -1.0, 1.0))
+    axis = np.cross(a[:-1], a[1:])
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    rate = axis * (angle / np.diff(s_points))[:, None]
+    return float(np.linalg.norm(np.diff(rate, axis=0), axis=1).max())
+
+
 def test_orientation_spline_makes_the_tool_turn_smoothly_through_its_points():
     tool_path = _noisy_arc_path()
     config = PathConfig(name="arc", smoothing_rms_m=0.0, smoothing_max_error_m=0.0)
-    assert config.orientation_spline  # the default
-    slerp = SmoothPath(tool_path, PathConfig(**{**config.__dict__, "orientation_spline": False}),
-                       speed_mps=0.02, start_stop_ramp_s=1.0)
     spline = SmoothPath(tool_path, config, speed_mps=0.02, start_stop_ramp_s=1.0)
-    # Both pass through every point's a_j (interpolating; the slerp's 0.5 mm table cuts
-    # the corner at each point by a few tenths of a degree) ...
-    for path, tolerance_deg in ((slerp, 0.3), (spline, 0.05)):
-        a = path.approach(path.s_points)
-        cos = np.einsum("ij,ij->i", a, tool_path.approach)
-        assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < tolerance_deg
-    # ... but the slerp's angular rate jumps at each point, the spline's does not.
-    assert _angular_rate_jumps(spline) < 0.4 * _angular_rate_jumps(slerp)
+    # It passes through every point's a_j (interpolating) ...
+    a = spline.approach(spline.s_points)
+    cos = np.einsum("ij,ij->i", a, tool_path.approach)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.05
+    # ... and its angular rate does not jump at the points as a point-to-point slerp's does.
+    assert _angular_rate_jumps(spline) < 0.1 * _slerp_rate_jumps(tool_path, spline.s_points)
     # Smoothing at the noise's level within a bound: no a_j farther than the bound, and
     # the tool turns less than half as much (the arc itself turns 3.3 rad/m).
     smoothed = SmoothPath(tool_path, PathConfig(**{
-        **config.__dict__, "orientation_spline": True, "orientation_smoothing_rms_rad": 0.026,
+        **config.__dict__, "orientation_smoothing_rms_rad": 0.026,
         "orientation_smoothing_max_error_rad": 0.06}), speed_mps=0.02, start_stop_ramp_s=1.0)
     a = smoothed.approach(smoothed.s_points)
     angle = np.arccos(np.clip(np.einsum("ij,ij->i", a, tool_path.approach), -1, 1))
@@ -396,8 +401,6 @@ def _step_profile(x: np.ndarray) -> np.ndarray:
 
 
 def _step_path(spacing_m: float = 0.005):
-    from uuv_drake.planning.paths import ToolPath
-
     x = np.arange(-0.05, 0.05 + 1e-9, spacing_m)
     points = np.stack([x, np.zeros_like(x), _step_profile(x)], axis=1)
     # The tool axis straight down (into the surface), as a normal averaged wide would be.
@@ -414,8 +417,6 @@ def _clearance(centres: np.ndarray, radius: float) -> np.ndarray:
 
 
 def test_tool_sphere_dropped_on_a_step_rests_on_it_instead_of_cutting_in():
-    from uuv_drake.planning.paths import drop_tool_sphere
-
     r = 0.025
     path = _step_path()
     naive = path.points - r * path.approach
@@ -435,8 +436,6 @@ def test_tool_sphere_dropped_on_a_step_rests_on_it_instead_of_cutting_in():
 
 
 def test_tool_sphere_dropped_on_a_triangulated_surface_and_on_a_convex_arc():
-    from uuv_drake.planning.paths import drop_tool_sphere
-
     r = 0.025
     path = _step_path()
     # The same step as a triangulated strip, 1 mm spacing: the sphere rests on it too.
@@ -454,8 +453,6 @@ def test_tool_sphere_dropped_on_a_triangulated_surface_and_on_a_convex_arc():
     # A convex arc (the barrel's section) is flatter than the sphere: nothing moves.
     theta = np.linspace(-0.3, 0.3, 61)
     arc = 0.29 * np.stack([np.zeros_like(theta), np.sin(theta), np.cos(theta)], axis=1)
-    from uuv_drake.planning.paths import ToolPath
-
     on_arc = ToolPath("arc", arc, -arc / 0.29, along=[0.0, 1.0, 0.0], segment=0, force_N=60.0,
                       frame="W")
     np.testing.assert_allclose(drop_tool_sphere(on_arc, r).points, arc, atol=1e-12)

@@ -117,13 +117,6 @@ class PathConfig:
     averaged over ``normal_smoothing_radius_m``) leans off the local slope, and where
     the quadric fit (``surface_fit_radius_m``) rounds a convex edge off: on the default
     barrel's fouling edge the offset sphere sat 2.9 mm inside the scan."""
-    orientation_spline: bool = param(True)
-    """The approach a(s) as a cubic B-spline of the points' a_j over the position
-    spline's parameter (normalised), as smooth as the positions: the tool's angular
-    velocity is continuous. False: the slerp of the point frames, whose angular velocity
-    is constant between points and jumps at each (every 5 mm, a jolt of the wrist: on
-    the default run's transverse arc, 13.5 -> 5.8 deg/s within 30 ms, and the measured
-    force 1.4 N off for a moment)."""
     orientation_smoothing_rms_rad: float = param(0.0, "rad", ge=0)
     """RMS angle allowed between the orientation spline's a and the points' a_j [rad]
     (make_splprep's s = N · rms²); 0 interpolates."""

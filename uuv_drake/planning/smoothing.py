@@ -126,10 +126,11 @@ class SmoothPath:
     """A path T_j smoothed by a cubic parametric B-spline and parameterised by arc length.
 
     Positions come from SciPy ``make_splprep`` (k = 3, s = N · smoothing_rms²,
-    reduced until no T_j is farther than ``smoothing_max_error_m``) through T_j; the approach a(s) is the slerp of the per-point tool frames at
-    the points' spline parameters, and b(s) is the spline's unit tangent made
-    perpendicular to a(s), so the tool's x axis follows the motion it actually
-    makes. Arc length is tabulated densely (``table_resolution_m``) and inverted
+    reduced until no T_j is farther than ``smoothing_max_error_m``) through T_j; the
+    approach a(s) is a cubic B-spline of the points' a_j over the same parameter
+    (``orientation_smoothing_*``), so the tool's angular velocity is continuous, and b(s)
+    is the spline's unit tangent made perpendicular to a(s), so the tool's x axis follows
+    the motion it actually makes. Arc length is tabulated densely (``table_resolution_m``) and inverted
     by interpolation. ``SpeedProfile`` gives s(t) at ``speed_mps``; the force
     setpoint F(s) blends between segments over ``force_ramp_s`` of motion.
     Everything a LeafSystem needs per step is a table lookup (``np.interp``).
@@ -143,7 +144,7 @@ class SmoothPath:
         start_stop_ramp_s: float,
     ) -> None:
         from scipy.interpolate import make_splprep
-        from scipy.spatial.transform import Rotation, Slerp
+        from scipy.spatial.transform import Rotation
 
         self.name = path.name
         self.frame = path.frame
@@ -180,13 +181,9 @@ class SmoothPath:
         self._s_dense, self._u_dense = s_dense, u_dense
         self.s_points = np.interp(u_points, u_dense, s_dense)
 
-        # Orientation: a spline (or the slerp) of the point frames' a, then x_G re-aligned
-        # with the tangent.
-        if config.orientation_spline:
-            a_tab = _approach_spline(R_points[:, :, 2], u_points, config)(self._u_tab)
-        else:
-            slerp = Slerp(u_points, Rotation.from_matrix(R_points))
-            a_tab = slerp(self._u_tab).as_matrix()[:, :, 2]
+        # Orientation: a spline of the point frames' a (its angular velocity is continuous,
+        # as the positions'), then x_G re-aligned with the tangent.
+        a_tab = _approach_spline(R_points[:, :, 2], u_points, config)(self._u_tab)
         tangent_tab = self.tangent(self._s_tab)
         b_tab = orthonormalise(a_tab, tangent_tab)
         R_tab = tool_frames(a_tab, b_tab)

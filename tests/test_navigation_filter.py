@@ -127,20 +127,6 @@ def test_noise_free_constant_motion_is_reproduced_now_delay_and_all(speed, turn)
     assert np.abs(filter_theta).max() < turn * PLANT_STEP_S + 1e-9
 
 
-def test_without_prediction_the_output_is_the_sample_time_estimate():
-    navigation = NavigationConfig(**NOISE_FREE)
-    speed = 0.5
-    parts = _vehicle_with_filter(
-        navigation, NavigationFilterConfig(enabled=True, predict_through_delay=False),
-        V0=[0, 0, 0, speed, 0, 0])
-    # Between the filter's updates (1 ms after each of the navigation's).
-    times = (np.arange(5, 20)[:, None] * 0.1 + np.array([0.005, 0.05, 0.095])).ravel()
-    errors = _errors(*parts, times)
-    # As late as the raw samples (it is the same motion, smoothed), never ahead.
-    np.testing.assert_allclose(errors["filter"][0][:, 0], errors["raw"][0][:, 0],
-                               atol=speed * PLANT_STEP_S + 1e-6)
-
-
 @pytest.mark.parametrize("frequency_hz", [0.3, 1.0])
 def test_noisy_swaying_vehicle_is_tracked_better_than_by_the_raw_samples(frequency_hz):
     navigation = NavigationConfig(position_noise_m=5e-4, attitude_noise_rad=5e-4,
@@ -205,26 +191,6 @@ def test_filter_feeding_the_stabiliser_is_wired_and_holds_station():
     # The hover scenario's own target (10 mm, 0.5 deg) in its 0.2 m/s current.
     assert dp.max() < 0.010
     assert np.degrees(dtheta.max()) < 0.5
-
-
-def test_position_only_filter_passes_the_attitude_through():
-    navigation = NavigationConfig(**NOISE_FREE)
-    speed, turn = 0.5, 0.02
-    diagram, context, _, nav, nav_filter = _vehicle_with_filter(
-        navigation, NavigationFilterConfig(enabled=True, filter_attitude=False),
-        V0=[0.0, 0.0, turn, 0.0, 0.0, 0.0])
-    Simulator(diagram, context).AdvanceTo(1.0537)
-    raw, filtered = nav.GetMyContextFromRoot(context), nav_filter.GetMyContextFromRoot(context)
-    np.testing.assert_array_equal(nav_filter.GetOutputPort("R_WV_measured").Eval(filtered),
-                                  nav.GetOutputPort("R_WV_measured").Eval(raw))
-    np.testing.assert_allclose(nav_filter.GetOutputPort("V_V_measured").Eval(filtered)[:3],
-                               nav.GetOutputPort("V_V_measured").Eval(raw)[:3], atol=1e-15)
-    # The position is still the filter's, now: a straight run, delay and all.
-    errors = _errors(*_vehicle_with_filter(
-        navigation, NavigationFilterConfig(enabled=True, filter_attitude=False),
-        V0=[0.0, 0.0, 0.0, speed, 0.0, 0.0]), np.arange(0.5, 1.5, 0.0137))
-    assert np.abs(errors["filter"][0]).max() < speed * PLANT_STEP_S + 1e-9
-    assert np.abs(errors["raw"][0][:, 0]).min() >= 0.9 * speed * navigation.delay_s
 
 
 def test_attitude_gain_is_the_riccati_fixed_point():

@@ -1,6 +1,6 @@
 """Navigation: the vehicle's pose and velocity as the vehicle itself would know them.
 
-Vision-based displacement arrives late (the seed stresses it), so the true
+Vision-based displacement arrives late (the paper stresses it), so the true
 pose of the hull is sampled at ``update_rate_hz``, corrupted with seeded
 Gaussian noise, and released ``delay_s`` later. The delay is held as a ring
 buffer of samples in discrete state, so it is rounded to a whole number of
@@ -36,7 +36,6 @@ __all__ = ["Navigation", "NavigationConfig", "delay_samples", "pose_error"]
 class NavigationConfig:
     """Delay, rate and noise of the vehicle's own pose and velocity estimate."""
 
-    enabled: bool = param(True)
     delay_s: float = param(0.1, "s", ge=0, warn_above=2.0)
     """Age of a navigation sample when it is released [s] (rounded to update periods)."""
     update_rate_hz: float = param(10.0, "Hz", gt=0, warn_above=1000.0)

@@ -31,6 +31,7 @@ so either can feed the arm controller and the stabiliser.
 
 
 import dataclasses
+import functools
 
 import numpy as np
 import scipy.linalg
@@ -72,12 +73,6 @@ class NavigationFilterConfig:
     more closely (less lag, more noise)."""
     angular_acceleration_noise_radps2: float = param(0.05, "rad/s²", gt=0)
     """σ of the vehicle's angular acceleration per axis, likewise [rad/s²]."""
-    filter_attitude: bool = param(True)
-    """False: only the position and linear velocity are filtered; the attitude and the
-    angular velocity pass through as the navigation gives them."""
-    predict_through_delay: bool = param(True)
-    """Dead-reckon the estimate from the sample's time to the present; false: output
-    the filtered estimate at the sample's time (noise reduction only)."""
     update_offset_s: float = param(1e-3, "s", ge=0)
     """The filter's update runs this long after each navigation update [s]."""
     imu: bool = param(False)
@@ -169,8 +164,6 @@ class NavigationFilter(LeafSystem):
             period_sec=self._period_s, offset_sec=config.update_offset_s, update=self._update)
 
         ticket = {self.discrete_state_ticket(self._state), self.time_ticket()}
-        if not config.filter_attitude:  # the attitude comes straight from the inputs
-            ticket.add(self.all_input_ports_ticket())
         self.DeclareVectorOutputPort("p_WV_measured", 3,
                                      lambda c, o: o.SetFromVector(self._now(c)[0]),
                                      prerequisites_of_calc=ticket)
@@ -217,11 +210,8 @@ class NavigationFilter(LeafSystem):
     def _now(self, context):
         """(p_WV, R_WV, ω_W, v_W) estimated at the context's time."""
         x = context.get_discrete_state(self._state).value()
-        dt = context.get_time() - x[_T] if self._config.predict_through_delay else 0.0
+        dt = context.get_time() - x[_T]
         p = x[_P] + dt * x[_VEL]
-        if not self._config.filter_attitude:
-            _, R_m, w_m, _ = self._measurement(context)
-            return p, R_m, w_m, x[_VEL]
         return p, so3_exp(dt * x[_W]) @ x[_R].reshape(3, 3), x[_W], x[_VEL]
 
     def _calc_V_V(self, context, output):
@@ -240,6 +230,19 @@ _S_P, _S_V, _S_R, _S_T = slice(0, 3), slice(3, 6), slice(6, 15), 15
 _N_P, _N_V, _N_R = slice(16, 19), slice(19, 22), slice(22, 31)
 _IMU = slice(31, 37)
 _RING = 37
+
+
+_NOISE_BLOCK = 1024
+
+
+@functools.lru_cache(maxsize=2)
+def _imu_noise_block(seed: int, block: int) -> np.ndarray:
+    """Standard-normal noise [gyro (3), accelerometer (3)] of the IMU samples
+    block·1024 … block·1024 + 1023, drawn keyed by (seed, block) (read-only; cached: one
+    generator per 1024 samples)."""
+    noise = np.random.default_rng([seed, 7, block]).standard_normal((_NOISE_BLOCK, 6))
+    noise.flags.writeable = False
+    return noise
 
 
 class InertialNavigationFilter(LeafSystem):
@@ -292,7 +295,6 @@ class InertialNavigationFilter(LeafSystem):
                                          config.gyro_noise_radps, self._h)
         self._noise_sigma = np.concatenate([np.full(3, config.gyro_noise_radps),
                                             np.full(3, config.accelerometer_noise_mps2)])
-        self._noise_block = (-1, None)
 
         self._p_in = self.DeclareVectorInputPort("p_WV_measured", 3)
         self._R_in = self.DeclareVectorInputPort("R_WV_measured", 9)
@@ -327,12 +329,9 @@ class InertialNavigationFilter(LeafSystem):
         return context.get_discrete_state(self._state).value()
 
     def _noise(self, step: int) -> np.ndarray:
-        # Blocks keyed by (seed, block): a pure function of the step, reproducible.
-        block, offset = divmod(step, 1024)
-        if self._noise_block[0] != block:
-            rng = np.random.default_rng([self._seed, 7, block])
-            self._noise_block = (block, rng.standard_normal((1024, 6)))
-        return self._noise_block[1][offset] * self._noise_sigma
+        """The IMU's noise on sample ``step``: a pure function of (seed, step)."""
+        block, offset = divmod(step, _NOISE_BLOCK)
+        return _imu_noise_block(self._seed, block)[offset] * self._noise_sigma
 
     def _initialize(self, context, discrete_state):
         x = np.array(self._x(context))

@@ -1,14 +1,14 @@
-"""Thrust allocation: exact inside the envelope, better than clipping outside."""
+"""Thrust allocation: B from the model's thruster frames, exact inside the envelope,
+better than clipping outside."""
 
 import numpy as np
 import pytest
 
 from uuv_drake.control.allocation import (
     ThrustAllocator,
-    ThrusterGeometryConfig,
-    allocation_matrix_from_geometry,
-    check_allocation_matrix,
+    check_controls_all_dof,
     clip_allocation,
+    vehicle_allocation_matrix,
 )
 from uuv_drake.errors import ScenarioError
 
@@ -18,28 +18,31 @@ THRUST_MIN_N = -70.0
 
 @pytest.fixture(scope="module")
 def allocator():
-    B = allocation_matrix_from_geometry(ThrusterGeometryConfig())
-    return ThrustAllocator(B, THRUST_MIN_N, THRUST_MAX_N)
+    return ThrustAllocator(vehicle_allocation_matrix(), THRUST_MIN_N, THRUST_MAX_N)
 
 
-def test_matrix_of_the_default_layout_has_full_rank_and_known_columns():
-    geometry = ThrusterGeometryConfig()
-    B = allocation_matrix_from_geometry(geometry)
+def test_matrix_of_the_model_layout_has_full_rank_and_known_columns():
+    """models/uuv.sdf: k = 0.8 m, l = 0.35 m, h = 0.2 m (its header comment)."""
+    B = vehicle_allocation_matrix()
+    assert B.shape == (6, 6)
     assert np.linalg.matrix_rank(B) == 6
-    k, l, h = geometry.k_m, geometry.l_m, geometry.h_m
+    k, l, h = 0.8, 0.35, 0.2
     # T1 at (-k, +l, 0) pushing +x: yaw moment -l, surge force 1.
-    np.testing.assert_allclose(B[:, 0], [0, 0, -l, 1, 0, 0])
+    np.testing.assert_allclose(B[:, 0], [0, 0, -l, 1, 0, 0], atol=1e-12)
     # T3 at (0, 0, -h) pushing +y: roll moment +h.
-    np.testing.assert_allclose(B[:, 2], [h, 0, 0, 0, 1, 0])
+    np.testing.assert_allclose(B[:, 2], [h, 0, 0, 0, 1, 0], atol=1e-12)
     # T4 at (+k, 0, 0) pushing +z: pitch moment -k (nose up is -my).
-    np.testing.assert_allclose(B[:, 3], [0, -k, 0, 0, 0, 1])
+    np.testing.assert_allclose(B[:, 3], [0, -k, 0, 0, 0, 1], atol=1e-12)
 
 
-def test_geometry_mismatch_names_both():
-    B = allocation_matrix_from_geometry(ThrusterGeometryConfig())
-    with pytest.raises(ScenarioError, match="thruster_1.*sdf.*stabiliser.geometry"):
-        check_allocation_matrix(B, ThrusterGeometryConfig(l_m=0.4))
-    check_allocation_matrix(B, ThrusterGeometryConfig())
+def test_a_layout_that_misses_a_dof_is_refused_naming_the_direction():
+    B = vehicle_allocation_matrix()
+    check_controls_all_dof(B)
+    # Without the sway thruster T3 nothing pushes along y.
+    with pytest.raises(ScenarioError, match=r"rank 5.*0\.0, 0\.0, 0\.0, 0\.0, 1\.0, 0\.0"):
+        check_controls_all_dof(np.delete(B, 2, axis=1))
+    with pytest.raises(ScenarioError, match="shape"):
+        check_controls_all_dof(B[:5])
 
 
 def test_wrenches_inside_the_envelope_are_reproduced(allocator):

@@ -90,10 +90,10 @@ def test_configure_joint_actuators_sets_reflected_inertia_in_mass_matrix():
         plant = MultibodyPlant(0.0)
         parser = Parser(plant)
         parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
-        parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
+        (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("puma_base"))
         if config is not None:
-            configure_joint_actuators(plant, config)
+            configure_joint_actuators(plant, arm, config)
         plant.Finalize()
         return np.diag(plant.CalcMassMatrix(plant.CreateDefaultContext()))
 

@@ -59,8 +59,9 @@ def _underwater_rig(tool_name: str = "tool.sdf"):
     )
     plant.WeldFrames(plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body"))
     drives = JointDrivesConfig()
-    configure_joint_actuators(plant, drives)
-    model = add_hydrodynamics(plant, scene_graph, HydrodynamicsConfig())
+    configure_joint_actuators(plant, arm, drives)
+    model = add_hydrodynamics(plant, scene_graph, plant.GetBodyByName("hull", vehicle),
+                              HydrodynamicsConfig())
     plant.Finalize()
     everything = (plant.CollectRegisteredGeometries(
         [plant.get_body(b) for i in (vehicle, arm, tool) for b in plant.GetBodyIndices(i)]))

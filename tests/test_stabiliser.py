@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from uuv_drake.analysis.plant_side import build_minimal_hover_loop
-from uuv_drake.control.allocation import ThrustAllocator, allocation_matrix_from_geometry
+from uuv_drake.control.allocation import ThrustAllocator, vehicle_allocation_matrix
 from uuv_drake.control.navigation import NavigationConfig
 from uuv_drake.control.stabiliser import StabiliserConfig, VehicleStabiliser, pid_gains
 
@@ -78,7 +78,7 @@ def test_gains_from_natural_frequency_and_damping():
 
 
 def test_anti_windup_freezes_the_integral_when_saturated():
-    B = allocation_matrix_from_geometry(StabiliserConfig().geometry)
+    B = vehicle_allocation_matrix()
     allocator = ThrustAllocator(B, -10.0, 10.0)
     ctrl = VehicleStabiliser(StabiliserConfig(), allocator, np.full(6, 100.0))
     context = ctrl.CreateDefaultContext()
@@ -155,7 +155,7 @@ def test_feedforward_cancels_the_arm_mount_wrench_on_the_real_diagram():
 
 def test_feedforward_lead_inverts_the_rotor_lag_for_the_feedforward_only():
     """n_cmd = n + (τ/T_s)(n − n_before) on a change of w_arm; nothing on feedback."""
-    B = allocation_matrix_from_geometry(StabiliserConfig().geometry)
+    B = vehicle_allocation_matrix()
     config = StabiliserConfig(feedforward_lead_s=0.1)
     ctrl = VehicleStabiliser(config, ThrustAllocator(B, -300.0, 300.0), np.full(6, 100.0))
     context = ctrl.CreateDefaultContext()

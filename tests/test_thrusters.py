@@ -42,7 +42,7 @@ def _make(config=None):
                                         RigidTransform(_rotation_x_to(d), p)))
     plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
     plant.Finalize()
-    thrusters = builder.AddSystem(Thrusters(plant, config or ThrusterConfig()))
+    thrusters = builder.AddSystem(Thrusters(plant, hull, config or ThrusterConfig()))
     builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
     builder.Connect(thrusters.GetOutputPort("spatial_forces"),
                     plant.get_applied_spatial_force_input_port())

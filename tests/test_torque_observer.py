@@ -41,7 +41,7 @@ def _arm_in_air(drives: JointDrivesConfig):
     (tool,) = parser.AddModels(str(MODELS_DIR / "tool.sdf"))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("puma_base", arm))
     plant.WeldFrames(plant.GetFrameByName("puma_flange", arm), plant.GetFrameByName("tool_body"))
-    configure_joint_actuators(plant, drives)
+    configure_joint_actuators(plant, arm, drives)
     plant.Finalize()
     for name, q in zip(ARM_JOINT_NAMES, Q0):
         plant.GetJointByName(name, arm).set_default_angle(q)

@@ -51,7 +51,7 @@ def make_diagram(
 
     # Add the thrusters.
     thruster_frames = scenario.thrusters.frame_names
-    thrusters = builder.AddSystem(Thrusters(plant, scenario.thrusters))
+    thrusters = builder.AddSystem(Thrusters(plant, scene.hull, scenario.thrusters))
     thrusters.set_name("thrusters")
     _connect_plant_kinematics(builder, plant, thrusters)
     applied_forces = [hydro.GetOutputPort("spatial_forces"),
@@ -199,7 +199,7 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
         if filter_config.feed_arm_controller:
             navigation_for["arm_controller"] = nav_filter
     frames = scenario.thrusters.frame_names
-    B = allocation_matrix_from_plant(plant, scene.vehicle, frames, config.geometry)
+    B = allocation_matrix_from_plant(plant, scene.vehicle, frames)
     allocator = ThrustAllocator(B, *thrust_limits_N(scenario.thrusters, len(frames)),
                                 config.allocation)
     # With the arm controlled and its wrench fed forward, that wrench carries the arm's

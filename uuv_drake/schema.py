@@ -6,7 +6,7 @@ the field, with :func:`param` (a value) or :func:`section` (a nested config)::
     update_rate_hz: float = param(10.0, "Hz", gt=0)
     velocity_W_mps: list[float] = param([0.0, 0.0, 0.0], "m/s", length=3, warn_above=3.0)
     kind: str = param("observer", choices=("observer", "sensor"))
-    geometry: ThrusterGeometryConfig = section(ThrusterGeometryConfig)
+    allocation: AllocationConfig = section(AllocationConfig)
 
 The declaration is a :class:`Spec` in the field's ``metadata``; ``yaml_load_typed``
 reads only a field's name and type (Drake 1.51 and 1.58 alike), so it does not see

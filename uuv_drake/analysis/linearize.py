@@ -200,9 +200,8 @@ def linearize_hover(scenario, plant_side: PlantSide | None = None) -> HoverLinea
     """Linearise the closed hover loop of ``scenario`` (no current) about station keeping,
     on the real scene (:func:`~uuv_drake.analysis.plant_side.build_scene_plant_side`) unless ``plant_side`` is given."""
     side = plant_side if plant_side is not None else build_scene_plant_side(scenario)
-    time_constant = float(scenario.thrusters.time_constant_s) if scenario.thrusters.enabled \
-        else 0.0
-    return linearize_loop(side, scenario.navigation, scenario.stabiliser, time_constant)
+    return linearize_loop(side, scenario.navigation, scenario.stabiliser,
+                          float(scenario.thrusters.time_constant_s))
 
 
 def format_report(report: HoverLinearization) -> str:

@@ -22,11 +22,7 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from uuv_drake.control.allocation import (
-    WRENCH_SIZE,
-    ThrustAllocator,
-    allocation_matrix_from_geometry,
-)
+from uuv_drake.control.allocation import WRENCH_SIZE, ThrustAllocator, vehicle_allocation_matrix
 from uuv_drake.control.navigation import Navigation, NavigationConfig
 from uuv_drake.control.stabiliser import StabiliserConfig, VehicleStabiliser
 
@@ -251,7 +247,7 @@ def build_minimal_hover_loop(
     builder = DiagramBuilder()
     plant_side = builder.AddSystem(side.system)
     plant_side.set_name("plant_side")
-    B = allocation_matrix_from_geometry(stabiliser.geometry)
+    B = vehicle_allocation_matrix()
     allocator = ThrustAllocator(B, -thrust_limit_N, thrust_limit_N, stabiliser.allocation)
     nav = builder.AddSystem(Navigation(side.plant, side.body, side.X_WS, navigation, seed))
     nav.set_name("navigation")

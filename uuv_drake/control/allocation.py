@@ -7,11 +7,10 @@ centre of buoyancy, in V::
     w = B T,   column i = [p_VTi x d_i ; d_i]
 
 with p_VTi the thruster's position and d_i its unit thrust direction (+x of
-frame ``thruster_i``). The layout (k, l, h and the height of the two rear
-vertical thrusters) is a scenario field, :class:`ThrusterGeometryConfig`; the
-matrix built from it must equal the one from the SDF frames
-(:func:`check_allocation_matrix`), so a model and a scenario cannot silently
-disagree.
+frame ``thruster_i``), both read from the vehicle model's thruster frames
+(``models/uuv.sdf``; :func:`allocation_matrix_from_plant` on the scene's plant,
+:func:`vehicle_allocation_matrix` on the model file alone). The layout must control
+all six DOF (:func:`check_controls_all_dof`).
 
 Unsaturated case: ``T = B⁺ w`` (for the default layout B is square and
 invertible, so ``B⁺ = B⁻¹`` and the wrench is reproduced exactly). When that
@@ -30,11 +29,17 @@ The program is built once; each solve only updates the linear cost term.
 
 
 import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
 from uuv_drake.errors import ScenarioError, SimulationError
+from uuv_drake.plant.arm_model import make_parser
+from uuv_drake.plant.thrusters import ThrusterConfig, thruster_allocation_matrix
+from uuv_drake.resources import MODELS_DIR
 from uuv_drake.schema import param
 
 WRENCH_SIZE = 6
@@ -43,36 +48,12 @@ WRENCH_SIZE = 6
 __all__ = [
     "AllocationConfig",
     "ThrustAllocator",
-    "ThrusterGeometryConfig",
-    "allocation_matrix_from_geometry",
     "allocation_matrix_from_plant",
-    "check_allocation_matrix",
+    "check_controls_all_dof",
     "clip_allocation",
     "thrust_limits_N",
-    "thruster_layout",
+    "vehicle_allocation_matrix",
 ]
-
-
-@dataclasses.dataclass
-class ThrusterGeometryConfig:
-    """Six-thruster layout, positions in V about the CB [m] (docs/conventions.md).
-
-    T1 (−k, +l, 0) +x, T2 (−k, −l, 0) +x   surge + yaw
-    T3 (0, 0, −h) +y                       sway (+ roll through h)
-    T4 (+k, 0, 0) +z                       heave + pitch
-    T5 (−k, +l, z56) +z, T6 (−k, −l, z56) +z   heave + pitch + roll
-    """
-
-    k_m: float = param(0.8, "m", gt=0)
-    """Longitudinal offset of the surge and vertical thrusters from the CB [m]."""
-    l_m: float = param(0.35, "m", gt=0)
-    """Lateral offset of the surge and rear vertical thrusters [m]."""
-    h_m: float = param(0.2, "m")
-    """Depth of the sway thruster below the CB [m]."""
-    rear_vertical_z_m: float = param(0.15, "m")
-    """Height of T5, T6 above the CB [m] (does not enter B: their thrust is along z)."""
-    tolerance_m: float = param(1e-6, "m", gt=0)
-    """Largest allowed difference between B from these fields and B from the SDF frames."""
 
 
 @dataclasses.dataclass
@@ -87,65 +68,45 @@ class AllocationConfig:
     """Diagonal of W, Drake order [mx my mz fx fy fz] [1/(N m), 1/N up to a common scale]."""
 
 
-def thruster_layout(geometry: ThrusterGeometryConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Positions p_VTi (6, 3) [m] and unit directions d_i (6, 3) of T1..T6 in V."""
-    k, l, h, z56 = geometry.k_m, geometry.l_m, geometry.h_m, geometry.rear_vertical_z_m
-    positions = np.array(
-        [[-k, l, 0.0], [-k, -l, 0.0], [0.0, 0.0, -h], [k, 0.0, 0.0], [-k, l, z56], [-k, -l, z56]]
-    )
-    x, y, z = np.eye(3)
-    directions = np.array([x, x, y, z, z, z])
-    return positions, directions
+def check_controls_all_dof(B: np.ndarray, source: str = "models/uuv.sdf") -> None:
+    """Raise ScenarioError unless B (6, n) has rank 6: the thrusters control all six DOF.
 
-
-def allocation_matrix_from_layout(positions: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """B (6, n) with column i = [p_i × d_i ; d_i] (Drake SpatialForce order, about the origin)."""
-    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
-    directions = np.asarray(directions, dtype=float).reshape(-1, 3)
-    return np.vstack([np.cross(positions, directions).T, directions.T])
-
-
-def allocation_matrix_from_geometry(geometry: ThrusterGeometryConfig) -> np.ndarray:
-    """B (6, 6) of the scenario's layout fields."""
-    return allocation_matrix_from_layout(*thruster_layout(geometry))
-
-
-def check_allocation_matrix(
-    B_frames: np.ndarray, geometry: ThrusterGeometryConfig, source: str = "models/uuv.sdf"
-) -> None:
-    """Raise ScenarioError if B from the SDF frames and B from ``geometry`` differ.
-
-    The message names both matrices' columns for the first thruster that differs.
+    The message names a wrench direction (Drake order) that no thrusts produce.
     """
-    B_geometry = allocation_matrix_from_geometry(geometry)
-    B_frames = np.asarray(B_frames, dtype=float)
-    if B_frames.shape != B_geometry.shape:
+    B = np.asarray(B, dtype=float)
+    if B.ndim != 2 or B.shape[0] != WRENCH_SIZE:
+        raise ScenarioError(f"thruster layout: {source} gives an allocation matrix of shape "
+                            f"{B.shape}; expected ({WRENCH_SIZE}, number of thrusters)")
+    U, singular, _ = np.linalg.svd(B)
+    tolerance = max(B.shape) * np.finfo(float).eps * max(singular.max(initial=0.0), 1.0)
+    rank = int(np.count_nonzero(singular > tolerance))
+    if rank < WRENCH_SIZE:
+        missing = U[:, rank] * np.sign(U[np.argmax(np.abs(U[:, rank])), rank])
+        missing = (np.round(missing, 3) + 0.0).tolist()  # + 0.0: no -0.0
         raise ScenarioError(
-            f"thruster layout: {source} gives B of shape {B_frames.shape}, the scenario's "
-            f"stabiliser.geometry (k, l, h) gives {B_geometry.shape}"
-        )
-    difference = np.abs(B_frames - B_geometry).max(axis=0)
-    bad = np.flatnonzero(difference > geometry.tolerance_m)
-    if bad.size:
-        i = int(bad[0])
-        raise ScenarioError(
-            f"thruster layout mismatch for thruster_{i + 1}: {source} frames give wrench column "
-            f"{np.round(B_frames[:, i], 4).tolist()}, stabiliser.geometry (k={geometry.k_m}, "
-            f"l={geometry.l_m}, h={geometry.h_m}) gives {np.round(B_geometry[:, i], 4).tolist()}; "
-            "make the scenario's stabiliser.geometry match the model"
-        )
+            f"thruster layout: the thruster frames of {source} give an allocation matrix of "
+            f"rank {rank}: no thrusts produce the wrench direction {missing} "
+            "([mx, my, mz, fx, fy, fz]); the thrusters must control all six DOF")
 
 
-def allocation_matrix_from_plant(
-    plant, model_instance, frame_names, geometry: ThrusterGeometryConfig | None = None
-) -> np.ndarray:
-    """B from the thruster frames of the plant, checked against ``geometry`` when given."""
-    from uuv_drake.plant.thrusters import thruster_allocation_matrix
-
+def allocation_matrix_from_plant(plant, model_instance, frame_names: Sequence[str],
+                                 source: str = "models/uuv.sdf") -> np.ndarray:
+    """B (6, n) from the thruster frames of the plant, checked to control all six DOF."""
     B = np.asarray(thruster_allocation_matrix(plant, model_instance, list(frame_names)))
-    if geometry is not None:
-        check_allocation_matrix(B, geometry)
+    check_controls_all_dof(B, source)
     return B
+
+
+def vehicle_allocation_matrix(frame_names: Sequence[str] | None = None,
+                              model_file: Path = MODELS_DIR / "uuv.sdf") -> np.ndarray:
+    """B (6, n) of the vehicle model's thruster frames alone (no scene), checked.
+
+    ``frame_names`` default: ``ThrusterConfig().frame_names``.
+    """
+    plant = MultibodyPlant(0.0)
+    (vehicle,) = make_parser(plant).AddModels(str(model_file))
+    names = ThrusterConfig().frame_names if frame_names is None else frame_names
+    return allocation_matrix_from_plant(plant, vehicle, names, source=Path(model_file).name)
 
 
 def clip_allocation(

@@ -56,12 +56,7 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from uuv_drake.control.allocation import (
-    WRENCH_SIZE,
-    AllocationConfig,
-    ThrustAllocator,
-    ThrusterGeometryConfig,
-)
+from uuv_drake.control.allocation import WRENCH_SIZE, AllocationConfig, ThrustAllocator
 from uuv_drake.schema import param, section
 
 __all__ = ["StabiliserConfig", "VehicleStabiliser", "pid_gains"]
@@ -104,7 +99,6 @@ class StabiliserConfig:
     feedforward_lead_s: float = param(0.1, "s", ge=0)
     """Lead on the feed-forward's rotor commands that cancels the rotor lag [s]: the
     thrusters' ``time_constant_s``; 0 = no lead (see the module docstring)."""
-    geometry: ThrusterGeometryConfig = section(ThrusterGeometryConfig)
     allocation: AllocationConfig = section(AllocationConfig)
 
 

@@ -55,8 +55,6 @@ class JointDrivesConfig:
 
     enabled: bool = param(True)
     """Model the drives; False: command passes straight to the plant (no friction, no limit)."""
-    model_instance: str = param("puma560")
-    """Model instance whose actuators are driven."""
     gear_ratio: list[float] = param([62.61, 107.82, 53.71, 76.04, 71.92, 76.69], "", length=6,
                                     gt=0)
     """Gearbox ratio N (motor turns per joint turn) [-]."""
@@ -135,7 +133,9 @@ def arm_actuators(
     return actuators
 
 
-def configure_joint_actuators(plant: MultibodyPlant, config: JointDrivesConfig) -> None:
+def configure_joint_actuators(
+    plant: MultibodyPlant, arm: ModelInstanceIndex, config: JointDrivesConfig
+) -> None:
     """Set gear ratio and rotor inertia (Drake's reflected inertia) on the arm's actuators.
 
     Call before ``plant.Finalize()``; the plant then carries N² I_rotor on each
@@ -143,9 +143,8 @@ def configure_joint_actuators(plant: MultibodyPlant, config: JointDrivesConfig) 
     """
     if not config.enabled:
         return
-    instance = plant.GetModelInstanceByName(config.model_instance)
     for actuator, ratio, inertia in zip(
-        arm_actuators(plant, instance), config.gear_ratio, config.rotor_inertia_kgm2, strict=True
+        arm_actuators(plant, arm), config.gear_ratio, config.rotor_inertia_kgm2, strict=True
     ):
         actuator.set_default_gear_ratio(ratio)
         actuator.set_default_rotor_inertia(inertia)

@@ -49,35 +49,29 @@ def _apply_override(params: HydroBodyParameters, override: BodyHydroConfig) -> N
         params.p_BC_m = config_vector(override.center_of_buoyancy_B_m, 3, "center_of_buoyancy_B_m")
     if override.added_mass_diagonal:
         params.added_mass = np.diag(config_vector(override.added_mass_diagonal, 6,
-                                            "added_mass_diagonal"))
+                                                  "added_mass_diagonal"))
     if override.linear_damping_diagonal:
         params.linear_damping = config_vector(override.linear_damping_diagonal, 6,
-                                        "linear_damping_diagonal")
+                                              "linear_damping_diagonal")
     if override.quadratic_damping_diagonal:
         params.quadratic_damping = config_vector(override.quadratic_damping_diagonal, 6,
-                                           "quadratic_damping_diagonal")
+                                                 "quadratic_damping_diagonal")
 
 
 def add_hydrodynamics(
-    plant: MultibodyPlant, scene_graph: SceneGraph, config: HydrodynamicsConfig
+    plant: MultibodyPlant, scene_graph: SceneGraph, hull, config: HydrodynamicsConfig
 ) -> HydrodynamicModel:
     """Resolve all hydro parameters and add the welded added-mass bodies (before Finalize).
 
-    Call after every model is parsed and before ``plant.Finalize()``; pass the result
-    to ``HydrodynamicForces``. Raises ScenarioError for unknown names or a vehicle
-    that cannot be trimmed (links alone more buoyant than the target).
+    ``hull`` is the vehicle's body (it gets the vehicle's Fossen parameters). Call after
+    every model is parsed and before ``plant.Finalize()``; pass the result to
+    ``HydrodynamicForces``. Raises ScenarioError for unknown names or a vehicle that
+    cannot be trimmed (links alone more buoyant than the target).
     """
     if plant.is_finalized():
         raise ScenarioError("add_hydrodynamics must be called before plant.Finalize()")
     rho = config.water_density_kgpm3
-    if not plant.HasModelInstanceNamed(config.vehicle_model_name):
-        raise ScenarioError(f"hydrodynamics: no model '{config.vehicle_model_name}' in the plant")
-    vehicle_instance = plant.GetModelInstanceByName(config.vehicle_model_name)
-    if not plant.HasBodyNamed(config.vehicle_body_name, vehicle_instance):
-        raise ScenarioError(
-            f"hydrodynamics: no body '{config.vehicle_body_name}' in '{config.vehicle_model_name}'"
-        )
-    hull = plant.GetBodyByName(config.vehicle_body_name, vehicle_instance)
+    vehicle_instance = hull.model_instance()
     if config.vehicle_added_mass_matrix:
         M_A = config_vector(config.vehicle_added_mass_matrix, 36, "vehicle_added_mass_matrix")
         M_A = M_A.reshape(6, 6)
@@ -85,20 +79,20 @@ def add_hydrodynamics(
             raise ScenarioError("hydrodynamics: vehicle_added_mass_matrix must be symmetric")
     else:
         M_A = np.diag(config_vector(config.vehicle_added_mass_diagonal, 6,
-                              "vehicle_added_mass_diagonal"))
+                                    "vehicle_added_mass_diagonal"))
     if np.linalg.eigvalsh(M_A).min() < -1e-9 * max(1.0, np.abs(M_A).max()):
         raise ScenarioError("hydrodynamics: the vehicle added mass must be positive semidefinite")
     vehicle = HydroBodyParameters(
         body_name=hull.name(),
-        model_name=config.vehicle_model_name,
+        model_name=plant.GetModelInstanceName(vehicle_instance),
         volume_m3=float(config.vehicle_volume_m3 or 0.0),
         p_BC_m=config_vector(config.vehicle_center_of_buoyancy_V_m, 3,
-                       "vehicle_center_of_buoyancy_V_m"),
+                             "vehicle_center_of_buoyancy_V_m"),
         added_mass=M_A,
         linear_damping=config_vector(config.vehicle_linear_damping_diagonal, 6,
-                               "vehicle_linear_damping_diagonal"),
+                                     "vehicle_linear_damping_diagonal"),
         quadratic_damping=config_vector(config.vehicle_quadratic_damping_diagonal, 6,
-                                  "vehicle_quadratic_damping_diagonal"),
+                                        "vehicle_quadratic_damping_diagonal"),
     )
 
     overrides = {}

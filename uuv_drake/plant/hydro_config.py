@@ -64,8 +64,6 @@ class HydrodynamicsConfig:
 
     water_density_kgpm3: float = param(1025.0, "kg/m³", gt=0, warn_below=500.0,
                                        warn_above=2000.0)
-    vehicle_model_name: str = param("uuv")
-    vehicle_body_name: str = param("hull")
     vehicle_volume_m3: typing.Optional[float] = param(None, "m³")  # noqa: UP045 (yaml_load_typed needs it)
     """Displaced volume of the vehicle [m³]; null or ≤ 0: auto-trim (see net_buoyancy_fraction)."""
     net_buoyancy_fraction: float = param(0.002, "", gt=-1, warn_above=0.5)

@@ -137,7 +137,7 @@ class HydrodynamicWrenches(LeafSystem):
             raise ScenarioError("HydrodynamicForces needs a discrete plant (time_step > 0)")
         self._current_mean = config_vector(current.velocity_W_mps, 3, "current.velocity_W_mps")
         self._current_std = config_vector(current.gauss_markov_std_mps, 3,
-                                    "current.gauss_markov_std_mps")
+                                          "current.gauss_markov_std_mps")
         tau_c = max(float(current.gauss_markov_time_constant_s), self._h)
         self._gm_a = math.exp(-self._h / tau_c)
         self._gm_b = self._current_std * math.sqrt(1.0 - self._gm_a ** 2)

@@ -180,10 +180,11 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None, *
         add_seabed(plant, scenario.plant.seabed_z_W_m)
 
     # Add the hydrodynamic added-mass bodies (see plant/hydro_bodies.py), then finalise.
-    hydro_model = add_hydrodynamics(plant, scene_graph, scenario.hydrodynamics)
+    hydro_model = add_hydrodynamics(plant, scene_graph, plant.GetBodyByName("hull", vehicle),
+                                    scenario.hydrodynamics)
 
     if arm_drives is not None:
-        configure_joint_actuators(plant, arm_drives)  # reflected rotor inertia
+        configure_joint_actuators(plant, arm, arm_drives)  # reflected rotor inertia
     else:
         _hold_arm_with_joint_pd(plant, arm, scenario.arm)
     plant.Finalize()

@@ -36,11 +36,8 @@ from uuv_drake.schema import param
 class ThrusterConfig:
     """Thruster model: rotor time constant, thrust curve, dead band and limits."""
 
-    enabled: bool = param(True)
-    model_name: str = param("uuv")
-    """Model instance that holds the thruster frames."""
     frame_names: list[str] = param([f"thruster_{i}" for i in range(1, 7)], length=6)
-    """Thruster frames (+x = direction of positive thrust on the vehicle); the
+    """Thruster frames on the hull (+x = direction of positive thrust on the vehicle); the
     stabiliser's allocation is for six."""
     time_constant_s: float = param(0.1, "s", gt=0)
     """First-order rotor-speed time constant [s]."""
@@ -154,6 +151,9 @@ class Thrusters(Diagram):
     updated, as in an unrestricted update; only a command with direct feedthrough from
     the plant's state would be read one step later.
 
+    ``vehicle`` is the hull body that carries the frames ``config.frame_names`` (or its
+    model instance).
+
     Input ports:
       rotor_speed_commands (n,)  commanded rotor speeds [rev/s]
       body_poses                 plant's body_poses output (for the hull orientation)
@@ -164,7 +164,7 @@ class Thrusters(Diagram):
       rotor_speed (n,)           rotor speeds [rev/s]
     """
 
-    def __init__(self, plant: MultibodyPlant, config: ThrusterConfig | None = None,
+    def __init__(self, plant: MultibodyPlant, vehicle, config: ThrusterConfig | None = None,
                  time_step: float | None = None):
         super().__init__()
         config = config or ThrusterConfig()
@@ -174,8 +174,7 @@ class Thrusters(Diagram):
             raise ScenarioError("Thrusters needs a discrete plant (time_step > 0)")
         if config.time_constant_s <= 0.0:
             raise ScenarioError("thrusters.time_constant_s must be > 0")
-        instance = plant.GetModelInstanceByName(config.model_name)
-        body, frames = _thruster_frames(plant, instance, config.frame_names)
+        body, frames = _thruster_frames(plant, vehicle, config.frame_names)
         n = len(frames)
         a = float(np.exp(-h / config.time_constant_s))
         identity = np.eye(n)

@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # Creates or reuses .venv, installs uuv_drake (editable, with the test extra)
 # and the one Debian library Open3D needs. Sourced by run.sh and test.sh.
+# $PYTHON: the interpreter that creates the venv (default python3);
+# $UUV_DRAKE_VENV: the venv (default .venv), e.g. .venv312 for Python 3.12
+# (scripts/smoke_other_python.sh).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-VENV="$ROOT/.venv"
+VENV="${UUV_DRAKE_VENV:-$ROOT/.venv}"
 PY="${PYTHON:-python3}"
 
 if [ ! -x "$VENV/bin/python" ]; then

@@ -201,7 +201,7 @@ def test_projection_along_camera_direction_and_transverse_arc(barrel):
     on = projected.projected
     assert on.mean() > 0.85  # the lowest points of the arc lie below what the camera saw
     assert distance_to(real, projected.points[on]).max() < 0.5e-3
-    # The seed's ±o projection (camera straight above): fine near the top, the same hits.
+    # The paper's ±o projection (camera straight above): fine near the top, the same hits.
     o_W = X_WO.rotation().matrix() @ np.array([0.0, 0.0, -1.0])
     config_o = PathConfig(name="o", kind="barrel_transverse", projection_direction="camera",
                           axial_position_m=-0.07)

@@ -1,4 +1,4 @@
-"""Registration (seed eq. (1)): recovery of random rigid transforms from partial scans."""
+"""Registration (the paper's eq. (1)): recovery of random rigid transforms from partial scans."""
 
 import time
 

@@ -1,4 +1,4 @@
-"""Verification (seed eq. (2)): ray–triangle intersection and accept/reject of poses."""
+"""Verification (the paper's eq. (2)): ray–triangle intersection and accept/reject of poses."""
 
 import itertools
 

@@ -36,13 +36,13 @@ the gain crossover); the integral action makes the translational loops
 conditionally stable at very low frequency, which a lower margin would show.
 
 The plant side of ``uuv-drake analyze`` is the real scene
-(:func:`~uuv_drake.analysis.plant_side.build_scene_plant_side`): vehicle + PUMA arm + tool from ``add_scene``,
-``HydrodynamicForces`` on every hydro body (its velocity memory for the lagged
-residual added mass is part of the linearised state), the arm held by the plant's
-joint PD, the gains from ``effective_vehicle_inertia_V`` and the trim from
-``restoring_wrench_V`` exactly as ``make_diagram`` builds them. A minimal rigid
-vehicle (:func:`~uuv_drake.analysis.plant_side.build_minimal_plant_side`) remains for fast unit tests of the
-controller arithmetic; the report says which was used.
+(:func:`~uuv_drake.analysis.plant_side.build_scene_plant_side`): vehicle + PUMA arm +
+tool from ``add_scene``, ``HydrodynamicForces`` on every hydro body (its velocity memory
+for the lagged residual added mass is part of the linearised state), the arm held by the
+plant's joint PD, the gains from ``effective_vehicle_inertia_V`` and the trim from
+``restoring_wrench_V`` exactly as ``make_diagram`` builds them. A minimal rigid vehicle
+(:func:`~uuv_drake.analysis.plant_side.build_minimal_plant_side`) remains for fast unit
+tests of the controller arithmetic; the report says which was used.
 
 Modules: the plant sides in :mod:`~uuv_drake.analysis.plant_side`, the linearised parts
 in :mod:`~uuv_drake.analysis.linear_parts`, frequency responses and margins in
@@ -198,7 +198,8 @@ def linearize_loop(
 
 def linearize_hover(scenario, plant_side: PlantSide | None = None) -> HoverLinearization:
     """Linearise the closed hover loop of ``scenario`` (no current) about station keeping,
-    on the real scene (:func:`~uuv_drake.analysis.plant_side.build_scene_plant_side`) unless ``plant_side`` is given."""
+    on the real scene (:func:`~uuv_drake.analysis.plant_side.build_scene_plant_side`)
+    unless ``plant_side`` is given."""
     side = plant_side if plant_side is not None else build_scene_plant_side(scenario)
     return linearize_loop(side, scenario.navigation, scenario.stabiliser,
                           float(scenario.thrusters.time_constant_s))

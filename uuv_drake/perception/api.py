@@ -1,7 +1,7 @@
 """Identification on files or arrays: ``identify`` and the ``uuv-drake identify`` subcommand.
 
-segment → register (seed eq. (1)) → verify (seed eq. (2)).  The answer is "not found / not
-verified" (accepted False with a reason) rather than a wrong pose.
+segment → register (the paper's eq. (1)) → verify (the paper's eq. (2)).  The answer is
+"not found / not verified" (accepted False with a reason) rather than a wrong pose.
 """
 
 from __future__ import annotations

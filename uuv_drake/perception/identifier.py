@@ -2,7 +2,7 @@
 
 ``identify_cloud`` composes the pure functions of ``registration`` and ``verification`` on
 one organised camera cloud: segment the object (seabed plane removed, clusters of the
-model's size), register the model from any orientation (seed eq. (1): centroid pre-align,
+model's size), register the model from any orientation (the paper's eq. (1): centroid pre-align,
 ICP, hidden-point removal, ICP), triangulate the scan around the object, and verify by
 casting concentric check paths onto both surfaces (eq. (2), criterion Q).
 
@@ -167,9 +167,10 @@ def identify_cloud(
     """Identify and verify the model in one organised cloud (H, W, 3) in the camera frame.
 
     camera: the camera's f, b and σ_d (a ``StereoCameraConfig`` serves; default
-    ``StereoDepthModel()``, the ZED 2): the pixel footprint of the segmentation stride
-    and the verification threshold scale with them. Never raises for "not there": a scene without the object gives ``found = False`` and the
-    reason. Raises InputDataError for a cloud that is empty or all NaN.
+    ``StereoDepthModel()``, the ZED 2): the pixel footprint of the segmentation stride and
+    the verification threshold scale with them. Never raises for "not there": a scene
+    without the object gives ``found = False`` and the reason. Raises InputDataError for a
+    cloud that is empty or all NaN.
     """
     t0 = time.perf_counter()
     grid = np.asarray(grid_C)

@@ -1,6 +1,6 @@
-"""Pure registration functions of the identification stage (seed eq. (1)); no Drake.
+"""Pure registration functions of the identification stage (the paper's eq. (1)); no Drake.
 
-The seed's method: segment the known object from the stereo cloud, pre-align
+The paper's method: segment the known object from the stereo cloud, pre-align
 the model cloud K_q on the segment's centroid, ICP, remove the model points the
 camera cannot see, ICP again, giving the shift p_k and rotation M_k of eq. (1),
 
@@ -8,7 +8,7 @@ camera cannot see, ICP again, giving the shift p_k and rotation M_k of eq. (1),
 
 so the aligned model cloud D_q lies on the scanned object.
 
-Going past the seed: it pre-aligns position only, which works only when the
+Going past the paper: it pre-aligns position only, which works only when the
 object's orientation is roughly known.  ``register`` works from any
 orientation with a multi-start over a fixed, well-spread set of rotations
 (see ``start_rotations``) pruned by the object's declared symmetry, each
@@ -24,7 +24,7 @@ RANSAC + ICP pipeline is kept as ``open3d_baseline_register`` for comparison.
 ICP direction: the (partial) scene is registered *onto* the (complete) model
 with point-to-plane ICP using the model's exact mesh normals — every scene
 point has a true correspondence on the model, and no normals have to be
-estimated on the noisy scan.  The seed's hidden-point step is kept: after the
+estimated on the noisy scan.  The paper's hidden-point step is kept: after the
 first ICP the model is moved into the scene, the points the camera cannot see
 are removed (Open3D ``hidden_point_removal``), and the second ICP runs against
 the visible part only, which rejects scene points that matched the far side.
@@ -130,7 +130,7 @@ class RegistrationParams:
 class RegistrationResult:
     """Outcome of ``register``: the pose of eq. (1) and its quality.
 
-    X_SM (4×4) maps model coordinates into scene coordinates; with the seed's notation
+    X_SM (4×4) maps model coordinates into scene coordinates; with the paper's notation
     D_q = X_SM · K_q = H_k + M_k n_q + p_k, so M_k = X_SM[:3, :3] and
     p_k = X_SM[:3, 3] + M_k H_k − H_k.
     """
@@ -151,7 +151,7 @@ class RegistrationResult:
         return self.X_SM[:3, :3]
 
     def p_k(self, H_k: np.ndarray) -> np.ndarray:
-        """Seed's shift p_k of eq. (1) for the model centroid H_k."""
+        """The paper's shift p_k of eq. (1) for the model centroid H_k."""
         return self.X_SM[:3, 3] + self.M_k @ H_k - H_k
 
 
@@ -164,7 +164,8 @@ def prealign_centroid(
     model_normals: np.ndarray | None = None,
     camera_position: np.ndarray | None = None,
 ) -> np.ndarray:
-    """X_SM (4×4) rotating the model by R and putting its centroid on the scene's (seed step 1).
+    """X_SM (4×4) rotating the model by R and putting its centroid on the scene's (the
+    paper's step 1).
 
     With normals and a camera position the model's centroid is that of its camera-facing
     points weighted by projected area: a partial scan's centroid lies on the visible side,
@@ -231,7 +232,7 @@ def remove_hidden_points(
     """Boolean mask of the points visible from the camera (Katz et al. hidden-point removal).
 
     Open3D's ``hidden_point_removal`` with spherical-flip radius = radius_factor × the largest
-    camera–point distance (Open3D's recommended scale).  Seed step 3: "model points not
+    camera–point distance (Open3D's recommended scale).  The paper's step 3: "model points not
     visible to the camera because scanning is one-directional are removed".  HPR is
     approximate at the silhouette (it keeps a few points a few degrees past the horizon);
     with outward ``normals`` the points facing away from the camera are dropped as well.
@@ -302,14 +303,14 @@ def register(
     symmetry: Symmetry | None = None,
     params: RegistrationParams | None = None,
 ) -> RegistrationResult:
-    """Pose of the model in the scene from any initial orientation (seed eq. (1)).
+    """Pose of the model in the scene from any initial orientation (the paper's eq. (1)).
 
     model: K_q as (M, 3) points in model coordinates with outward normals (M, 3) (exact ones
     from the mesh; estimated if absent), or a ``PreparedModel`` (faster when repeated).
     scene_points (N, 3): the segmented object in scene coordinates (camera frame for a
     camera cloud; camera_position defaults to its origin).
 
-    Steps: for each symmetry-pruned start rotation, pre-align the centroid (seed step 1) and
+    Steps: for each symmetry-pruned start rotation, pre-align the centroid (the paper's step 1) and
     run a coarse point-to-plane ICP of the scene onto the model; score by fitness; refine the
     best ``n_refine_best`` at the fine voxel (step 2); remove the model points the camera
     cannot see (step 3); ICP again against the visible model (step 4).
@@ -355,7 +356,7 @@ def register(
             best = (X_MS, fitness, rmse)
     X_MS = best[0]
 
-    # Seed step 3: drop the model points the camera cannot see, then ICP again (step 4).
+    # The paper's step 3: drop the model points the camera cannot see, then ICP again (step 4).
     # Back faces are culled first (cheap and exact), HPR then removes self-occluded fronts.
     X_SM = invert_homogeneous(X_MS)
     D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]

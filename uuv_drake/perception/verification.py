@@ -1,4 +1,5 @@
-"""Verification of an identified pose by projecting a check path onto two surfaces (seed eq. (2)).
+"""Verification of an identified pose by projecting a check path onto two surfaces (the
+paper's eq. (2)).
 
 The scan and the aligned model D_q are triangulated; points c_i of a check path lie in the
 plane through the camera S perpendicular to o = (H_D − S)/|H_D − S| (H_D the centroid of
@@ -8,7 +9,7 @@ D_q); rays from c_i along o meet the scanned surface at C_i and the model at C'_
 
 and Q = sqrt(Σ E_i² / n), E_i = |C_i − C'_i|, is compared with a threshold.
 
-Going past the seed: (a) a ray whose scan point lies well *in front of* the model is an
+Going past the paper: (a) a ray whose scan point lies well *in front of* the model is an
 occlusion (something between camera and object) and is left out, while a scan point *behind*
 the model surface means the camera saw through where the model says there is matter — the
 strongest evidence against the pose — and counts in full; (b) the threshold is a rule, not

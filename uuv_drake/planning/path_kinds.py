@@ -83,7 +83,7 @@ class PathConfig:
     centred on the boundary (a length of force_ramp_s × speed along the path)."""
     projection_direction: str = param("approach", choices=PROJECTION_DIRECTIONS)
     """"approach": project each point along ±a_j (the model surface normal);
-    "camera": along ±o, the unit vector camera → object centre, as in the seed."""
+    "camera": along ±o, the unit vector camera → object centre, as in the paper."""
     projection_bound_m: float = param(0.05, "m", gt=0)
     """Largest |offset| accepted between a transferred point and its projection [m]."""
     hole_fill: str = param("interpolate_offset", choices=HOLE_FILLS)
@@ -155,7 +155,7 @@ def barrel_longitudinal_path(config: PathConfig) -> ToolPath:
     """Line along the top generatrix (y = 0, z = r) of the barrel model, centred.
 
     a' = −z (into the top), b' = +x. By default the line stays between the rolling
-    hoops (``PathConfig.line_length_m``); the seed's segments are 60 / 90 / 60 N.
+    hoops (``PathConfig.line_length_m``); the paper's segments are 60 / 90 / 60 N.
     """
     length = min(config.line_length_m, config.barrel_length_m)
     n = max(2, round(length / config.point_spacing_m) + 1)
@@ -179,7 +179,7 @@ def barrel_transverse_path(config: PathConfig) -> ToolPath:
 
     Angle θ about +x (right hand) from the top generatrix, θ ∈ [−span/2, span/2]:
     X' = (x0, −r sin θ, r cos θ), a' = −X'_radial / r (into the barrel),
-    b' = dX'/dθ / r. The seed's segments are 60 / 90 N.
+    b' = dX'/dθ / r. The paper's segments are 60 / 90 N.
     """
     r = config.barrel_radius_m
     arc_length = r * config.arc_span_rad

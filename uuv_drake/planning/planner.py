@@ -1,7 +1,7 @@
 """PathPlanner: turns the identified object into the tool paths, once, in the loop.
 
 When the identifier first reports an accepted pose, this system carries the
-model paths onto the object (seed eq. 3), projects them onto the scanned
+model paths onto the object (the paper's eq. 3), projects them onto the scanned
 surface (dents, fouling), smooths them (cubic B-spline, arc-length timing),
 checks every point against the arm's workspace from the vehicle's pose, and
 holds the result in its state. ``ToolTrajectorySource(paths=None)`` reads it.
@@ -18,7 +18,6 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from uuv_drake.geometry import TriangleSurface
-from uuv_drake.planning.path_io import load_path
 from uuv_drake.planning.path_kinds import PathConfig, make_model_path
 from uuv_drake.planning.projection import drop_tool_sphere, project_path
 from uuv_drake.planning.smoothing import SmoothPath
@@ -110,8 +109,7 @@ def plan_paths(
         o = X_WO.translation() - np.asarray(p_WCamera, dtype=float)
         o_W = o / np.linalg.norm(o)
     for config in path_configs:
-        model = load_path(config.file, config.name) if config.kind == "file" else (
-            make_model_path(config))
+        model = make_model_path(config)
         transferred = transfer_path(model, X_WO)
         projected = project_path(transferred, scan_W, config, o_W=o_W) if scan_W is not None \
             else transferred

@@ -125,14 +125,14 @@ def _approach_spline(a_points: np.ndarray, u_points: np.ndarray, config: PathCon
 class SmoothPath:
     """A path T_j smoothed by a cubic parametric B-spline and parameterised by arc length.
 
-    Positions come from SciPy ``make_splprep`` (k = 3, s = N · smoothing_rms²,
-    reduced until no T_j is farther than ``smoothing_max_error_m``) through T_j; the
-    approach a(s) is a cubic B-spline of the points' a_j over the same parameter
-    (``orientation_smoothing_*``), so the tool's angular velocity is continuous, and b(s)
-    is the spline's unit tangent made perpendicular to a(s), so the tool's x axis follows
-    the motion it actually makes. Arc length is tabulated densely (``table_resolution_m``) and inverted
-    by interpolation. ``SpeedProfile`` gives s(t) at ``speed_mps``; the force
-    setpoint F(s) blends between segments over ``force_ramp_s`` of motion.
+    Positions come from SciPy ``make_splprep`` (k = 3, s = N · smoothing_rms², reduced until
+    no T_j is farther than ``smoothing_max_error_m``) through T_j; the approach a(s) is a
+    cubic B-spline of the points' a_j over the same parameter (``orientation_smoothing_*``),
+    so the tool's angular velocity is continuous, and b(s) is the spline's unit tangent made
+    perpendicular to a(s), so the tool's x axis follows the motion it actually makes. Arc
+    length is tabulated densely (``table_resolution_m``) and inverted by interpolation.
+    ``SpeedProfile`` gives s(t) at ``speed_mps``; the force setpoint F(s) blends between
+    segments over ``force_ramp_s`` of motion.
     Everything a LeafSystem needs per step is a table lookup (``np.interp``).
     """
 

@@ -2,7 +2,7 @@
 release and retract phases, and the force setpoint profile.
 
 The paths arrive already transferred (eq. 3), projected and smoothed
-(``planning.smoothing.SmoothPath`` in W). The seed's rule that the tool moves along
+(``planning.smoothing.SmoothPath`` in W). The paper's rule that the tool moves along
 the path only once the set force is established at its first point is the
 PRESS phase: the system holds the pose there until its ``force_reached`` input
 is true. The progress through the phases is discrete state advanced by a
@@ -49,7 +49,7 @@ class TrajectoryConfig:
     """Timing of the tool along its paths (scenario key ``trajectory``)."""
 
     speed_mps: float = param(0.02, "m/s", gt=0, warn_above=1.0)
-    """Tool speed along a path [m/s] (seed: 2 cm/s)."""
+    """Tool speed along a path [m/s] (the paper: 2 cm/s)."""
     start_stop_ramp_s: float = param(2.0, "s", ge=0)
     """Duration of the smooth (quintic) speed-up and slow-down at a path's ends [s]."""
     press_ramp_s: float = param(2.0, "s", ge=0)
@@ -379,7 +379,7 @@ class ToolTrajectorySource(LeafSystem):
     [phase number, time in phase τ] advances every ``update_period_s``; PRESS
     holds the first point of a path, ramps the force up over ``press_ramp_s``
     and waits there, for any length of time, until ``force_reached`` is true
-    (seed: the motion starts only once the set force is established at the
+    (the paper: the motion starts only once the set force is established at the
     path's first point). Outputs depend on the state only (no direct
     feedthrough from the input, no dependence on t).
 

@@ -44,8 +44,6 @@ navigation_filter:
   feed_stabiliser: true
 force_estimator:
   vehicle_acceleration_source: imu
-observer:
-  bandwidth_radps: 40.0
 stabiliser:
   feedforward: true
   feedforward_from_setpoint: true

@@ -30,8 +30,8 @@ from uuv_drake.control.force_estimator import (
     link_hydrodynamics_from,
 )
 from uuv_drake.control.puma_force import (
+    paper_tool_force_first_four_joints,
     puma_first_four_torque_map,
-    seed_tool_force_first_four_joints,
 )
 from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
 from uuv_drake.plant.hydro_bodies import add_hydrodynamics
@@ -118,7 +118,7 @@ def test_recovers_tool_force_underwater_20_random_configurations(tool_name):
     p_tool_P = X_6G.translation() + R_6G @ np.asarray(config.p_GP_contact_m)
     X_V0 = plant.GetFrameByName("arm_mount", vehicle).GetFixedPoseInBodyFrame()
     rng = np.random.default_rng(20240601)
-    worst_force, worst_wrench, worst_seed = 0.0, 0.0, 0.0
+    worst_force, worst_wrench, worst_paper = 0.0, 0.0, 0.0
     for _ in range(N_CASES):
         lo, hi = PUMA560_QLIM_rad[:, 0], PUMA560_QLIM_rad[:, 1]
         q = lo + (hi - lo) * (0.15 + 0.7 * rng.random(6))
@@ -136,7 +136,7 @@ def test_recovers_tool_force_underwater_20_random_configurations(tool_name):
         vdot = _forward(plant, context, arm, tool, hydro, u, -F_imp_W, p_tool_P)
 
         shaft = u - reflected * vdot[arm_v]
-        F_G, F_W, wrench_C, M_ez, _ = estimator.estimate(
+        F_G, F_W, wrench_C, M_ez, *_ = estimator.estimate(
             plant.GetPositionsAndVelocities(context), shaft, vdot[arm_v], vdot[:6])
         assert np.linalg.norm(F_W - F_imp_W) < 0.02 * np.linalg.norm(F_imp_W)
         R_WG = plant.GetFrameByName("tool_tip").CalcPoseInWorld(context).rotation()
@@ -144,11 +144,11 @@ def test_recovers_tool_force_underwater_20_random_configurations(tool_name):
                                    atol=0.02 * np.linalg.norm(F_imp_W))
         worst_force = max(worst_force, np.linalg.norm(F_W - F_imp_W) / np.linalg.norm(F_imp_W))
 
-        # The seed's closed form (joints 1-4) agrees with the pseudo-inverse over all six.
-        F_seed_G = seed_tool_force_first_four_joints(q, M_ez, p_tool_P, R_6G)
+        # The paper's closed form (joints 1-4) agrees with the pseudo-inverse over all six.
+        F_paper_G = paper_tool_force_first_four_joints(q, M_ez, p_tool_P, R_6G)
         if np.linalg.cond(puma_first_four_torque_map(q, p_tool_P, R_6G)) < 50.0:
-            assert np.linalg.norm(F_seed_G - F_G) < 0.02 * np.linalg.norm(F_G)
-            worst_seed = max(worst_seed, np.linalg.norm(F_seed_G - F_G) / np.linalg.norm(F_G))
+            assert np.linalg.norm(F_paper_G - F_G) < 0.02 * np.linalg.norm(F_G)
+            worst_paper = max(worst_paper, np.linalg.norm(F_paper_G - F_G) / np.linalg.norm(F_G))
 
         # Arm on vehicle = minus the weld's reaction on the arm, carried to the CB, in V.
         reaction = plant.get_reaction_forces_output_port().Eval(context)[int(weld.index())]
@@ -161,7 +161,7 @@ def test_recovers_tool_force_underwater_20_random_configurations(tool_name):
         assert np.max(err[3:]) < 0.01 * np.linalg.norm(f_V) + 1e-6
         assert np.max(err[:3]) < 0.01 * np.linalg.norm(m_V) + 1e-6
         worst_wrench = max(worst_wrench, np.max(err[3:]) / np.linalg.norm(f_V))
-    print(f"worst force error {100 * worst_force:.3g} %, seed-form {100 * worst_seed:.3g} %, "
+    print(f"worst force error {100 * worst_force:.3g} %, paper-form {100 * worst_paper:.3g} %, "
           f"vehicle wrench {100 * worst_wrench:.3g} %")
 
 
@@ -200,12 +200,12 @@ def test_damped_pseudo_inverse_exact_when_well_conditioned_and_bounded_when_sing
     assert x[1] == 0.0
 
 
-def test_seed_closed_form_known_force():
+def test_paper_closed_form_known_force():
     """Joint torques of a known force, computed by hand from the DH frames, give it back."""
     q = np.array([0.4, -0.3, 0.8, 0.5, 0.7, -0.2])
     F_G = np.array([12.0, -7.0, 55.0])
     B = puma_first_four_torque_map(q, P_6G_m)
-    F_back = seed_tool_force_first_four_joints(q, B @ F_G, P_6G_m)
+    F_back = paper_tool_force_first_four_joints(q, B @ F_G, P_6G_m)
     np.testing.assert_allclose(F_back, F_G, rtol=1e-9)
     # q = 0, force along world z (= frame-0 z) at the tool: joint 1's axis is z, so
     # no torque on it; joint 2 carries the lever a2 (+ a3) in the horizontal plane.

@@ -201,10 +201,11 @@ def test_sensor_variant_is_true_shaft_torque_plus_seeded_noise():
         TorqueObserver(TorqueObserverConfig(kind="kalman"), drives)
 
 
-def _sensor_samples(seed: int, steps: int = 5) -> np.ndarray:
-    sensor = TorqueObserver(TorqueObserverConfig(kind="sensor"), JointDrivesConfig(), seed=seed)
-    context = sensor.CreateDefaultContext()
-    sensor.GetInputPort("shaft_torque").FixValue(context, np.zeros(6))
+def _sensor_samples(sensor: TorqueObserver, steps: int = 5, context=None) -> np.ndarray:
+    """The sensor's output at 0, 1, … ms on a zero shaft torque: its noise."""
+    if context is None:
+        context = sensor.CreateDefaultContext()
+        sensor.GetInputPort("shaft_torque").FixValue(context, np.zeros(6))
     simulator = Simulator(sensor, context)
     samples = []
     for k in range(steps):
@@ -213,9 +214,31 @@ def _sensor_samples(seed: int, steps: int = 5) -> np.ndarray:
     return np.array(samples)
 
 
+def _sensor(seed: int) -> TorqueObserver:
+    return TorqueObserver(TorqueObserverConfig(kind="sensor"), JointDrivesConfig(), seed=seed)
+
+
 def test_sensor_noise_follows_the_seed():
-    np.testing.assert_array_equal(_sensor_samples(3), _sensor_samples(3))
-    assert not np.allclose(_sensor_samples(3), _sensor_samples(4))
+    np.testing.assert_array_equal(_sensor_samples(_sensor(3)), _sensor_samples(_sensor(3)))
+    assert not np.allclose(_sensor_samples(_sensor(3)), _sensor_samples(_sensor(4)))
+
+
+def test_sensor_noise_is_a_function_of_the_context_alone():
+    """One system, two simulations one after the other, and a context copied mid-run:
+    the same noise each time (nothing is drawn from state kept on the system)."""
+    sensor = _sensor(3)
+    first = _sensor_samples(sensor, 8)
+    np.testing.assert_array_equal(_sensor_samples(sensor, 8), first)
+    context = sensor.CreateDefaultContext()
+    sensor.GetInputPort("shaft_torque").FixValue(context, np.zeros(6))
+    Simulator(sensor, context).AdvanceTo(4e-3)
+    copy = context.Clone()
+    Simulator(sensor, copy).AdvanceTo(7e-3)
+    np.testing.assert_array_equal(
+        sensor.GetOutputPort("tau_load_observed").Eval(copy), first[7])
+    # The noise of a sample is that of its step, whatever ran before (AdvanceTo(5 ms)
+    # stops before the update at 5 ms: the output holds the 4 ms sample).
+    np.testing.assert_array_equal(first[5], sensor.sensor_noise(4))
 
 
 def test_diagram_passes_the_scenario_seed_to_the_torque_sensor():
@@ -224,6 +247,11 @@ def test_diagram_passes_the_scenario_seed_to_the_torque_sensor():
 
     scenario = load_scenario("barrel_cleaning", ["seed=5", "observer.kind=sensor"])
     sensor = make_diagram(scenario).GetSubsystemByName("torque_observer")
-    expected = TorqueObserver(TorqueObserverConfig(kind="sensor"), JointDrivesConfig(), seed=5)
-    np.testing.assert_array_equal(sensor._rng.standard_normal(6),
-                                  expected._rng.standard_normal(6))
+    np.testing.assert_array_equal(_sensor_samples(sensor), _sensor_samples(_sensor(5)))
+    assert not np.allclose(_sensor_samples(sensor), _sensor_samples(_sensor(4)))
+
+
+def test_lag_bandwidth_is_the_observers_gain_and_none_for_the_sensor():
+    observer = TorqueObserver(TorqueObserverConfig(bandwidth_radps=45.0), JointDrivesConfig())
+    assert observer.lag_bandwidth_radps == 45.0
+    assert _sensor(0).lag_bandwidth_radps == 0.0

@@ -261,13 +261,14 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     """The seed's position-force control: path → force PID → double correction + IK + servo
     → drives → plant; torque observer → underwater inverse dynamics → force estimate and
     the arm's wrench on the vehicle (fed forward to the stabiliser)."""
-    from uuv_drake.control.arm_controller import ArmController, make_arm_model
+    from uuv_drake.control.arm_controller import ArmController
     from uuv_drake.control.force_estimator import ForceEstimator, link_hydrodynamics_from
     from uuv_drake.control.force_pid import ForcePid
     from uuv_drake.control.torque_observer import TorqueObserver
     from uuv_drake.errors import ScenarioError
     from uuv_drake.planning.planner import PathPlanner
     from uuv_drake.planning.trajectory import ToolTrajectorySource
+    from uuv_drake.plant.arm_model import make_arm_model
     from uuv_drake.plant.contact_truth import ArmBaseWrenchTruth, ToolContactTruth
     from uuv_drake.plant.drives import JointDrives
 
@@ -315,16 +316,11 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     observer = builder.AddSystem(TorqueObserver(scenario.observer, scenario.drives,
                                                   seed=scenario.seed))
     observer.set_name("torque_observer")
-    import dataclasses
-
-    # The model torques get the observer's own lag (0 for a shaft sensor: no lag).
-    estimator_config = dataclasses.replace(
-        scenario.force_estimator,
-        model_filter_bandwidth_radps=(scenario.observer.bandwidth_radps
-                                      if scenario.observer.kind == "observer" else 0.0))
+    # The model torques get the observer's own lag (none for a shaft sensor).
     estimator = builder.AddSystem(ForceEstimator(
-        plant, estimator_config,
-        link_hydrodynamics_from(hydro, plant, scenario.hydrodynamics.link_model_names)))
+        plant, scenario.force_estimator,
+        link_hydrodynamics_from(hydro, plant, scenario.hydrodynamics.link_model_names),
+        model_filter_bandwidth_radps=observer.lag_bandwidth_radps))
     estimator.set_name("force_estimator")
     force_pid = builder.AddSystem(ForcePid(scenario.force_pid))
     force_pid.set_name("force_pid")

@@ -1,6 +1,6 @@
 """Contact force at the tool from the shaft load torques, and the arm's wrench on the vehicle.
 
-The seed's stage two (eq. 4-5 and the F_M, M_M expression). On each output
+The paper's stage two (eq. 4-5 and the F_M, M_M expression). On each output
 shaft the load torque splits as M_dz = M_wz + M_ez:
 
 * M_wz, the torque the links' own motion and the water ask of the drive, comes
@@ -14,13 +14,18 @@ shaft the load torque splits as M_dz = M_wz + M_ez:
 * M_ez = M_dz - M_wz is then due to the contact alone: M_ez = J_Pᵀ F_imp, J_P the
   Jacobian of the tool point P (default the tip sphere's contact point on the
   tool axis) with respect to the arm's joint velocities, F_imp the force of the
-  tool ON THE OBJECT (= -F_e, the surface's reaction in the seed).
+  tool ON THE OBJECT (= -F_e, the surface's reaction in the paper).
 
-F_imp is recovered through the damped pseudo-inverse of J_Pᵀ (``model``
-'force': 6 equations, 3 unknowns; 'wrench': the 6x6 spatial Jacobian, force
-and moment at P, for contacts with friction moments), with damping that fades
-in only where the smallest singular value of J_Pᵀ drops below a threshold.
-:mod:`uuv_drake.control.puma_force` gives the seed's closed form from joints 1-4.
+F_imp is recovered through the damped pseudo-inverse of J_Pᵀ (6 equations, 3
+unknowns: a pure force at P), with damping that fades in only where the
+smallest singular value of J_Pᵀ drops below a threshold.
+:mod:`uuv_drake.control.puma_force` gives the paper's closed form from joints 1-4.
+
+The model part M_wz passes through the torque observer's own first-order lag
+(``model_filter_bandwidth_radps``, the observer's K_O; none for a shaft sensor)
+before it is subtracted: an instantaneous M_wz taken from a lagged M̂_dz would
+leave the lag's error of every inertial torque in the force estimate, and,
+through the force loop, in the commanded accelerations that make it.
 
 The arm's wrench on the vehicle, F_M and M_M at the centre of buoyancy C, is
 the reaction at the arm base: the same inverse dynamics, run with the
@@ -30,11 +35,12 @@ arm to move it so (arm dynamics, gravity, buoyancy, drag, added mass); minus
 that, plus the contact force transported through the vehicle's columns of
 J_P, is what the arm does to the vehicle. The vehicle's acceleration is taken
 from ``vehicle_acceleration`` (zero, i.e. hover, when unconnected). With the
-arm's base welded to the world (test rigs) that output is zero.
+arm's base welded to the world (test rigs) that output is zero. V's origin is
+C (docs/conventions.md), so the wrench about V's origin is the wrench about C.
 
-Per step: one ``SetPositionsAndVelocities``, one force-element pass, one
-inverse dynamics, one Jacobian, a 3x3 or 6x6 solve, and the hydrodynamic callable
-(the expensive part; every ``hydro_period_s``, its generalized forces held between).
+Per step: one ``SetPositionsAndVelocities``, the hydrodynamic callable (the
+expensive part), one force-element pass, one inverse dynamics, one Jacobian and
+a 3x3 solve.
 """
 
 # ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
@@ -44,12 +50,14 @@ inverse dynamics, one Jacobian, a 3x3 or 6x6 solve, and the hydrodynamic callabl
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, MultibodyForces, SpatialInertia
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from uuv_drake.plant.arm_model import ARM_MODEL_NAME, TOOL_FRAME, TOOL_MODEL_NAME
 from uuv_drake.plant.drives import ARM_JOINT_NAMES, arm_actuators
 from uuv_drake.schema import param
 
@@ -61,48 +69,21 @@ LinkHydrodynamics = Callable[[Context, np.ndarray, MultibodyForces], None]
 
 @dataclasses.dataclass
 class ForceEstimatorConfig:
-    """Force estimation from the arm's load torques (seed eq. 4-5 and F_M, M_M)."""
+    """Force estimation from the arm's load torques (the paper's eq. 4-5 and F_M, M_M)."""
 
     enabled: bool = param(True)
     """False: the outputs stay zero."""
-    arm_model_instance: str = param("puma560")
-    tool_model_instance: str = param("tool")
-    tool_frame: str = param("tool_tip")
-    """The tool frame G (centre of the tip sphere, +z = approach direction)."""
     p_GP_contact_m: list[float] = param([0.0, 0.0, 0.025], "m", length=3)
     """Point P of the tool where the contact force is taken to act, in G [m]; default: the
     tip sphere's surface on its axis (tip radius of models/tool*.sdf), where a tool held
     normal to the surface touches it."""
-    model: str = param("force", choices=("force", "wrench"))
-    """'force' (pure force at P, least squares over the 6 joints) or 'wrench' (force +
-    moment at P, square 6x6)."""
     singular_value_threshold: float = param(0.05, "m", ge=0)
-    """Damping fades in when the smallest singular value of J_Pᵀ falls below this
-    [m for 'force'; mixed m, - for 'wrench']. For 'wrench' use about 0.01 (with
-    max_damping 0.005): the Puma's 6x6 Jacobian has singular values of a few 0.01 over
-    much of its workspace, where 0.05 would damp and so bias the estimate."""
+    """Damping fades in when the smallest singular value of J_Pᵀ falls below this [m]."""
     max_damping: float = param(0.02, "m", ge=0)
-    """Damping factor lambda at a singular value of zero (same units)."""
+    """Damping factor lambda at a singular value of zero [m]."""
     period_s: float = param(1e-3, "s", gt=0)
-    """Update period [s]."""
-    hydro_period_s: float = param(1e-3, "s", gt=0)
-    """Period at which the links' hydrodynamic generalized forces are recomputed and then
-    held [s] (a multiple of period_s). Held for 10 ms (the old default, to save the
-    force law's ~150 us per call), their added-mass and drag terms lagged the arm's
-    motion by 5 ms on average: on barrel_cleaning that lag, inside the force loop, made
-    the tool-on-surface mode ring at 22-26 Hz (the longitudinal 90 N segment at 23 %
-    RMS with the observer at 50 rad/s and ki 3e-3; 1.4 % with 1 ms) and capped the
-    force loop's gains."""
-    model_filter_bandwidth_radps: float = param(50.0, "rad/s", ge=0)
-    """The model part M_wz (inverse dynamics, gravity, water) passes through the same
-    first-order lag as the torque observer's M̂_dz (its bandwidth K_O) before the two are
-    subtracted [rad/s]; 0 = no filter (for the sensor variant). Subtracting an
-    instantaneous M_wz from a lagged M̂_dz leaves the lag's error of every inertial
-    torque in the force estimate — and, through the force loop, in the commanded
-    accelerations that make it: matched filtering removes that loop."""
-    p_VC_m: list[float] = param([0.0, 0.0, 0.0], "m", length=3)
-    """Centre of buoyancy C in the vehicle body frame V [m] (V's origin is at C by
-    the conventions; nonzero only for a hull whose frame is elsewhere)."""
+    """Update period [s]; the links' hydrodynamic forces are recomputed every period (held
+    longer, their added-mass and drag terms lag the arm's motion inside the force loop)."""
     vehicle_acceleration_source: str = param("none", choices=("none", "imu", "plant"))
     """Where the inverse dynamics gets the hull's acceleration (the arm's base moves with
     it): 'none' (hover: zero), 'imu' (the navigation filter's IMU, linear acceleration
@@ -111,8 +92,28 @@ class ForceEstimatorConfig:
     setpoint_lag_s: float = param(0.05, "s", ge=0)
     """The force loop's lag behind its setpoint, as a first-order time constant [s]: the
     contact force predicted from ``F_setpoint_W`` (for ``wrench_contact_predicted_C``)
-    is the setpoint through this lag. 0.05–0.08 s fits the barrel runs' press and
-    release ramps best (3.1 N RMS against 3.8 N for the bare setpoint)."""
+    is the setpoint through this lag, which fits the barrel runs' press and release
+    ramps."""
+
+
+class ForceEstimate(NamedTuple):
+    """One estimate (:meth:`ForceEstimator.estimate`), at the state it was made at."""
+
+    F_G: np.ndarray
+    """(3,) force of the tool on the object, in G [N]."""
+    F_W: np.ndarray
+    """(3,) the same in W [N]."""
+    wrench_arm_on_vehicle_C: np.ndarray
+    """(6,) [M_M; F_M] the arm (contact included) exerts on the vehicle, about C in V [N m, N]
+    (zeros with the arm's base welded to the world)."""
+    M_ez: np.ndarray
+    """(6,) the contact's share of the load torques [N m]."""
+    tau_model: np.ndarray
+    """(nv,) the model torques M_wz as subtracted (through ``tau_id_filter``) [N m, N]."""
+    J_P: np.ndarray
+    """(3, nv) translational Jacobian of the contact point P (w.r.t. v, in W)."""
+    R_WV: np.ndarray
+    """(3, 3) the vehicle's attitude (identity with the base welded)."""
 
 
 def _smallest_eigenvalue_3x3(S: np.ndarray) -> float:
@@ -225,29 +226,33 @@ class ForceEstimator(LeafSystem):
         plant: MultibodyPlant,
         config: ForceEstimatorConfig,
         link_hydrodynamics: LinkHydrodynamics | None = None,
+        *,
+        model_filter_bandwidth_radps: float = 0.0,
     ):
-        """``plant`` is only read (a context of its own is made); ``link_hydrodynamics``
-        adds the arm links' water forces (None: the estimator works in air)."""
+        """``plant`` is only read (a context of its own is made); it holds the arm and tool
+        of :func:`uuv_drake.plant.arm_model.add_arm`. ``link_hydrodynamics`` adds the arm
+        links' water forces (None: the estimator works in air).
+        ``model_filter_bandwidth_radps``: the torque observer's K_O, the first-order lag the
+        model torques pass through before the subtraction (see the module docstring;
+        :attr:`uuv_drake.control.torque_observer.TorqueObserver.lag_bandwidth_radps`)
+        [rad/s]; 0 = none (a shaft sensor, or the estimator on its own)."""
         super().__init__()
-        if config.model not in ("force", "wrench"):
-            raise ValueError(f"ForceEstimatorConfig.model '{config.model}': use 'force' or 'wrench'")
         self._plant = plant
         self._config = config
         self._hydro = link_hydrodynamics
+        # Scratch: every call sets the context's state and these forces before use.
         self._context = plant.CreateDefaultContext()
         self._forces = MultibodyForces(plant)
         self._hydro_forces = MultibodyForces(plant)
         nv = plant.num_velocities()
-        self._hydro_every = max(1, round(config.hydro_period_s / config.period_s))
-        self._vdot = np.zeros(nv)
-        arm = plant.GetModelInstanceByName(config.arm_model_instance)
-        tool = plant.GetModelInstanceByName(config.tool_model_instance)
+        arm = plant.GetModelInstanceByName(ARM_MODEL_NAME)
+        tool = plant.GetModelInstanceByName(TOOL_MODEL_NAME)
         self._arm_v = np.array(
             [plant.GetJointByName(name, arm).velocity_start() for name in ARM_JOINT_NAMES]
         )
         for actuator in arm_actuators(plant, arm):
             actuator.SetRotorInertia(self._context, 0.0)
-        self._frame_G = plant.GetFrameByName(config.tool_frame, tool)
+        self._frame_G = plant.GetFrameByName(TOOL_FRAME, tool)
         self._p_GP = np.asarray(config.p_GP_contact_m, dtype=float).reshape(3, 1)
         self._world = plant.world_frame()
         self._wrt = JacobianWrtVariable.kV
@@ -255,9 +260,6 @@ class ForceEstimator(LeafSystem):
         if self._vehicle is not None:
             start = self._vehicle.floating_velocities_start_in_v()
             self._vehicle_v = np.arange(start, start + 6)
-        self._p_VC = np.asarray(config.p_VC_m, dtype=float)
-        self._J_P = np.zeros((3, nv))  # of the last estimate: P's translational Jacobian
-        self._R_WV = np.eye(3)  # ... and the vehicle's attitude
 
         self._tau_load = self.DeclareVectorInputPort(name="tau_load_observed", size=6)
         self._state = self.DeclareVectorInputPort(
@@ -277,11 +279,10 @@ class ForceEstimator(LeafSystem):
         self._setpoint_alpha = (
             1.0 if config.setpoint_lag_s <= 0 else
             1.0 - np.exp(-config.period_s / config.setpoint_lag_s))
-        self._tau_hydro = self.DeclareDiscreteState(nv)
         self._tau_id_filtered = self.DeclareDiscreteState(nv)
         self._filter_alpha = (
-            1.0 if config.model_filter_bandwidth_radps <= 0 else
-            1.0 - np.exp(-config.model_filter_bandwidth_radps * config.period_s))
+            1.0 if model_filter_bandwidth_radps <= 0 else
+            1.0 - np.exp(-model_filter_bandwidth_radps * config.period_s))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=config.period_s, offset_sec=0.0, update=self._update
         )
@@ -321,29 +322,25 @@ class ForceEstimator(LeafSystem):
         tau_load: np.ndarray,
         vdot_arm: np.ndarray,
         vehicle_acceleration: np.ndarray | None = None,
-        tau_hydro: np.ndarray | None = None,
-        tau_id_filter=None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One estimate: (F_G, F_W, wrench_arm_on_vehicle_C, M_ez, tau_hydro).
+        tau_id_filter: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> ForceEstimate:
+        """One estimate at the plant state ``state`` (see :class:`ForceEstimate`).
 
-        ``tau_hydro`` (nv,): the links' hydrodynamic generalized forces to use; None:
-        compute them now (and return them, for holding). ``tau_id_filter``: applied to
-        the model torques (nv,) before the subtraction (the system's matched lag; None
-        for an instantaneous estimate). See the class docstring.
+        ``tau_id_filter``: applied to the model torques (nv,) before the subtraction (the
+        system's matched lag; None for an instantaneous estimate). See the class docstring.
         """
         plant, context, forces = self._plant, self._context, self._forces
         plant.SetPositionsAndVelocities(context, state)
-        vdot = self._vdot
+        vdot = np.zeros(plant.num_velocities())
         vdot[self._arm_v] = vdot_arm
         if self._vehicle is not None:
             vdot[self._vehicle_v] = 0.0 if vehicle_acceleration is None else vehicle_acceleration
-        if tau_hydro is None:
-            if self._hydro is None:
-                tau_hydro = np.zeros(plant.num_velocities())
-            else:
-                self._hydro_forces.SetZero()
-                self._hydro(context, vdot, self._hydro_forces)
-                tau_hydro = plant.CalcGeneralizedForces(context, self._hydro_forces)
+        if self._hydro is None:
+            tau_hydro = np.zeros(plant.num_velocities())
+        else:
+            self._hydro_forces.SetZero()
+            self._hydro(context, vdot, self._hydro_forces)
+            tau_hydro = plant.CalcGeneralizedForces(context, self._hydro_forces)
         plant.CalcForceElementsContribution(context, forces)
         forces.mutable_generalized_forces()[:] += tau_hydro
         tau_id = plant.CalcInverseDynamics(context, vdot, forces)
@@ -352,58 +349,33 @@ class ForceEstimator(LeafSystem):
         M_ez = np.asarray(tau_load) - tau_id[self._arm_v]
 
         cfg = self._config
-        if cfg.model == "force":
-            J = plant.CalcJacobianTranslationalVelocity(
-                context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
-            )
-            F_W = damped_pseudo_inverse_solve(
-                J[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
-            )
-            w_imp = F_W
-            self._J_P = J
-        else:
-            J = plant.CalcJacobianSpatialVelocity(
-                context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
-            )
-            w_imp = damped_pseudo_inverse_solve(
-                J[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
-            )
-            F_W = w_imp[3:]
-            self._J_P = J[3:]
+        J_P = plant.CalcJacobianTranslationalVelocity(
+            context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
+        )
+        F_W = damped_pseudo_inverse_solve(
+            J_P[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
+        )
         R_WG = self._frame_G.CalcPoseInWorld(context).rotation().matrix()
         F_G = R_WG.T @ F_W
 
         wrench_C = np.zeros(6)
+        R_WV = np.eye(3)
         if self._vehicle is not None:
             # Vehicle on arm = tau_id's floating-joint rows (massless vehicle, contact
             # not applied); arm on vehicle is minus that, plus the tool's push on the
             # object carried back to the vehicle (minus J_Vᵀ F_imp). [m; f] about Vo, in W.
             R_WV = plant.EvalBodyPoseInWorld(context, self._vehicle).rotation().matrix()
-            self._R_WV = R_WV
-            wrench_C = self._about_C(-tau_id[self._vehicle_v] - J[:, self._vehicle_v].T @ w_imp,
-                                     R_WV)
-        return F_G, F_W, wrench_C, M_ez, tau_hydro
+            wrench_C = _in_V(-tau_id[self._vehicle_v] - J_P[:, self._vehicle_v].T @ F_W, R_WV)
+        return ForceEstimate(F_G, F_W, wrench_C, M_ez, tau_id, J_P, R_WV)
 
-    def contact_wrench_on_vehicle_C(self, F_W: np.ndarray) -> np.ndarray:
+    def contact_wrench_on_vehicle_C(self, estimate: ForceEstimate, F_W: np.ndarray
+                                    ) -> np.ndarray:
         """The wrench on the vehicle, [m; f] about C in V, of the tool pushing F_W at P,
-        in the configuration of the last ``estimate`` (zeros with the base welded)."""
+        in the configuration of ``estimate`` (zeros with the base welded)."""
         if self._vehicle is None:
             return np.zeros(6)
-        J_V = self._J_P[:, self._vehicle_v]  # the last estimate's Jacobian and pose
-        return self._about_C(-J_V.T @ np.asarray(F_W, dtype=float), self._R_WV)
-
-    def _about_C(self, w_W: np.ndarray, R_WV: np.ndarray) -> np.ndarray:
-        """[m; f] about Vo in W → [m; f] about C in V."""
-        m_V = R_WV.T @ w_W[:3]
-        f_V = R_WV.T @ w_W[3:]
-        p = self._p_VC
-        wrench_C = np.empty(6)
-        # p x f by hand: np.cross costs ~20 us per call.
-        wrench_C[0] = m_V[0] - (p[1] * f_V[2] - p[2] * f_V[1])
-        wrench_C[1] = m_V[1] - (p[2] * f_V[0] - p[0] * f_V[2])
-        wrench_C[2] = m_V[2] - (p[0] * f_V[1] - p[1] * f_V[0])
-        wrench_C[3:] = f_V
-        return wrench_C
+        J_V = estimate.J_P[:, self._vehicle_v]
+        return _in_V(-J_V.T @ np.asarray(F_W, dtype=float), estimate.R_WV)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         if not self._config.enabled:
@@ -422,33 +394,32 @@ class ForceEstimator(LeafSystem):
             if self._vehicle_acceleration.HasValue(context)
             else None
         )
-        step = round(context.get_time() / self._config.period_s)
-        held = None
-        if step % self._hydro_every != 0:
-            held = context.get_discrete_state(self._tau_hydro).get_value()
         previous = context.get_discrete_state(self._tau_id_filtered).get_value()
-        started = step > 0
+        started = round(context.get_time() / self._config.period_s) > 0
         alpha = self._filter_alpha
-        filtered = {}
 
         def matched_lag(tau_id: np.ndarray) -> np.ndarray:
             # The observer starts at the drives' static balance; so does this filter.
-            out = previous + alpha * (tau_id - previous) if started else tau_id.copy()
-            filtered["tau_id"] = out
-            return out
+            return previous + alpha * (tau_id - previous) if started else tau_id.copy()
 
-        F_G, F_W, wrench_C, _, tau_hydro = self.estimate(
-            self._state.Eval(context), self._tau_load.Eval(context), vdot_arm, vehicle_acc, held,
-            tau_id_filter=matched_lag,
-        )
+        estimate = self.estimate(self._state.Eval(context), self._tau_load.Eval(context),
+                                 vdot_arm, vehicle_acc, tau_id_filter=matched_lag)
         if self._F_setpoint.HasValue(context):
             F_predicted = context.get_discrete_state(self._F_predicted).get_value()
             F_predicted = F_predicted + self._setpoint_alpha * (
                 self._F_setpoint.Eval(context) - F_predicted)
             state.set_value(self._F_predicted, F_predicted)
-            state.set_value(self._wrench_predicted, self.contact_wrench_on_vehicle_C(F_predicted))
-        state.set_value(self._tau_id_filtered, filtered["tau_id"])
-        state.set_value(self._tau_hydro, tau_hydro)
-        state.set_value(self._F_G, F_G)
-        state.set_value(self._F_W, F_W)
-        state.set_value(self._wrench, wrench_C)
+            state.set_value(self._wrench_predicted,
+                            self.contact_wrench_on_vehicle_C(estimate, F_predicted))
+        state.set_value(self._tau_id_filtered, estimate.tau_model)
+        state.set_value(self._F_G, estimate.F_G)
+        state.set_value(self._F_W, estimate.F_W)
+        state.set_value(self._wrench, estimate.wrench_arm_on_vehicle_C)
+
+
+def _in_V(w_W: np.ndarray, R_WV: np.ndarray) -> np.ndarray:
+    """[m; f] about V's origin (= C) in W → in V."""
+    wrench_V = np.empty(6)
+    wrench_V[:3] = R_WV.T @ w_W[:3]
+    wrench_V[3:] = R_WV.T @ w_W[3:]
+    return wrench_V

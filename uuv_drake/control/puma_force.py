@@ -1,6 +1,6 @@
-"""The seed's closed-form tool force from the PUMA's first four joint torques, eq. (4)-(5).
+"""The paper's closed-form tool force from the PUMA's first four joint torques, eq. (4)-(5).
 
-The seed (Konoplin et al.) recovers the force the object exerts on the tool,
+The paper (Konoplin et al.) recovers the force the object exerts on the tool,
 ``F_e`` in the tool frame G, from the external joint torques ``M_ez`` of the
 first four PUMA joints (three positioning joints and one orienting joint):
 the force at the tool gives, at joint i, the moment
@@ -10,7 +10,7 @@ the force at the tool gives, at joint i, the moment
 (p_iG from the joint-i axis to the tool, A_iG the rotation from G to the
 axis frame), whose component along the joint axis is what the drive feels;
 collecting those components for joints 1...4 and solving for the three
-components of F_G gives eq. (5). The printed eq. (5) is garbled in the seed's
+components of F_G gives eq. (5). The printed eq. (5) is garbled in the paper's
 text and was written for the paper's own Fig. 4 layout (in which joints 2, 3
 and 4 are parallel, hence its c234 = cos(q2 + q3 + q4)); the same derivation
 is carried out here for the standard-DH Puma 560 of ``models/puma560.sdf``
@@ -33,8 +33,8 @@ import numpy as np
 
 from uuv_drake.plant.puma import puma_fk
 
-NUM_SEED_JOINTS = 4
-"""The seed's eq. (5) uses joints 1...4 (three positioning, one orienting)."""
+NUM_PAPER_JOINTS = 4
+"""The paper's eq. (5) uses joints 1...4 (three positioning, one orienting)."""
 
 
 def puma_first_four_torque_map(
@@ -57,8 +57,8 @@ def puma_first_four_torque_map(
     X_06 = frames[6]
     R_0G = X_06[:3, :3] if R_6G is None else X_06[:3, :3] @ np.asarray(R_6G)
     p_0P = X_06[:3, :3] @ np.asarray(p_6P, dtype=float) + X_06[:3, 3]
-    B = np.empty((NUM_SEED_JOINTS, 3))
-    for i in range(NUM_SEED_JOINTS):
+    B = np.empty((NUM_PAPER_JOINTS, 3))
+    for i in range(NUM_PAPER_JOINTS):
         z_axis = frames[i][:3, 2]
         lever = p_0P - frames[i][:3, 3]
         # z · (r x R F) = (z x r) · R F, so the row is (z x r)ᵀ R_0G.
@@ -66,7 +66,7 @@ def puma_first_four_torque_map(
     return B
 
 
-def seed_tool_force_first_four_joints(
+def paper_tool_force_first_four_joints(
     q: np.ndarray,
     M_ez_first_four: np.ndarray,
     p_6P: np.ndarray,
@@ -87,5 +87,5 @@ def seed_tool_force_first_four_joints(
         :func:`puma_first_four_torque_map`.
     """
     B = puma_first_four_torque_map(q, p_6P, R_6G)
-    tau = np.asarray(M_ez_first_four, dtype=float)[:NUM_SEED_JOINTS]
+    tau = np.asarray(M_ez_first_four, dtype=float)[:NUM_PAPER_JOINTS]
     return np.linalg.solve(B.T @ B, B.T @ tau)

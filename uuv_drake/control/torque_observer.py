@@ -1,6 +1,6 @@
 """Load torque M_dz on each arm output shaft: drive load-torque observer or shaft sensor.
 
-The seed measures M_dz "with a simple one-component sensor or a drive
+The paper measures M_dz "with a simple one-component sensor or a drive
 load-torque observer". Both are here (``TorqueObserverConfig.kind``):
 
 ``observer`` — a generalised-momentum observer of the *drive* subsystem, one
@@ -15,7 +15,7 @@ obeys dM̂_dz/dt = K_O (M_dz - M̂_dz): a first-order lag of bandwidth K_O on th
 true load torque, whatever the arm, the vehicle or the water do. This is the
 GMO r = K_O[p - p_0 - ∫(τ + Cᵀq̇ - g + r)dt] with the drive as the "robot"
 (C = 0, g = 0, r = -M_dz), chosen over the arm rows of the full floating-base
-dynamics because (i) it yields M_dz, the quantity of the seed's split
+dynamics because (i) it yields M_dz, the quantity of the paper's split
 M_dz = M_wz + M_ez, whose model part M_wz the ForceEstimator computes from the
 underwater inverse dynamics — a full-model GMO would already subtract a model
 of the links and water and leave nothing for it; (ii) it needs no model of the
@@ -29,7 +29,10 @@ a = 1 - exp(-K_O h), the exact discretisation of the lag.
 
 ``sensor`` — a one-axis torque sensor on each output shaft: the true shaft
 torque (``JointDrives.shaft_torque``) sampled at ``period_s`` plus white
-Gaussian noise (seeded).
+Gaussian noise. The noise of sample k is drawn from
+``np.random.default_rng([seed, k])``: a pure function of the seed and the sample
+index, so every simulation of the diagram, and every copy of a context, sees the
+same noise.
 """
 
 # ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
@@ -51,12 +54,13 @@ class TorqueObserverConfig:
 
     kind: str = param("observer", choices=("observer", "sensor"))
     """'observer' (drive load-torque / momentum observer) or 'sensor' (shaft sensor + noise)."""
-    bandwidth_radps: float = param(50.0, "rad/s", gt=0)
-    """Observer gain K_O: the estimate lags the load torque with time constant 1/K_O [rad/s]."""
+    bandwidth_radps: float = param(40.0, "rad/s", gt=0)
+    """Observer gain K_O: the estimate lags the load torque with time constant 1/K_O [rad/s].
+    Faster, its estimate lets the tool-on-surface contact mode (22-26 Hz) ring through the
+    force loop; slower, the force estimate and the arm's wrench fed to the stabiliser
+    lag the ramps."""
     period_s: float = param(1e-3, "s", gt=0)
     """Update period [s]."""
-    initialize_to_command: bool = param(True)
-    """Start the observer at M̂_dz = u(0) (the drive in static balance) rather than zero."""
     sensor_noise_std_Nm: list[float] = param([0.2, 0.4, 0.2, 0.05, 0.05, 0.05], "N·m", length=6,
                                              ge=0)
     """Sensor variant: standard deviation of the per-sample torque noise [N m]."""
@@ -92,8 +96,9 @@ class TorqueObserver(LeafSystem):
         if config.kind == "observer":
             self._command = self.DeclareVectorInputPort(name="motor_torque_command", size=n)
             self._arm_state = self.DeclareVectorInputPort(name="arm_state", size=2 * n)
-            # [p_{k-1}, u_{k-1}]
-            self._memory = self.DeclareDiscreteState(2 * n)
+            # The previous step's drive momentum p = N² I v and drive torque u.
+            self._momentum = self.DeclareDiscreteState(n)
+            self._drive_torque = self.DeclareDiscreteState(n)
             self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize_observer)
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=config.period_s, offset_sec=0.0, update=self._update_observer
@@ -101,37 +106,45 @@ class TorqueObserver(LeafSystem):
         else:
             self._shaft = self.DeclareVectorInputPort(name="shaft_torque", size=n)
             self._noise_std = np.asarray(config.sensor_noise_std_Nm, dtype=float)
-            self._seed = seed
-            self._rng = np.random.default_rng(seed)
-            self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize_sensor)
+            self._seed = int(seed)
+            self.DeclareInitializationDiscreteUpdateEvent(update=self._update_sensor)
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=config.period_s, offset_sec=0.0, update=self._update_sensor
             )
         self.DeclareStateOutputPort("tau_load_observed", self._estimate)
 
+    @property
+    def lag_bandwidth_radps(self) -> float:
+        """Bandwidth of the first-order lag between the true load torque and the output
+        [rad/s]: K_O for the observer, 0 (none) for the sensor. The force estimator puts
+        its model torques through the same lag."""
+        return self._config.bandwidth_radps if self._config.kind == "observer" else 0.0
+
+    def sensor_noise(self, step: int) -> np.ndarray:
+        """The sensor's noise on sample ``step`` (t = step · period_s) [N m]."""
+        rng = np.random.default_rng([self._seed, int(step)])
+        return self._noise_std * rng.standard_normal(self._n)
+
     def _initialize_observer(self, context: Context, state: DiscreteValues) -> None:
+        # The drive in static balance: M̂_dz = u(0).
         v = self._arm_state.Eval(context)[self._n :]
         u = drive_output_torque(self._command.Eval(context), v, self._drives)
-        m0 = u if self._config.initialize_to_command else np.zeros(self._n)
-        state.set_value(self._estimate, m0)
-        state.set_value(self._memory, np.concatenate([self._reflected * v, u]))
+        state.set_value(self._estimate, u)
+        state.set_value(self._momentum, self._reflected * v)
+        state.set_value(self._drive_torque, u)
 
     def _update_observer(self, context: Context, state: DiscreteValues) -> None:
-        n = self._n
-        v = self._arm_state.Eval(context)[n:]
-        memory = context.get_discrete_state(self._memory).get_value()
+        v = self._arm_state.Eval(context)[self._n :]
+        p_previous = context.get_discrete_state(self._momentum).get_value()
+        u_previous = context.get_discrete_state(self._drive_torque).get_value()
         estimate = context.get_discrete_state(self._estimate).get_value()
         p = self._reflected * v
-        mean_load = memory[n:] - (p - memory[:n]) / self._h
+        mean_load = u_previous - (p - p_previous) / self._h
         state.set_value(self._estimate, estimate + self._alpha * (mean_load - estimate))
-        u = drive_output_torque(self._command.Eval(context), v, self._drives)
-        state.set_value(self._memory, np.concatenate([p, u]))
-
-    def _initialize_sensor(self, context: Context, state: DiscreteValues) -> None:
-        # Re-seed so that every simulation from initialisation draws the same noise.
-        self._rng = np.random.default_rng(self._seed)
-        self._update_sensor(context, state)
+        state.set_value(self._momentum, p)
+        state.set_value(self._drive_torque,
+                        drive_output_torque(self._command.Eval(context), v, self._drives))
 
     def _update_sensor(self, context: Context, state: DiscreteValues) -> None:
-        noise = self._noise_std * self._rng.standard_normal(self._n)
-        state.set_value(self._estimate, self._shaft.Eval(context) + noise)
+        step = round(context.get_time() / self._h)
+        state.set_value(self._estimate, self._shaft.Eval(context) + self.sensor_noise(step))

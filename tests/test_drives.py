@@ -16,6 +16,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from uuv_drake.plant.drives import (
     JointDrives,
     JointDrivesConfig,
+    arm_torque_limits_Nm,
     configure_joint_actuators,
     drive_friction_torque,
     drive_output_torque,
@@ -123,7 +124,7 @@ def test_the_systems_apply_the_friction_law():
     rng = np.random.default_rng(7)
     command = rng.uniform(-150.0, 150.0, 6)
     v = rng.uniform(-0.1, 0.1, 6)
-    limit = np.array(config.torque_limit_Nm)
+    limit = arm_torque_limits_Nm()
     expected = np.clip(command, -limit, limit) - drive_friction_torque(
         v, np.array(config.viscous_friction_Nms), np.array(config.coulomb_friction_Nm),
         config.coulomb_velocity_scale_radps)

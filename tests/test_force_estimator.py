@@ -33,7 +33,12 @@ from uuv_drake.control.puma_force import (
     paper_tool_force_first_four_joints,
     puma_first_four_torque_map,
 )
-from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
+from uuv_drake.plant.drives import (
+    ARM_JOINT_NAMES,
+    JointDrivesConfig,
+    arm_torque_limits_Nm,
+    configure_joint_actuators,
+)
 from uuv_drake.plant.hydro_bodies import add_hydrodynamics
 from uuv_drake.plant.hydro_config import CurrentConfig, HydrodynamicsConfig
 from uuv_drake.plant.hydrodynamics import HydrodynamicForces
@@ -130,7 +135,7 @@ def test_recovers_tool_force_underwater_20_random_configurations(tool_name):
         v[:6] = np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.1, 0.1, 3)])
         v[arm_v] = rng.uniform(-0.5, 0.5, 6)
         plant.SetVelocities(context, v)
-        u = rng.uniform(-0.5, 0.5, 6) * np.asarray(drives.torque_limit_Nm)
+        u = rng.uniform(-0.5, 0.5, 6) * arm_torque_limits_Nm()
         F_imp_W = rng.standard_normal(3)
         F_imp_W *= rng.uniform(20.0, 120.0) / np.linalg.norm(F_imp_W)
         vdot = _forward(plant, context, arm, tool, hydro, u, -F_imp_W, p_tool_P)

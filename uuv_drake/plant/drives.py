@@ -8,7 +8,8 @@ drive enter the simulation:
   (:func:`configure_joint_actuators`, called before ``Finalize``), so it sits
   in the plant's mass matrix and the plant's actuation input is the torque at
   the output shaft *before* the rotor is accelerated;
-* the torque limit (peak motor torque x N), a saturation of the command;
+* the torque limit (peak motor torque x N), a saturation of the command: the joints'
+  effort limits in ``models/puma560.sdf`` (:func:`arm_torque_limits_Nm`);
 * friction in motor and gearbox, viscous plus Coulomb, referred to the output
   shaft: tau_f = b v + tau_c tanh(v / v_s). The Coulomb term is smoothed
   with the velocity scale v_s; in a discrete plant of step h it is explicit
@@ -29,7 +30,7 @@ model and the arm controller's friction compensation call.
 
 Defaults: Corke & Armstrong-Helouvry's Puma 560 (gear ratios, rotor inertias
 200e-6 / 33e-6 kg m², motor viscous B and Coulomb Tc referred to the output
-shaft by N² and N; torque limits as in ``models/puma560.sdf``).
+shaft by N² and N; the torque limits are the arm model's).
 """
 
 # ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
@@ -37,12 +38,15 @@ shaft by N² and N; torque limits as in ``models/puma560.sdf``).
 
 
 import dataclasses
+import functools
 
 import numpy as np
+from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JointActuator, JointActuatorIndex, ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
+from uuv_drake.resources import MODELS_DIR, PACKAGE_XML
 from uuv_drake.schema import param
 
 ARM_JOINT_NAMES = tuple(f"puma_joint_{i}" for i in range(1, 7))
@@ -69,9 +73,6 @@ class JointDrivesConfig:
     """Coulomb friction referred to the output shaft, tau_c [N m]."""
     coulomb_velocity_scale_radps: float = param(0.05, "rad/s", gt=0)
     """Velocity scale v_s of the tanh-smoothed Coulomb friction [rad/s]."""
-    torque_limit_Nm: list[float] = param([97.6, 186.4, 89.4, 24.2, 20.1, 21.3], "N·m", length=6,
-                                         gt=0)
-    """Peak output-shaft torque; the command is clipped to +-this [N m]."""
 
     def reflected_inertia_kgm2(self) -> np.ndarray:
         """N² I_rotor per joint [kg m²]."""
@@ -95,11 +96,12 @@ def drive_output_torque(
 ) -> np.ndarray:
     """Torque the drive applies to the joint: clip(command, +-limit) - friction(v) [N m].
 
-    With ``config.enabled`` False the command itself (no limit, no friction).
+    ``limit`` is :func:`arm_torque_limits_Nm`. With ``config.enabled`` False the command
+    itself (no limit, no friction).
     """
     if not config.enabled:
         return np.asarray(motor_torque_command, dtype=float)
-    limit = np.asarray(config.torque_limit_Nm, dtype=float)
+    limit = arm_torque_limits_Nm()
     friction = drive_friction_torque(
         np.asarray(v, dtype=float),
         np.asarray(config.viscous_friction_Nms, dtype=float),
@@ -107,6 +109,19 @@ def drive_output_torque(
         config.coulomb_velocity_scale_radps,
     )
     return np.clip(motor_torque_command, -limit, limit) - friction
+
+
+@functools.cache
+def arm_torque_limits_Nm() -> np.ndarray:
+    """Peak output-shaft torque of each arm joint [N m]: the effort limits of the arm's
+    actuators in ``models/puma560.sdf`` (read-only array, order ``ARM_JOINT_NAMES``)."""
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    parser.package_map().AddPackageXml(str(PACKAGE_XML))
+    (arm,) = parser.AddModels(str(MODELS_DIR / "puma560.sdf"))
+    limits = np.array([actuator.effort_limit() for actuator in arm_actuators(plant, arm)])
+    limits.flags.writeable = False
+    return limits
 
 
 def arm_actuators(

@@ -9,7 +9,7 @@ The derivative acts on the measured velocity, not on the differentiated error
 (no derivative kick, no extra filter). ``w_trim`` cancels the known net
 weight/buoyancy wrench of vehicle + arm at the station attitude; ``w_arm`` is
 the wrench the arm exerts on the vehicle about the CB in V (stage 3 of the
-seed's position–force method, compensated open-loop through the thrusters).
+paper's position–force method, compensated open-loop through the thrusters).
 The wrench goes through :class:`~uuv_drake.control.allocation.ThrustAllocator`
 (saturation-aware) and the inverse thrust curve to rotor-speed commands.
 
@@ -66,7 +66,6 @@ __all__ = ["StabiliserConfig", "VehicleStabiliser", "pid_gains"]
 class StabiliserConfig:
     """Station-keeping controller, thrust allocation and feedforward."""
 
-    enabled: bool = param(True)
     update_rate_hz: float = param(100.0, "Hz", gt=0, warn_above=10000.0)
     """Rate of the control update [Hz]."""
     natural_frequency_radps: list[float] = param([0.8, 0.8, 0.8, 0.8, 0.8, 0.8], "rad/s",
@@ -76,12 +75,6 @@ class StabiliserConfig:
     """Closed-loop damping ratio per DOF (of the PD part)."""
     integral_ratio: float = param(0.15, "", ge=0)
     """ki = kp · ωn · integral_ratio (integral zero at integral_ratio · ωn)."""
-    kp: list[float] = param([], "N·m/rad ×3, N/m ×3", length=(0, 6), ge=0)
-    """Explicit proportional gains [N m/rad ×3, N/m ×3]; empty = from ωn, ζ."""
-    ki: list[float] = param([], "N·m/(rad·s) ×3, N/(m·s) ×3", length=(0, 6), ge=0)
-    """Explicit integral gains [N m/(rad s) ×3, N/(m s) ×3]; empty = from ωn, ζ."""
-    kd: list[float] = param([], "N·m·s/rad ×3, N·s/m ×3", length=(0, 6), ge=0)
-    """Explicit derivative gains [N m s/rad ×3, N s/m ×3]; empty = from ωn, ζ."""
     integral_limit: list[float] = param([60.0, 60.0, 60.0, 150.0, 150.0, 150.0],
                                         "N·m ×3, N ×3", length=6, ge=0)
     """Anti-windup: |ki ∫e| per DOF at most this [N m ×3, N ×3]."""
@@ -105,7 +98,7 @@ class StabiliserConfig:
 def pid_gains(
     config: StabiliserConfig, inertia_V: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(kp, ki, kd), each (6,), Drake order; explicit config gains win over ωn, ζ.
+    """(kp, ki, kd), each (6,), Drake order, from the per-DOF ωn and ζ (module docstring).
 
     Args:
       inertia_V: effective inertia per DOF, [Ixx Iyy Izz [kg m²], mx my mz [kg]],
@@ -114,9 +107,9 @@ def pid_gains(
     J = np.asarray(inertia_V, dtype=float).reshape(WRENCH_SIZE)
     wn = np.asarray(config.natural_frequency_radps, dtype=float)
     zeta = np.asarray(config.damping_ratio, dtype=float)
-    kp = np.asarray(config.kp, dtype=float) if config.kp else J * wn**2
-    kd = np.asarray(config.kd, dtype=float) if config.kd else 2.0 * zeta * J * wn
-    ki = np.asarray(config.ki, dtype=float) if config.ki else kp * wn * config.integral_ratio
+    kp = J * wn**2
+    kd = 2.0 * zeta * J * wn
+    ki = kp * wn * config.integral_ratio
     return kp, ki, kd
 
 

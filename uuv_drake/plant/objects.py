@@ -101,8 +101,6 @@ class ObjectConfig:
     """Fouling layers on the real barrel (absent from its model)."""
     friction_coefficient: float = param(0.3, "", ge=0, warn_above=2.0)
     """Coulomb friction coefficient of the object's surface (static = dynamic)."""
-    mass_kg: float = param(20.0, "kg", gt=0)
-    """Mass of the body (welded, so it only matters if someone frees it) [kg]."""
     seed: int = param(0, "", ge=0, le=2**31 - 1)
     """Seed of the random shape of a "rock"."""
 _COLORS_RGBA = {
@@ -514,10 +512,8 @@ def add_object(plant, config: ObjectConfig, mesh_dir: str | Path):
     vertices, triangles = real_mesh(config)
     obj_path = write_obj(Path(mesh_dir) / f"{config.name}.obj", vertices, triangles)
     instance = plant.AddModelInstance(config.name)
-    extent = vertices.max(axis=0) - vertices.min(axis=0)
-    body = plant.AddRigidBody(
-        config.name, instance,
-        SpatialInertia.SolidBoxWithMass(config.mass_kg, *np.maximum(extent, 1e-3)))
+    # Welded to the world: its inertia never enters the dynamics.
+    body = plant.AddRigidBody(config.name, instance, SpatialInertia.Zero())
     shape = Mesh(str(obj_path))
     plant.RegisterVisualGeometry(body, RigidTransform(), shape, f"{config.name}_visual",
                                  np.array(_COLORS_RGBA[config.kind]))

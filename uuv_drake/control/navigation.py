@@ -28,6 +28,9 @@ from uuv_drake.schema import param
 SAMPLE_SIZE = 18
 """One navigation sample: p_WV (3), R_WV row-major (9), V_WV in V [ω; v] (6)."""
 _P, _R, _V = slice(0, 3), slice(3, 12), slice(12, 18)
+# A sample's noise: position (3), attitude as a rotation vector in V (3), velocity in V
+# [ω; v] (6), the order of the σ in Navigation._sigma.
+_NOISE_P, _NOISE_THETA, _NOISE_V = slice(0, 3), slice(3, 6), slice(6, 12)
 
 __all__ = ["Navigation", "NavigationConfig", "delay_samples", "pose_error"]
 
@@ -147,12 +150,12 @@ class Navigation(LeafSystem):
         V_V = np.concatenate([R_WV.T @ V_WV.rotational(), R_WV.T @ V_WV.translational()])
         step = round(context.get_time() / self._period_s)
         noise = np.random.default_rng([self._seed, step]).standard_normal(12) * self._sigma
-        p_noisy = X_WV.translation() + noise[0:3]
-        theta = noise[3:6]
+        p_noisy = X_WV.translation() + noise[_NOISE_P]
+        theta = noise[_NOISE_THETA]
         angle = np.linalg.norm(theta)
         R_noise = (RotationMatrix(AngleAxis(angle, theta / angle)).matrix() if angle > 0
                    else np.eye(3))
-        return self._sample_of(p_noisy, R_WV @ R_noise, V_V + noise[6:12])
+        return self._sample_of(p_noisy, R_WV @ R_noise, V_V + noise[_NOISE_V])
 
     def _fill(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._buffer).SetFromVector(

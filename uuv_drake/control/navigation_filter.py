@@ -62,9 +62,8 @@ class NavigationFilterConfig:
     ``feed_arm_controller`` says. Along a, where the contact is stiff (~75 N/mm), the
     filter's timeliness is what the force needs; across it the tool is held by static
     friction while the force builds, and the inertial filter's slow (seconds) error
-    of a few tenths of a mm loads it sideways until it slips (a 3.4 mm lateral jump at
-    the start of the longitudinal path, measured), where the raw samples' fast noise
-    averages out."""
+    of a few tenths of a mm loads it sideways until it slips, where the raw samples'
+    fast noise averages out (docs/tuning.md, ``navigation_filter``)."""
     feed_stabiliser: bool = param(False)
     """The stabiliser's pose error and velocity come from the filter too."""
     acceleration_noise_mps2: float = param(0.01, "m/s²", gt=0)

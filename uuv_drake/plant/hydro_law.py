@@ -29,7 +29,6 @@ def skew(r: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
 
-
 # The force law, as constant per-body tensors (vectorised over bodies).
 #
 # In body axes every term of τ is linear or bilinear in s = [ω_B, v_Bo_B, v_c_B] (the

@@ -6,8 +6,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from uuv_drake.control.arm_controller import ArmControllerConfig
 from uuv_drake.planning.paths import SmoothPath, make_model_path, transfer_path
+from uuv_drake.planning.phases import Phase, TrajectoryConfig, plan_phases
 from uuv_drake.planning.rehearsal import TransitPlanner, wrist_flipped
-from uuv_drake.planning.trajectory import Phase, TrajectoryConfig, plan_phases
 from uuv_drake.plant.arm_model import make_arm_model
 from uuv_drake.scenarios import load_scenario
 

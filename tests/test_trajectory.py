@@ -13,12 +13,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from uuv_drake.errors import UnreachablePathError
 from uuv_drake.planning.paths import PathConfig, SmoothPath, make_model_path, transfer_path
-from uuv_drake.planning.trajectory import (
-    Phase,
-    ToolTrajectorySource,
-    TrajectoryConfig,
-    plan_phases,
-)
+from uuv_drake.planning.phases import Phase, TrajectoryConfig, plan_phases
+from uuv_drake.planning.trajectory import ToolTrajectorySource
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 X_WO = RigidTransform(RollPitchYaw(0.0, 0.0, 0.3), [0.8, 0.1, -1.1])

@@ -19,9 +19,9 @@ from pydrake.systems.framework import LeafSystem
 
 from uuv_drake.geometry import TriangleSurface
 from uuv_drake.planning.path_kinds import PathConfig, make_model_path
+from uuv_drake.planning.phases import TrajectoryConfig
 from uuv_drake.planning.projection import drop_tool_sphere, project_path
 from uuv_drake.planning.smoothing import SmoothPath
-from uuv_drake.planning.trajectory import TrajectoryConfig
 from uuv_drake.planning.transfer import transfer_path
 from uuv_drake.schema import param
 

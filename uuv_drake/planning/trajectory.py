@@ -2,7 +2,8 @@
 release and retract phases, and the force setpoint profile.
 
 The paths arrive already transferred (eq. 3), projected and smoothed
-(``planning.smoothing.SmoothPath`` in W). The paper's rule that the tool moves along
+(``planning.smoothing.SmoothPath`` in W); the phases through them are planned by
+``planning.phases.plan_phases``. The paper's rule that the tool moves along
 the path only once the set force is established at its first point is the
 PRESS phase: the system holds the pose there until its ``force_reached`` input
 is true. The progress through the phases is discrete state advanced by a
@@ -11,8 +12,6 @@ periodic update, so every output is a function of the state alone (not of t).
 
 
 import dataclasses
-import enum
-import itertools
 import math
 from collections.abc import Sequence
 
@@ -30,282 +29,18 @@ from pydrake.systems.framework import (
 )
 
 from uuv_drake.errors import ScenarioError
-from uuv_drake.planning.smoothing import SmoothPath, SpeedProfile
-from uuv_drake.schema import param
+from uuv_drake.planning.phases import Phase, PhaseSegment, TrajectoryConfig, plan_phases
+from uuv_drake.planning.smoothing import SmoothPath
 
+# Phase (the values of the phase output) and TrajectoryConfig (this system's config) are
+# defined with the plan, in planning.phases, and belong to this system's interface too.
 __all__ = [
     "JOINT_MOVE_SIZE",
     "Phase",
-    "PhaseSegment",
     "ToolTrajectorySource",
     "TrajectoryConfig",
     "TrajectoryState",
-    "plan_phases",
 ]
-
-
-@dataclasses.dataclass
-class TrajectoryConfig:
-    """Timing of the tool along its paths (scenario key ``trajectory``)."""
-
-    speed_mps: float = param(0.02, "m/s", gt=0, warn_above=1.0)
-    """Tool speed along a path [m/s] (the paper: 2 cm/s)."""
-    start_stop_ramp_s: float = param(2.0, "s", ge=0)
-    """Duration of the smooth (quintic) speed-up and slow-down at a path's ends [s]."""
-    press_ramp_s: float = param(2.0, "s", ge=0)
-    """Force ramp from 0 to the first segment's setpoint at a path's first point [s];
-    the motion starts after this ramp once ``force_reached`` is true."""
-    end_dwell_s: float = param(0.5, "s", ge=0)
-    """Hold at the last point with the force applied before releasing [s]."""
-    release_ramp_s: float = param(1.0, "s", ge=0)
-    """Force ramp from the last setpoint down to 0 at a path's end [s]."""
-    approach_standoff_m: float = param(0.05, "m", ge=0)
-    """The tool comes in along the surface normal from this far off the first point [m]."""
-    approach_speed_mps: float = param(0.01, "m/s", gt=0, warn_above=1.0)
-    """Speed of the approach along the normal and of the retract [m/s]."""
-    retract_distance_m: float = param(0.05, "m", ge=0)
-    """Distance the tool backs off along −a after a path [m]."""
-    transit_speed_mps: float = param(0.05, "m/s", gt=0, warn_above=2.0)
-    """Speed of the moves between paths [m/s]."""
-    transit_angular_speed_radps: float = param(0.3, "rad/s", gt=0)
-    """Largest rotation rate of the tool during moves between paths [rad/s]."""
-    transit_clearance_m: float = param(0.05, "m", ge=0)
-    """Moves between paths go up (+z in W) to this much above the higher end, across,
-    and down, so they do not cut through the object [m]."""
-    move_ramp_s: float = param(1.0, "s", ge=0)
-    """Smooth start/stop duration of approach, retract and transit moves [s]."""
-    tool_tip_radius_m: float = param(0.025, "m", ge=0)
-    """Radius of the tool's tip sphere [m] (models/tool*.sdf: 0.025): the commanded G
-    (the sphere's centre) is this far off the surface along −a, so the sphere just
-    touches the path point."""
-    contact_clearance_m: float = param(0.003, "m", ge=0)
-    """The position target stays this far off the planned surface along −a [m]: the
-    approach ends just short of the surface and the force loop's displacement k closes
-    the gap (a guarded move), so an error in the identified surface is not hit at
-    approach speed under position control."""
-    joint_space_transit: bool = param(True)
-    """Make the move across between paths in joint space, to the configuration that
-    rehearsing the next path kinematically shows to keep the wrist clear of its limits
-    and its singularity (:mod:`uuv_drake.planning.rehearsal`); needs a transit planner
-    (the diagram gives one). False: a Cartesian move with slerped orientation."""
-    transit_joint_speed_radps: float = param(0.3, "rad/s", gt=0)
-    """Largest joint speed of a joint-space transit [rad/s]."""
-    rehearsal_roll_samples: int = param(12, "", ge=1)
-    """Tool rolls about a tried for each path's start configuration [-]."""
-    rehearsal_sample_m: float = param(0.005, "m", gt=0)
-    """Spacing of the poses the rehearsal follows along a path [m]."""
-    rehearsal_newton_steps: int = param(10, "", ge=1)
-    """Most damped Newton steps the rehearsal takes to converge each sample [-]."""
-    update_period_s: float = param(0.001, "s", gt=0)
-    """Period of the discrete update that advances the phase clock [s]."""
-    pause_run_on_force_loss: bool = param(False)
-    """If true, motion along a path also stops whenever ``force_reached`` drops."""
-    friction_feedforward_coefficient: float = param(0.3, "", ge=0)
-    """μ of the friction in the expected contact force ``F_expected_W`` while the path
-    runs [-]: F* (a + μ w t̂), t̂ the path's direction across a, w = tanh(ṡ / ``friction_
-    feedforward_speed_mps``). A sliding tool drags the object along with μN; the
-    stabiliser's predicted contact wrench (from ``F_expected_W``) then carries it rather
-    than the estimate's lag. 0 = along a only. ``F_setpoint_W``, which the arm
-    controller pushes with, stays F* a."""
-    friction_feedforward_speed_mps: float = param(0.002, "m/s", gt=0)
-    """Path speed over which the expected friction fades in and out [m/s]."""
-
-
-class Phase(enum.IntEnum):
-    """What the tool is doing; the ``phase`` output port carries the value."""
-
-    TRANSIT = 0
-    APPROACH = 1
-    PRESS = 2
-    RUN = 3
-    DWELL = 4
-    RELEASE = 5
-    RETRACT = 6
-    DONE = 7
-    WAIT = 8
-    """No plan yet: the paths come from the identifier (``planned_paths`` input)."""
-
-
-@dataclasses.dataclass
-class PhaseSegment:
-    """One phase of the plan. Straight moves go X_start → X_end; RUN follows ``path``.
-
-    duration_s: nominal duration (PRESS: the force ramp; it then waits for
-    ``force_reached``). force_start_N/force_end_N: the force setpoint ramp of
-    PRESS/RELEASE (other phases hold force_start_N, RUN follows the path).
-    """
-
-    phase: Phase
-    path_index: int
-    duration_s: float
-    X_start: RigidTransform
-    X_end: RigidTransform
-    force_start_N: float = 0.0
-    force_end_N: float = 0.0
-    profile: SpeedProfile | None = None
-    path: SmoothPath | None = None
-    axis_angle: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
-    roll_rad: float = 0.0
-    """RUN: the roll of the tool about a added to the path's orientation [rad]."""
-    q_end: np.ndarray | None = None
-    """Joint-space move (TRANSIT only): the configuration the arm goes to [rad]; the
-    Cartesian X_start → X_end is then only indicative."""
-
-
-def _tool_pose(path: SmoothPath, s: float, tip_radius_m: float,
-               roll_rad: float = 0.0) -> RigidTransform:
-    """Pose of G (tip-sphere centre) touching the surface at T(s), rolled about a."""
-    X = path.pose(s)
-    a = X.rotation().matrix()[:, 2]
-    R = X.rotation() if roll_rad == 0.0 else X.rotation() @ RotationMatrix.MakeZRotation(roll_rad)
-    return RigidTransform(R, X.translation() - tip_radius_m * a)
-
-
-def _move(
-    phase: Phase, index: int, X0: RigidTransform, X1: RigidTransform,
-    speed_mps: float, angular_speed_radps: float, ramp_s: float,
-) -> PhaseSegment:
-    """A straight-line move with slerped orientation, timed by a smooth profile."""
-    distance = float(np.linalg.norm(X1.translation() - X0.translation()))
-    aa = (X0.rotation().inverse() @ X1.rotation()).ToAngleAxis()
-    angle = float(aa.angle())
-    axis_0 = aa.axis()
-    axis_W = X0.rotation().matrix() @ axis_0
-    cruise_s = max(distance / speed_mps, angle / angular_speed_radps)
-    # The profile runs a unit parameter λ ∈ [0, 1]; both position and angle follow λ.
-    profile = SpeedProfile(1.0, 1.0 / cruise_s, ramp_s) if cruise_s > 0 else None
-    duration = profile.duration_s if profile is not None else 0.0
-    return PhaseSegment(phase, index, duration, X0, X1, profile=profile,
-                        axis_angle=(axis_W, angle))
-
-
-def _joint_move(index: int, X0: RigidTransform, X1: RigidTransform, q0: np.ndarray,
-                q1: np.ndarray, config: TrajectoryConfig) -> PhaseSegment:
-    """A joint-space TRANSIT q0 → q1, timed by the slower of the Cartesian and joint limits."""
-    move = _move(Phase.TRANSIT, index, X0, X1, config.transit_speed_mps,
-                 config.transit_angular_speed_radps, config.move_ramp_s)
-    cruise_s = max(float(np.max(np.abs(q1 - q0))) / config.transit_joint_speed_radps,
-                   move.duration_s - (move.profile.ramp_s if move.profile else 0.0), 1e-3)
-    profile = SpeedProfile(1.0, 1.0 / cruise_s, config.move_ramp_s)
-    return dataclasses.replace(move, duration_s=profile.duration_s, profile=profile,
-                               q_end=np.asarray(q1, dtype=float).copy())
-
-
-def _path_start(path: SmoothPath, offset: float, roll: float, config: TrajectoryConfig
-                ) -> tuple[RigidTransform, RigidTransform]:
-    """(contact pose, standoff pose) of G at a path's first point."""
-    X_contact = _tool_pose(path, 0.0, offset, roll)
-    a0 = X_contact.rotation().matrix()[:, 2]
-    X_standoff = RigidTransform(X_contact.rotation(),
-                                X_contact.translation() - config.approach_standoff_m * a0)
-    return X_contact, X_standoff
-
-
-def _transit_waypoints(X_prev: RigidTransform, X_standoff: RigidTransform,
-                       config: TrajectoryConfig) -> list[RigidTransform]:
-    """Up to ``transit_clearance_m`` above the higher end, across, and down."""
-    z_top = max(X_prev.translation()[2], X_standoff.translation()[2]) + config.transit_clearance_m
-    p_up = X_prev.translation().copy()
-    p_up[2] = z_top
-    p_over = X_standoff.translation().copy()
-    p_over[2] = z_top
-    return [X_prev, RigidTransform(X_prev.rotation(), p_up),
-            RigidTransform(X_standoff.rotation(), p_over), X_standoff]
-
-
-def _rehearsal_poses(X_over: RigidTransform, X_standoff: RigidTransform,
-                     X_contact: RigidTransform, path: SmoothPath, offset: float, roll: float,
-                     config: TrajectoryConfig) -> list[RigidTransform]:
-    """The tool poses (W) from the end of a joint-space transit to the end of the path."""
-    step = config.rehearsal_sample_m
-    poses = []
-    for X0, X1 in ((X_over, X_standoff), (X_standoff, X_contact)):
-        n = max(2, math.ceil(np.linalg.norm(X1.translation() - X0.translation()) / step))
-        for lam in np.linspace(0.0, 1.0, n)[1:]:
-            poses.append(RigidTransform(X1.rotation(),
-                                        X0.translation() + lam * (X1.translation() - X0.translation())))
-    n = max(2, math.ceil(path.length_m / step) + 1)
-    poses += [_tool_pose(path, s, offset, roll) for s in np.linspace(0.0, path.length_m, n)]
-    return poses
-
-
-def plan_phases(
-    paths: Sequence[SmoothPath],
-    config: TrajectoryConfig,
-    X_WG_initial: RigidTransform | None = None,
-    transit_planner=None,
-    q_initial: np.ndarray | None = None,
-) -> list[PhaseSegment]:
-    """The sequence of phases through ``paths``.
-
-    For each path: [TRANSIT] → APPROACH (standoff → contact along a) → PRESS →
-    RUN → DWELL → RELEASE → RETRACT, then DONE. The first TRANSIT is there only
-    if ``X_WG_initial`` is given (else the tool starts at the first standoff).
-    Transits between paths go up to ``transit_clearance_m`` above the higher
-    end, across, and down. With a ``transit_planner``
-    (:class:`uuv_drake.planning.rehearsal.TransitPlanner`), ``q_initial`` (the arm's
-    configuration at ``X_WG_initial``) and ``config.joint_space_transit``, the move
-    across is a joint-space move to the configuration the rehearsal of the path
-    chooses (a Cartesian move where the IK finds no candidate at all).
-    """
-    if not paths:
-        raise ScenarioError("the trajectory has no paths; add at least one to `paths:`")
-    c = config
-    plan: list[PhaseSegment] = []
-    X_prev = X_WG_initial
-    q_prev = None
-    if transit_planner is not None and q_initial is not None and c.joint_space_transit:
-        q_prev = np.asarray(q_initial, dtype=float)
-    for k, path in enumerate(paths):
-        offset = c.tool_tip_radius_m + c.contact_clearance_m
-
-        roll = 0.0
-        choice = None
-        if X_prev is not None and q_prev is not None:
-            X_up = _transit_waypoints(X_prev, _path_start(path, offset, 0.0, c)[1], c)[1]
-            q_up, _ = transit_planner.solve_ik(transit_planner.to_vehicle(X_up), q_prev,
-                                               roll_weight=transit_planner.roll_weight)
-
-            def poses_for_roll(r: float, path=path, offset=offset, X_prev=X_prev):
-                X_c, X_s = _path_start(path, offset, r, c)
-                over = _transit_waypoints(X_prev, X_s, c)[2]
-                return over, _rehearsal_poses(over, X_s, X_c, path, offset, r, c)
-
-            choice = transit_planner.choose(q_up, poses_for_roll)
-            roll = choice.roll_rad if choice is not None else 0.0
-        X_contact, X_standoff = _path_start(path, offset, roll, c)
-        if X_prev is not None:
-            waypoints = _transit_waypoints(X_prev, X_standoff, c)
-            for i, (X0, X1) in enumerate(itertools.pairwise(waypoints)):
-                move = _move(Phase.TRANSIT, k, X0, X1, c.transit_speed_mps,
-                             c.transit_angular_speed_radps, c.move_ramp_s)
-                if i == 1 and choice is not None:
-                    move = _joint_move(k, X0, X1, q_up, choice.q_start, c)
-                if move.duration_s > 0:
-                    plan.append(move)
-        q_prev = choice.q_end if choice is not None else None
-        approach = _move(Phase.APPROACH, k, X_standoff, X_contact, c.approach_speed_mps,
-                         c.transit_angular_speed_radps, c.move_ramp_s)
-        if approach.duration_s > 0:
-            plan.append(approach)
-        F0 = float(path.force_setpoint(0.0))
-        F1 = float(path.force_setpoint(path.length_m))
-        plan.append(PhaseSegment(Phase.PRESS, k, c.press_ramp_s, X_contact, X_contact, 0.0, F0))
-        plan.append(PhaseSegment(Phase.RUN, k, path.duration_s, X_contact,
-                                 _tool_pose(path, path.length_m, offset, roll),
-                                 F0, F1, path=path, roll_rad=roll))
-        X_end = plan[-1].X_end
-        plan.append(PhaseSegment(Phase.DWELL, k, c.end_dwell_s, X_end, X_end, F1, F1))
-        plan.append(PhaseSegment(Phase.RELEASE, k, c.release_ramp_s, X_end, X_end, F1, 0.0))
-        a1 = X_end.rotation().matrix()[:, 2]
-        X_retract = RigidTransform(X_end.rotation(), X_end.translation() - c.retract_distance_m * a1)
-        retract = _move(Phase.RETRACT, k, X_end, X_retract, c.approach_speed_mps,
-                        c.transit_angular_speed_radps, c.move_ramp_s)
-        if retract.duration_s > 0:
-            plan.append(retract)
-        X_prev = X_retract
-    plan.append(PhaseSegment(Phase.DONE, len(paths) - 1, math.inf, X_prev, X_prev))
-    return plan
 
 
 TrajectoryState = namedview("TrajectoryState", ["phase_number", "tau_s"])

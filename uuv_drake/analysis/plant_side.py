@@ -181,7 +181,8 @@ def build_scene_plant_side(scenario) -> PlantSide:
     from pydrake.systems.primitives import ConstantVectorSource
 
     from uuv_drake.diagram import effective_vehicle_inertia_V, restoring_wrench_V
-    from uuv_drake.plant.hydrodynamics import CurrentConfig, HydrodynamicForces
+    from uuv_drake.plant.hydro_config import CurrentConfig
+    from uuv_drake.plant.hydrodynamics import HydrodynamicForces
     from uuv_drake.plant.scene import ARM_JOINTS, add_scene
 
     multibody = copy.deepcopy(scenario.plant.multibody)

@@ -38,17 +38,8 @@ navigation:
 # the double correction along the tool axis; the raw samples across it.
 navigation_filter:
   enabled: true
-  imu: true
-  feed_arm_controller: false
-  feed_arm_controller_axial: true
-  feed_stabiliser: true
 force_estimator:
   vehicle_acceleration_source: imu
-stabiliser:
-  feedforward: true
-  feedforward_from_setpoint: true
-  feedforward_filter_s: 0.01
-  feedforward_lead_s: 0.1
 camera:
   rate_hz: 2.0
   stop_after_s: 0.0

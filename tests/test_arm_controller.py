@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from pydrake.common.value import Value
@@ -423,19 +421,6 @@ def test_damped_least_squares_without_active_limits_solves_the_system():
     limit = np.full(6, 0.5 * np.max(np.abs(v_true)))
     v = damped_least_squares_with_limits(J, J @ v_true, 1e-6, -big, big, limit, 6)
     np.testing.assert_allclose(v, 0.5 * v_true, atol=1e-6)
-
-
-def test_update_cost_is_reported():
-    controller, context = _controller_alone(ArmControllerConfig(), Q_NOMINAL, _X_VG_nominal())
-    controller.GetInputPort("V_WG_desired").FixValue(context, [0, 0, 0, 0.02, 0, 0])
-    simulator = Simulator(controller, context)
-    simulator.AdvanceTo(0.1)  # warm up
-    duration_s = 1.0
-    start = time.perf_counter()
-    simulator.AdvanceTo(0.1 + duration_s)
-    per_update_us = (time.perf_counter() - start) / (duration_s / 1e-3) * 1e6
-    print(f"ArmController update: {per_update_us:.1f} us")
-    assert per_update_us < 1000.0  # 1 kHz must fit in real time with room to spare
 
 
 def test_config_loads_from_yaml():

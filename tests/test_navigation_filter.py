@@ -113,7 +113,7 @@ def test_steady_state_gain_is_the_riccati_fixed_point():
 @pytest.mark.parametrize("speed, turn", [(0.5, 0.0), (0.0, 0.02)])
 def test_noise_free_constant_motion_is_reproduced_now_delay_and_all(speed, turn):
     navigation = NavigationConfig(**NOISE_FREE)
-    parts = _vehicle_with_filter(navigation, NavigationFilterConfig(enabled=True),
+    parts = _vehicle_with_filter(navigation, NavigationFilterConfig(enabled=True, imu=False),
                                  V0=[0.0, 0.0, turn, speed, 0.0, 0.0])
     errors = _errors(*parts, np.arange(0.5, 2.0, 0.0137))
     raw_p, raw_theta = errors["raw"]
@@ -133,7 +133,7 @@ def test_noisy_swaying_vehicle_is_tracked_better_than_by_the_raw_samples(frequen
                                   linear_velocity_noise_mps=3e-3,
                                   angular_velocity_noise_radps=2e-3)
     # A sway of a few mm and a few tenths of a degree (the hull under the arm's push).
-    parts = _vehicle_with_filter(navigation, NavigationFilterConfig(enabled=True),
+    parts = _vehicle_with_filter(navigation, NavigationFilterConfig(enabled=True, imu=False),
                                  wrench_amplitude=[20.0, 20.0, 10.0, 100.0, 100.0, 100.0],
                                  frequency_hz=frequency_hz)
     errors = _errors(*parts, np.arange(1.0, 12.0, 0.01))
@@ -146,7 +146,7 @@ def test_noisy_swaying_vehicle_is_tracked_better_than_by_the_raw_samples(frequen
 def test_pose_error_and_velocity_outputs_agree_with_the_pose():
     navigation = NavigationConfig(**NOISE_FREE)
     diagram, context, side, _, nav_filter = _vehicle_with_filter(
-        navigation, NavigationFilterConfig(enabled=True), V0=[0.0, 0.0, 0.0, 0.1, 0.2, -0.1])
+        navigation, NavigationFilterConfig(enabled=True, imu=False), V0=[0.0, 0.0, 0.0, 0.1, 0.2, -0.1])
     Simulator(diagram, context).AdvanceTo(1.234)
     c = nav_filter.GetMyContextFromRoot(context)
     p = nav_filter.GetOutputPort("p_WV_measured").Eval(c)
@@ -215,7 +215,7 @@ def test_inertial_filter_follows_an_accelerating_hull_now_without_noise():
     times = np.arange(1.0, 6.0, 0.0137)
     inertial = _errors(*_vehicle_with_filter(navigation, INERTIAL, **sway), times)
     constant_velocity = _errors(*_vehicle_with_filter(
-        navigation, NavigationFilterConfig(enabled=True), **sway), times)
+        navigation, NavigationFilterConfig(enabled=True, imu=False), **sway), times)
     for i in range(2):  # position, attitude
         ins = np.abs(inertial["filter"][i]).max()
         cv = np.abs(constant_velocity["filter"][i]).max()
@@ -235,7 +235,7 @@ def test_inertial_filter_averages_the_noise_of_a_swaying_hull(frequency_hz):
     inertial = _errors(*_vehicle_with_filter(
         navigation, NavigationFilterConfig(enabled=True, imu=True), **sway), times)
     constant_velocity = _errors(*_vehicle_with_filter(
-        navigation, NavigationFilterConfig(enabled=True), **sway), times)
+        navigation, NavigationFilterConfig(enabled=True, imu=False), **sway), times)
     for i in range(2):  # position, attitude
         def rms(e):
             return np.sqrt(np.mean(np.sum(e ** 2, axis=1)))

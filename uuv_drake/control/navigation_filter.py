@@ -51,12 +51,13 @@ STATE_SIZE = 19
 
 @dataclasses.dataclass
 class NavigationFilterConfig:
-    """Delay-compensating Kalman filter on the navigation samples (off by default)."""
+    """The vehicle's own pose estimate (off by default): by default an INS on the hull's
+    IMU feeding the stabiliser and the double correction along the tool axis."""
 
     enabled: bool = param(False)
-    feed_arm_controller: bool = param(True)
+    feed_arm_controller: bool = param(False)
     """The arm controller's double correction uses the filtered pose."""
-    feed_arm_controller_axial: bool = param(False)
+    feed_arm_controller_axial: bool = param(True)
     """The double correction along the tool axis only uses the filtered pose (the arm
     controller's ``p_WV_axial`` / ``R_WV_axial``); across it, the pose
     ``feed_arm_controller`` says. Along a, where the contact is stiff (~75 N/mm), the
@@ -64,7 +65,7 @@ class NavigationFilterConfig:
     friction while the force builds, and the inertial filter's slow (seconds) error
     of a few tenths of a mm loads it sideways until it slips, where the raw samples'
     fast noise averages out (docs/tuning.md, ``navigation_filter``)."""
-    feed_stabiliser: bool = param(False)
+    feed_stabiliser: bool = param(True)
     """The stabiliser's pose error and velocity come from the filter too."""
     acceleration_noise_mps2: float = param(0.01, "m/s²", gt=0)
     """The process model: σ of the vehicle's linear acceleration per axis, averaged over
@@ -74,7 +75,7 @@ class NavigationFilterConfig:
     """σ of the vehicle's angular acceleration per axis, likewise [rad/s²]."""
     update_offset_s: float = param(1e-3, "s", ge=0)
     """The filter's update runs this long after each navigation update [s]."""
-    imu: bool = param(False)
+    imu: bool = param(True)
     """Inertial aiding (:class:`InertialNavigationFilter`): an IMU on the hull (gyro and
     accelerometer, resolved in W) carries the estimate between the samples and through
     the delay, in place of the constant-velocity model; the acceleration and rate noise

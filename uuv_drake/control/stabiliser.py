@@ -80,11 +80,11 @@ class StabiliserConfig:
     """Anti-windup: |ki ∫e| per DOF at most this [N m ×3, N ×3]."""
     feedforward: bool = param(True)
     """Cancel the input ``wrench_arm_on_vehicle_C`` open-loop."""
-    feedforward_filter_s: float = param(0.0, "s", ge=0)
+    feedforward_filter_s: float = param(0.01, "s", ge=0)
     """Time constant of a first-order low-pass on the feed-forward wrench before it is
     used [s] (0 = none). An *estimated* arm wrench (from joint torques, at 1 kHz) is
     noisy; the thrusters can only follow its slow part anyway."""
-    feedforward_from_setpoint: bool = param(False)
+    feedforward_from_setpoint: bool = param(True)
     """The feed-forward's fast part from the contact wrench predicted from the force
     setpoint (the force estimator's ``wrench_contact_predicted_C``), its slow part from
     the estimate: y = w_pred + LPF(w_est − w_pred), LPF of ``feedforward_filter_s`` (at 0,

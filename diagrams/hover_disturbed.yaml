@@ -1,8 +1,7 @@
 # Stage 3 of the seed's method in isolation: a known 90 N push at the arm mount
 # (the reaction of the arm pressing on an object) for 20 s, then released, in a
 # 0.2 m/s current. The main run feeds the wrench forward to the thrusters (with
-# the lead that cancels the rotors' 0.1 s lag, stabiliser.feedforward_lead_s);
-# the comparison run does not. The push acts on 30–50.5 s; the vehicle block is
+# the lead that cancels the rotors' lag); the comparison run does not. The push acts on 30–50.5 s; the vehicle block is
 # taken over t >= 30 s, push and release.
 description: 90 N push at the arm mount for 20 s in a 0.2 m/s current, with and without feed-forward.
 seed: 2
@@ -10,9 +9,6 @@ duration_s: 60.0
 stages: [stabiliser, disturbance]
 current:
   velocity_W_mps: [0.2, 0.0, 0.0]
-stabiliser:
-  feedforward: true
-  feedforward_lead_s: 0.1   # = thrusters.time_constant_s
 disturbance:
   frame_name: arm_mount
   force_V_N: [0.0, 0.0, 90.0]

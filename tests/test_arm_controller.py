@@ -193,8 +193,8 @@ def _build(
             "viscous_friction_Nms_per_rad": drives_config.viscous_friction_Nms,
             "coulomb_friction_Nm": drives_config.coulomb_friction_Nm,
             "reflected_inertia_kgm2": drives_config.reflected_inertia_kgm2(),
+            "coulomb_velocity_scale_radps": drives_config.coulomb_velocity_scale_radps,
         }
-        config.friction_smoothing_speed_rad_per_s = drives_config.coulomb_velocity_scale_radps
     else:
         friction = {}
     controller = builder.AddSystem(
@@ -525,9 +525,9 @@ def test_friction_reference_filter_smooths_the_coulomb_term_near_rest():
         torques = {}
         for fraction in (1.0, 0.0):
             config = ArmControllerConfig(friction_compensation_fraction=fraction,
-                                         friction_smoothing_speed_rad_per_s=vs,
                                          friction_reference_filter_s=filter_s)
             controller = ArmController(config, viscous_friction_Nms_per_rad=np.zeros(6),
+                                       coulomb_velocity_scale_radps=vs,
                                        coulomb_friction_Nm=coulomb)
             context = controller.CreateDefaultContext()
             for name, value in [("X_WG_desired", _X_VG_nominal()), ("V_WG_desired", np.zeros(6)),

@@ -156,8 +156,9 @@ def test_feedforward_cancels_the_arm_mount_wrench_on_the_real_diagram():
 def test_feedforward_lead_inverts_the_rotor_lag_for_the_feedforward_only():
     """n_cmd = n + (τ/T_s)(n − n_before) on a change of w_arm; nothing on feedback."""
     B = vehicle_allocation_matrix()
-    config = StabiliserConfig(feedforward_lead_s=0.1)
-    ctrl = VehicleStabiliser(config, ThrustAllocator(B, -300.0, 300.0), np.full(6, 100.0))
+    config = StabiliserConfig(feedforward_rotor_lead=True)
+    ctrl = VehicleStabiliser(config, ThrustAllocator(B, -300.0, 300.0), np.full(6, 100.0),
+                             rotor_time_constant_s=0.1)
     context = ctrl.CreateDefaultContext()
     ctrl.GetInputPort("pose_error_V").FixValue(context, np.array([0, 0, 0, 0.01, 0, 0]))
     ctrl.GetInputPort("V_V_measured").FixValue(context, np.zeros(6))
@@ -172,7 +173,7 @@ def test_feedforward_lead_inverts_the_rotor_lag_for_the_feedforward_only():
     before = state.get_vector(2).CopyToVector()
     state = ctrl.EvalUniquePeriodicDiscreteUpdate(context)
     thrust = state.get_vector(2).CopyToVector()
-    lead = config.feedforward_lead_s * config.update_rate_hz
+    lead = 0.1 * config.update_rate_hz
     # Same feedback (the integral moved by one period: take it out of "before").
     integral_step = np.linalg.solve(B, -ctrl.gains[1] * np.array([0, 0, 0, 0.01, 0, 0])
                                     / config.update_rate_hz)

@@ -209,7 +209,8 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
         config, allocator, effective_vehicle_inertia_V(scene),
         trim_wrench_V=-restoring_wrench_V(scene, hydro, scenario.vehicle.X_WV_station(),
                                           with_arm=not arm_fed_forward),
-        rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T, scenario.thrusters)))
+        rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T, scenario.thrusters),
+        rotor_time_constant_s=scenario.thrusters.time_constant_s))
     stabiliser.set_name("stabiliser")
     builder.Connect(navigation_for["stabiliser"].GetOutputPort("pose_error_V"),
                     stabiliser.GetInputPort("pose_error_V"))
@@ -329,6 +330,7 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         viscous_friction_Nms_per_rad=np.asarray(scenario.drives.viscous_friction_Nms),
         coulomb_friction_Nm=np.asarray(scenario.drives.coulomb_friction_Nm),
         reflected_inertia_kgm2=scenario.drives.reflected_inertia_kgm2(),
+        coulomb_velocity_scale_radps=scenario.drives.coulomb_velocity_scale_radps,
         generalized_gravity=make_net_weight_gravity(
             arm_model, scene.hydro_model, plant.gravity_field().gravity_vector()),
         arm_model=arm_model,

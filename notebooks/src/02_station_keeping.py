@@ -94,7 +94,7 @@ fig.tight_layout()
 # −36 N·m in pitch), cosine-ramped in 0.5 s, held, released. Three runs:
 #
 # * **feed-forward** — the stabiliser subtracts the known wrench, with a lead that
-#   cancels the rotors' 0.1 s lag (``stabiliser.feedforward_lead_s``);
+#   cancels the rotors' 0.1 s lag (``stabiliser.feedforward_rotor_lead``);
 # * **feed-forward, no lead** — the same without the lead: the thrust follows the push
 #   0.1 s late, and the vehicle feels the difference while the push ramps;
 # * **no feed-forward** — the pose loop alone has to find the 90 N through its
@@ -112,7 +112,7 @@ else:
     push = []
 variants = {
     "feed-forward": [],
-    "feed-forward, no lead": ["stabiliser.feedforward_lead_s=0"],
+    "feed-forward, no lead": ["stabiliser.feedforward_rotor_lead=false"],
     "no feed-forward": ["stabiliser.feedforward=false"],
 }
 runs = {}

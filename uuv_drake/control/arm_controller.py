@@ -53,7 +53,7 @@ from uuv_drake.control.arm_ik import (
 )
 from uuv_drake.geometry import cross3
 from uuv_drake.plant.arm_model import ArmModel, make_arm_model
-from uuv_drake.plant.drives import ARM_JOINT_NAMES, drive_friction_torque
+from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, drive_friction_torque
 from uuv_drake.schema import param
 
 __all__ = ["ArmController", "ArmControllerConfig", "GravityFunction"]
@@ -134,9 +134,6 @@ class ArmControllerConfig:
     # Friction compensation (the paper's "correcting devices").
     friction_compensation_fraction: float = param(1.0, "", ge=0)
     """Fraction of the drives' nominal friction that is compensated [-]."""
-    friction_smoothing_speed_rad_per_s: float = param(0.05, "rad/s", gt=0)
-    """Coulomb term uses tanh(v / this): smooth through zero speed [rad/s] (set it to
-    the drives' ``coulomb_velocity_scale_radps``)."""
     friction_reference_filter_s: float = param(0.01, "s", ge=0)
     """Time constant of a first-order low-pass on the speed v_d the friction compensation
     is computed from [s]; 0 = v_d itself. Near rest v_d carries the double correction's
@@ -203,6 +200,7 @@ class ArmController(LeafSystem):
         viscous_friction_Nms_per_rad: np.ndarray | None = None,
         coulomb_friction_Nm: np.ndarray | None = None,
         reflected_inertia_kgm2: np.ndarray | None = None,
+        coulomb_velocity_scale_radps: float | None = None,
         generalized_gravity: GravityFunction | None = None,
         gravity_W_mps2: np.ndarray | None = None,
         arm_model: ArmModel | None = None,
@@ -213,6 +211,11 @@ class ArmController(LeafSystem):
         self._n = n
         self._config = config
         self._dt = config.period_s
+        # The drives' Coulomb smoothing speed (their friction law's v_s), as the diagram
+        # passes it; the drives' default otherwise.
+        self._coulomb_velocity_scale = float(
+            JointDrivesConfig().coulomb_velocity_scale_radps
+            if coulomb_velocity_scale_radps is None else coulomb_velocity_scale_radps)
         self._model = arm_model if arm_model is not None else make_arm_model()
         model = self._model
         self._plant = model.plant
@@ -495,7 +498,7 @@ class ArmController(LeafSystem):
             v_friction[:] = v_d
         tau += config.friction_compensation_fraction * drive_friction_torque(
             v_friction, self._b_nominal, self._fc_nominal,
-            config.friction_smoothing_speed_rad_per_s)
+            self._coulomb_velocity_scale)
         tau_clipped = np.minimum(np.maximum(tau, -self._torque_limit), self._torque_limit)
 
         # Integrate the position error only where the torque is not saturated (anti-windup).

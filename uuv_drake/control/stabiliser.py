@@ -17,7 +17,8 @@ Rotor-lag compensation of the feed-forward: the rotors follow their commands
 through a first-order lag τ (``plant/thrusters.py``), so a feed-forward that
 only follows w_arm arrives τ late and the vehicle feels the difference while
 w_arm changes (a 90 N push ramped in 0.5 s leaves ≈ 25 N uncancelled at the
-steepest point). With ``feedforward_lead_s`` = τ_lead > 0 the rotor command
+steepest point). With ``feedforward_rotor_lead`` (τ_lead = the rotor time constant
+the diagram passes, ``thrusters.time_constant_s``) the rotor command
 gets the lead that inverts that lag for the feed-forward part only,
 
     n_cmd = n(T_k) + (τ_lead / T_s) · (n(T_k) − n(T_k − ΔT_ff)),
@@ -89,9 +90,9 @@ class StabiliserConfig:
     setpoint (the force estimator's ``wrench_contact_predicted_C``), its slow part from
     the estimate: y = w_pred + LPF(w_est − w_pred), LPF of ``feedforward_filter_s`` (at 0,
     the limit, y = w_est). The estimate's low-pass then costs no lag in the force ramps."""
-    feedforward_lead_s: float = param(0.1, "s", ge=0)
-    """Lead on the feed-forward's rotor commands that cancels the rotor lag [s]: the
-    thrusters' ``time_constant_s``; 0 = no lead (see the module docstring)."""
+    feedforward_rotor_lead: bool = param(True)
+    """Lead on the feed-forward's rotor commands that cancels the rotors' lag (the
+    thrusters' ``time_constant_s``, which the diagram passes; see the module docstring)."""
     allocation: AllocationConfig = section(AllocationConfig)
 
 
@@ -145,9 +146,13 @@ class VehicleStabiliser(LeafSystem):
         inertia_V: np.ndarray,
         trim_wrench_V: np.ndarray | None = None,
         rotor_speed_for_thrust: Callable[[np.ndarray], np.ndarray] | None = None,
+        rotor_time_constant_s: float = 0.0,
     ):
+        """``rotor_time_constant_s``: the rotors' lag that ``feedforward_rotor_lead``
+        cancels (0: no lead)."""
         super().__init__()
         self._config = config
+        self._lead_s = rotor_time_constant_s if config.feedforward_rotor_lead else 0.0
         self._allocator = allocator
         self._kp, self._ki, self._kd = pid_gains(config, inertia_V)
         self._integral_limit = np.asarray(config.integral_limit, dtype=float)
@@ -200,7 +205,7 @@ class VehicleStabiliser(LeafSystem):
         thrust = self._allocator.thrusts(wrench)
         saturated = self._allocator.last_saturated
         rotor = np.asarray(self._to_rotor(thrust), dtype=float)
-        lead = self._config.feedforward_lead_s
+        lead = self._lead_s
         change = arm - context.get_discrete_state(self._arm_previous).value()
         if lead > 0.0 and np.any(change != 0.0):
             before = np.asarray(self._to_rotor(self._allocator.thrusts(wrench + change)))

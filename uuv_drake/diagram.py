@@ -1,30 +1,105 @@
 """``make_diagram(scenario)``: the one builder of the whole system diagram.
 
-Each stage is added by one block below (``# Add the X.``); which stages are in
-the loop is the scenario's ``stages`` list. Every subsystem is named; the
-loggers are named ``log_<signal>`` so that ``run.py`` and notebooks can find
-them with ``diagram.GetSubsystemByName``.
+Each stage is added by one block below (``# Add the X.``); which stages are in the
+loop is the scenario's ``stages`` list. The result is a :class:`UuvDiagram`: a Drake
+``Diagram`` that carries typed handles to its parts (``diagram.scene``: the plant and
+its model instances; ``diagram.systems``: one handle per stage, None where a stage is
+left out, and the ``log_<signal>`` loggers by signal name). Every subsystem is named
+too, for Graphviz and for notebooks.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.plant import ExternallyAppliedSpatialForceMultiplexer
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
 from uuv_drake.plant.scene import ARM_JOINTS, Scene, add_scene
+from uuv_drake.plant.statics import (
+    effective_vehicle_inertia_V,
+    make_net_weight_gravity,
+    restoring_wrench_V,
+)
 
 KNOWN_STAGES = ("stabiliser", "camera", "identifier", "arm_control",
                 "disturbance")
 
 
+@dataclasses.dataclass
+class Systems:
+    """Typed handles to the diagram's systems; None where the scenario leaves a stage out."""
+
+    hydrodynamics: Diagram
+    thrusters: LeafSystem
+    disturbance: LeafSystem | None = None
+    navigation: LeafSystem | None = None
+    navigation_filter: LeafSystem | None = None
+    stabiliser: LeafSystem | None = None
+    camera: object | None = None
+    identifier: LeafSystem | None = None
+    path_planner: LeafSystem | None = None
+    trajectory: LeafSystem | None = None
+    joint_drives: LeafSystem | None = None
+    torque_observer: LeafSystem | None = None
+    force_estimator: LeafSystem | None = None
+    force_pid: LeafSystem | None = None
+    arm_controller: LeafSystem | None = None
+    tool_contact_truth: LeafSystem | None = None
+    arm_base_wrench_truth: LeafSystem | None = None
+    logs: dict[str, VectorLogSink] = dataclasses.field(default_factory=dict)
+    """The ``log_<signal>`` loggers by signal name."""
+
+
+@dataclasses.dataclass
+class VehicleControl:
+    """What :func:`add_vehicle_control` added, and the source of the arm's vehicle pose."""
+
+    navigation: LeafSystem
+    navigation_filter: LeafSystem | None
+    stabiliser: LeafSystem
+    pose_for_arm: LeafSystem
+    """The system whose p_WV_measured / R_WV_measured the arm controller reads."""
+
+
+@dataclasses.dataclass
+class ArmControl:
+    """What :func:`add_arm_control` added."""
+
+    path_planner: LeafSystem
+    trajectory: LeafSystem
+    joint_drives: LeafSystem
+    torque_observer: LeafSystem
+    force_estimator: LeafSystem
+    force_pid: LeafSystem
+    arm_controller: LeafSystem
+    tool_contact_truth: LeafSystem
+    arm_base_wrench_truth: LeafSystem
+
+
+class UuvDiagram(Diagram):
+    """The whole system of one scenario: a Drake Diagram with typed handles to its parts.
+
+    Attributes:
+      scene: the plant, scene graph, model instances and object configs (plant/scene.py).
+      systems: :class:`Systems`, one handle per stage.
+    """
+
+    def __init__(self, builder: DiagramBuilder, name: str, scene: Scene, systems: Systems):
+        Diagram.__init__(self)
+        builder.BuildInto(self)
+        self.set_name(name)
+        self.scene = scene
+        self.systems = systems
+
+
 def make_diagram(
     scenario, meshcat: Meshcat | None = None, mesh_dir: Path | None = None
-) -> Diagram:
+) -> UuvDiagram:
     """Build the diagram of ``scenario``; with ``meshcat`` it also draws to it."""
     from uuv_drake.errors import ScenarioError
     from uuv_drake.plant.hydrodynamics import HydrodynamicForces
@@ -77,10 +152,15 @@ def make_diagram(
         builder.Connect(port, force_mux.get_input_port(i))
     builder.Connect(force_mux.get_output_port(), plant.get_applied_spatial_force_input_port())
 
+    systems = Systems(hydrodynamics=hydro, thrusters=thrusters, disturbance=disturbance)
+
     # Add the vehicle's navigation and stabiliser, or a constant trim.
-    navigation = stabiliser = None
+    vehicle_control = None
     if "stabiliser" in scenario.stages:
-        navigation, stabiliser = _add_stabiliser(builder, scene, scenario, hydro, thrusters)
+        vehicle_control = add_vehicle_control(builder, scene, scenario, hydro, thrusters)
+        systems.navigation = vehicle_control.navigation
+        systems.navigation_filter = vehicle_control.navigation_filter
+        systems.stabiliser = stabiliser = vehicle_control.stabiliser
         if disturbance is not None and scenario.stabiliser.feedforward:
             builder.Connect(disturbance.GetOutputPort("wrench_on_vehicle_C"),
                             stabiliser.GetInputPort("wrench_arm_on_vehicle_C"))
@@ -102,8 +182,13 @@ def make_diagram(
         from uuv_drake.perception.stages import add_identification_stages
 
         perception = add_identification_stages(builder, scene, scenario)
+        systems.camera = perception.get("camera")
+        systems.identifier = perception.get("identifier")
     if "arm_control" in scenario.stages:
-        _add_arm_control(builder, scene, scenario, hydro, navigation, stabiliser, perception)
+        arm_control = add_arm_control(builder, scene, scenario, hydro, vehicle_control,
+                                      perception)
+        for field in dataclasses.fields(arm_control):
+            setattr(systems, field.name, getattr(arm_control, field.name))
     else:
         # The arm is held still by the plant's joint PD.
         q_hold = np.asarray(scenario.arm.initial_q_rad, dtype=float)
@@ -130,34 +215,16 @@ def make_diagram(
         visualizer = MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, meshcat, params)
         visualizer.set_name("meshcat_visualizer")
 
-    diagram = builder.Build()
-    diagram.set_name(f"uuv_drake_{scenario.name}")
-    diagram.scene = scene  # handles for run.py / notebooks (plant, instances, mesh dir)
-    return diagram
+    systems.logs = {system.get_name()[len("log_"):]: system for system in builder.GetSystems()
+                    if system.get_name().startswith("log_")}
+    return UuvDiagram(builder, f"uuv_drake_{scenario.name}", scene, systems)
 
 
-def effective_vehicle_inertia_V(scene: Scene) -> np.ndarray:
-    """Per-DOF inertia of the vehicle + arm + tool about the CB in V, added mass included:
-    [Ixx Iyy Izz [kg m²], mx my mz [kg]] (Drake order), at the default configuration."""
-    plant = scene.plant
-    context = plant.CreateDefaultContext()
-    bodies = []
-    for instance in (scene.vehicle, scene.arm, scene.tool):
-        if instance is not None:
-            bodies += list(plant.GetBodyIndices(instance))
-    M = plant.CalcSpatialInertia(context, scene.hull.body_frame(), bodies).CopyToFullMatrix6()
-    diagonal = np.diag(M).copy()  # includes the fold-in added-mass bodies
-    vehicle = scene.hydro_model.bodies[0]
-    residual_fossen = np.diag(vehicle.added_mass) - np.concatenate(
-        [np.full(3, vehicle.fold_mass_kg), np.diag(vehicle.fold_inertia_kgm2)])
-    diagonal += np.concatenate([residual_fossen[3:], residual_fossen[:3]])
-    return diagonal
-
-
-def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thrusters):
+def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
+                        thrusters) -> VehicleControl:
     """Navigation (delayed, noisy pose), optionally its NavigationFilter, and the
     VehicleStabiliser (pose PID, feed-forward, saturation-aware allocation) driving the
-    thrusters. Returns (what the arm controller reads its vehicle pose from, stabiliser)."""
+    thrusters."""
     from uuv_drake.control.allocation import (
         ThrustAllocator,
         allocation_matrix_from_plant,
@@ -177,6 +244,7 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
     # filter on the navigation samples, for the stabiliser and/or the arm's correction.
     filter_config = scenario.navigation_filter
     navigation_for = {"stabiliser": navigation, "arm_controller": navigation}
+    nav_filter = None
     if filter_config.enabled:
         from uuv_drake.control.navigation_filter import InertialNavigationFilter, NavigationFilter
 
@@ -221,47 +289,16 @@ def _add_stabiliser(builder: DiagramBuilder, scene: Scene, scenario, hydro, thru
     log = LogVectorOutput(stabiliser.GetOutputPort("wrench_command_V"), builder,
                           scenario.output.log_period_s)
     log.set_name("log_wrench_command_V")
-    return navigation_for["arm_controller"], stabiliser
+    return VehicleControl(navigation=navigation, navigation_filter=nav_filter,
+                          stabiliser=stabiliser, pose_for_arm=navigation_for["arm_controller"])
 
 
-def make_net_weight_gravity(arm_model, hydro_model, gravity_W: np.ndarray):
-    """τ_g(q, R_WV): weight minus buoyancy of the arm + tool on the joints (Drake's sign),
-    from the hydrodynamics module's volumes and centres of buoyancy, for the arm
-    controller's feed-forward. The net mass of each link (m − ρV) sits at its net centre
-    (m·r_g − ρV·r_b)/(m − ρV), set as parameters of a private context."""
-    from pydrake.multibody.tree import JacobianWrtVariable
-
-    plant = arm_model.plant
-    context = plant.CreateDefaultContext()
-    rho = hydro_model.water_density_kgpm3
-    for params in hydro_model.bodies[1:]:
-        if not plant.HasBodyNamed(params.body_name):
-            continue
-        body = plant.GetBodyByName(params.body_name)
-        m, b = body.default_mass(), rho * params.volume_m3
-        if m - b <= 1e-6:
-            continue  # a neutrally or positively buoyant link: left at its weight
-        com = body.default_com()
-        body.SetMass(context, m - b)
-        body.SetCenterOfMassInBodyFrame(context, (m * com - b * params.p_BC_m) / (m - b))
-    net_mass = plant.CalcTotalMass(context, arm_model.model_instances)
-    world = plant.world_frame()
-    g_W = np.asarray(gravity_W, dtype=float)
-
-    def generalized_gravity(q: np.ndarray, R_WV: np.ndarray) -> np.ndarray:
-        plant.SetPositions(context, q)
-        J_cm = plant.CalcJacobianCenterOfMassTranslationalVelocity(
-            context, arm_model.model_instances, JacobianWrtVariable.kV, world, world)
-        return net_mass * (J_cm.T @ (np.asarray(R_WV).reshape(3, 3).T @ g_W))
-
-    return generalized_gravity
-
-
-def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, navigation,
-                     stabiliser, perception) -> dict:
-    """The seed's position-force control: path → force PID → double correction + IK + servo
-    → drives → plant; torque observer → underwater inverse dynamics → force estimate and
-    the arm's wrench on the vehicle (fed forward to the stabiliser)."""
+def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
+                    vehicle_control: VehicleControl | None, perception: dict) -> ArmControl:
+    """The paper's position-force control: path → force PID → double correction + IK +
+    servo → drives → plant; torque observer → underwater inverse dynamics → force estimate
+    and the arm's wrench on the vehicle (fed forward to the stabiliser); the ground truth
+    the metrics are taken against."""
     from uuv_drake.control.arm_controller import ArmController
     from uuv_drake.control.force_estimator import ForceEstimator, link_hydrodynamics_from
     from uuv_drake.control.force_pid import ForcePid
@@ -273,13 +310,14 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     from uuv_drake.plant.contact_truth import ArmBaseWrenchTruth, ToolContactTruth
     from uuv_drake.plant.drives import JointDrives
 
-    if navigation is None:
+    if vehicle_control is None:
         raise ScenarioError("stage 'arm_control' needs the 'stabiliser' stage (navigation)")
+    navigation = vehicle_control.pose_for_arm
+    stabiliser = vehicle_control.stabiliser
     if "identifier" not in perception:
         raise ScenarioError("stage 'arm_control' needs the 'camera' and 'identifier' stages")
     plant = scene.plant
     log_period = scenario.output.log_period_s
-    systems = {}
 
     # The tool's start pose (held while the object is identified and the paths planned).
     context = plant.CreateDefaultContext()
@@ -345,7 +383,7 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
     builder.Connect(navigation.GetOutputPort("R_WV_measured"), controller.GetInputPort("R_WV_measured"))
     if scenario.navigation_filter.enabled and scenario.navigation_filter.feed_arm_controller_axial:
         # The correction along the tool axis from the filter; across it from `navigation`.
-        nav_filter = builder.GetSubsystemByName("navigation_filter")
+        nav_filter = vehicle_control.navigation_filter
         for name in ("p_WV", "R_WV"):
             builder.Connect(nav_filter.GetOutputPort(f"{name}_measured"),
                             controller.GetInputPort(f"{name}_axial"))
@@ -378,11 +416,11 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         builder.Connect(plant.get_generalized_acceleration_output_port(scene.vehicle),
                         estimator.GetInputPort("vehicle_acceleration"))
     elif source == "imu":
-        if not (builder.HasSubsystemNamed("navigation_filter")
+        if not (vehicle_control.navigation_filter is not None
                 and scenario.navigation_filter.imu):
             raise ScenarioError("force_estimator.vehicle_acceleration_source 'imu' needs "
                                 "navigation_filter.enabled and navigation_filter.imu")
-        builder.Connect(builder.GetSubsystemByName("navigation_filter").GetOutputPort(
+        builder.Connect(vehicle_control.navigation_filter.GetOutputPort(
             "imu_acceleration_W"), estimator.GetInputPort("vehicle_acceleration"))
     # Force estimate → force PID → controller; force reached → path.
     builder.Connect(trajectory.GetOutputPort("force_setpoint_N"), force_pid.GetInputPort("force_setpoint_N"))
@@ -436,9 +474,10 @@ def _add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro, nav
         ("motor_torque_command", controller.GetOutputPort("motor_torque_command")),
     ]:
         LogVectorOutput(port, builder, log_period).set_name(f"log_{name}")
-    systems.update(planner=planner, trajectory=trajectory, drives=drives, observer=observer,
-                   estimator=estimator, force_pid=force_pid, controller=controller)
-    return systems
+    return ArmControl(path_planner=planner, trajectory=trajectory, joint_drives=drives,
+                      torque_observer=observer, force_estimator=estimator, force_pid=force_pid,
+                      arm_controller=controller, tool_contact_truth=truth,
+                      arm_base_wrench_truth=base_truth)
 
 
 def _add_discrete_low_pass(builder: DiagramBuilder, port, time_constant_s: float,
@@ -495,44 +534,3 @@ def _connect_plant_kinematics(builder: DiagramBuilder, plant, system) -> None:
             builder.Connect(plant.GetOutputPort(name), system.GetInputPort(name))
     if system.HasInputPort("plant_state"):
         builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
-
-
-def restoring_wrench_V(scene: Scene, hydro, X_WV=None, with_arm: bool = True) -> np.ndarray:
-    """Net weight + buoyancy wrench on the whole vehicle + arm (Drake order [m; f], about
-    the CB, in V) with the vehicle at ``X_WV`` (default: its station pose), the arm at
-    its initial configuration, at rest in still water. ``with_arm=False``: the hull's
-    own share only (when the arm's wrench is fed forward separately, it carries the
-    arm's weight and buoyancy).
-
-    Gravity acts on every body of the vehicle, arm and tool (the fold-in added-mass bodies
-    included); the hydrodynamics module supplies buoyancy and cancels the fold-in weight.
-    """
-    plant = scene.plant
-    context = plant.CreateDefaultContext()
-    if X_WV is not None:
-        plant.SetFreeBodyPose(context, scene.hull, X_WV)
-    plant.SetVelocities(context, np.zeros(plant.num_velocities()))
-    X_WV = plant.EvalBodyPoseInWorld(context, scene.hull)
-    p_WV, R_VW = X_WV.translation(), X_WV.rotation().inverse().matrix()
-    moment_W, force_W = np.zeros(3), np.zeros(3)
-    g_W = plant.gravity_field().gravity_vector()
-    instances = {scene.vehicle}
-    if with_arm:
-        instances |= {scene.arm} | ({scene.tool} if scene.tool is not None else set())
-    for instance in instances:
-        for index in plant.GetBodyIndices(instance):
-            body = plant.get_body(index)
-            p_WBcm = plant.EvalBodyPoseInWorld(context, body) @ body.default_com()
-            f = body.default_mass() * g_W
-            force_W += f
-            moment_W += np.cross(p_WBcm - p_WV, f)
-    wrenches = hydro.CalcHydroWrenches(context, np.zeros(plant.num_velocities()),
-                                       current_velocity_W=np.zeros(3))
-    for params, F in zip(scene.hydro_model.bodies, wrenches):
-        body = plant.GetBodyByName(params.body_name)
-        if body.model_instance() not in instances:
-            continue
-        p_WC = plant.EvalBodyPoseInWorld(context, body) @ params.p_BC_m
-        force_W += F[3:]
-        moment_W += F[:3] + np.cross(p_WC - p_WV, F[3:])
-    return np.concatenate([R_VW @ moment_W, R_VW @ force_W])

@@ -16,11 +16,9 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 def collect_logs(diagram, context) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Every ``log_*`` VectorLogSink of the diagram -> (times (K,), data (n, K))."""
     logs = {}
-    for system in diagram.GetSystems():
-        name = system.get_name()
-        if name.startswith("log_") and hasattr(system, "FindLog"):
-            log = system.FindLog(context)
-            logs[name[len("log_"):]] = (log.sample_times().copy(), log.data().copy())
+    for name, sink in diagram.systems.logs.items():
+        log = sink.FindLog(context)
+        logs[name] = (log.sample_times().copy(), log.data().copy())
     return logs
 
 
@@ -216,7 +214,7 @@ def paths_block(diagram, scenario, logs, context, series: ContactSeries | None =
     """The ``paths`` list of the contract: per path, per force segment, from ground truth."""
     from uuv_drake.planning.trajectory import Phase
 
-    planner = diagram.GetSubsystemByName("path_planner")
+    planner = diagram.systems.path_planner
     planned = planner.planned(planner.GetMyContextFromRoot(context))
     series = series or contact_series(diagram, logs)
     band_fraction = scenario.output.settle_band_fraction

@@ -252,13 +252,14 @@ def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) ->
     from uuv_drake.planning.paths import save_path_csv
 
     extras: dict = {}
-    if not diagram.HasSubsystemNamed("identifier"):
+    systems = diagram.systems
+    if systems.identifier is None:
         return extras
     from uuv_drake.perception.identifier import SYMMETRY_OF_KIND
     from uuv_drake.perception.scenario_metrics import export_scene, identification_block
     from uuv_drake.plant.objects import model_mesh
 
-    identifier = diagram.GetSubsystemByName("identifier")
+    identifier = systems.identifier
     identifier_context = identifier.GetMyContextFromRoot(context)
     held = identifier.GetOutputPort("identification_result").Eval(identifier_context)
     config = diagram.scene.object_configs[scenario.identification.object_name]
@@ -272,8 +273,8 @@ def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) ->
     # The tool paths: planned in the loop (arm control) or, after an identification-only
     # run, from its result.
     planned = None
-    if diagram.HasSubsystemNamed("path_planner"):
-        planner = diagram.GetSubsystemByName("path_planner")
+    if systems.path_planner is not None:
+        planner = systems.path_planner
         planned = planner.planned(planner.GetMyContextFromRoot(context))
     elif scenario.paths and held.accepted:
         from uuv_drake.planning.planner import plan_paths
@@ -288,7 +289,7 @@ def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) ->
             s, sampled = plan.smooth.sample(0.005)
             save_path_csv(out / "paths" / f"{plan.name}.csv", sampled, s)
         extras["planned"] = planned
-    if diagram.HasSubsystemNamed("path_planner") and planned:
+    if systems.path_planner is not None and planned:
         series = metrics_module.contact_series(diagram, logs)
         metrics["paths"] = metrics_module.paths_block(diagram, scenario, logs, context, series)
         metrics["vehicle_while_pressing"] = metrics_module.vehicle_block_where(
@@ -299,9 +300,9 @@ def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) ->
 
 def _camera_cloud(diagram, context):
     """The stereo camera's latest organised cloud (H, W, 3) in C, or None."""
-    if not diagram.HasSubsystemNamed("camera"):
+    camera = diagram.systems.camera
+    if camera is None:
         return None
-    camera = diagram.GetSubsystemByName("camera")
     return camera.GetOutputPort("point_cloud_C").Eval(camera.GetMyContextFromRoot(context))
 
 

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from pydrake.geometry import StartMeshcat
 
-from uuv_drake.diagram import effective_vehicle_inertia_V, restoring_wrench_V
+from uuv_drake.plant.statics import effective_vehicle_inertia_V, restoring_wrench_V
 from uuv_drake.metrics import collect_logs, vehicle_poses
 from uuv_drake.run import simulate
 from uuv_drake.scenarios import load_scenario

@@ -180,10 +180,10 @@ def build_scene_plant_side(scenario) -> PlantSide:
     from pydrake.multibody.plant import ExternallyAppliedSpatialForceMultiplexer
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from uuv_drake.diagram import effective_vehicle_inertia_V, restoring_wrench_V
     from uuv_drake.plant.hydro_config import CurrentConfig
     from uuv_drake.plant.hydrodynamics import HydrodynamicForces
     from uuv_drake.plant.scene import ARM_JOINTS, add_scene
+    from uuv_drake.plant.statics import effective_vehicle_inertia_V, restoring_wrench_V
 
     multibody = copy.deepcopy(scenario.plant.multibody)
     multibody.use_sampled_output_ports = False

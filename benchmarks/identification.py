@@ -53,7 +53,7 @@ QUICK_SEEDS = 3
 TIMING_REPEATS = 5
 TARGET_CENTROID_RANGE_M = 1.0
 SUCCESS_POSITION_FRACTION = 0.01
-"""A trial succeeds within 1 % of range (the seed's figure) …"""
+"""A trial succeeds within 1 % of range (the paper's figure) …"""
 SUCCESS_ROTATION_DEG = 2.0
 """… and 2° modulo symmetry."""
 # The camera of models/uuv.sdf with the hull at the origin: 11° aft of straight down.

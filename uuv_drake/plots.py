@@ -79,7 +79,7 @@ def plot_vehicle_comparison(diagram, scenario, logs, comparison_logs, path: Path
 
 
 def plot_forces(series, path_name: str, path_index: int, path: Path) -> None:
-    """The seed's Fig. 5: normal force (red), tangential (blue), setpoint (dashed), and the
+    """The paper's Fig. 5: normal force (red), tangential (blue), setpoint (dashed), and the
     normal force as the loop measures it from the joint torques."""
     from uuv_drake.planning.trajectory import Phase
 
@@ -102,7 +102,7 @@ def plot_forces(series, path_name: str, path_index: int, path: Path) -> None:
                    label="moving at set speed")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("force on the object [N]")
-    ax.set_title(f"{path_name}: contact force components (cf. seed Fig. 5)")
+    ax.set_title(f"{path_name}: contact force components (cf. the paper's Fig. 5)")
     ax.grid(True, alpha=0.3)
     # Below the axes: inside, it hid the tangential force at the path's end.
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, fontsize="small")

@@ -1,7 +1,7 @@
 # %% [markdown]
 # # 02 — Station keeping: current, the arm's push, feed-forward, stability margins
 #
-# Stage 3 of the seed's position–force method: the vehicle holds its pose from delayed
+# Stage 3 of the paper's position–force method: the vehicle holds its pose from delayed
 # (100 ms), noisy, 10 Hz navigation while the arm pushes on an object, and the wrench the
 # arm puts on the vehicle is cancelled open-loop through the thrusters.
 #

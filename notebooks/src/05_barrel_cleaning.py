@@ -1,7 +1,7 @@
 # %% [markdown]
 # # 05 — The reference experiment: cleaning a barrel with a set force, no force sensor
 #
-# The seed's basin experiment (Fig. 5): the vehicle hovers over a 200 L barrel in a
+# The paper's basin experiment (Fig. 5): the vehicle hovers over a 200 L barrel in a
 # 0.1 m/s current with 100 ms navigation delay; the stereo camera scans it, the
 # identifier finds and verifies it, the paths are carried onto it and projected onto
 # the scanned surface (the real barrel has a dent and a fouling patch), the arm
@@ -63,7 +63,7 @@ for path in m["paths"]:
 print("vehicle while pressing:", m.get("vehicle_while_pressing"))
 
 # %% [markdown]
-# ## Forces as in the seed's Fig. 5
+# ## Forces as in the paper's Fig. 5
 # Normal force (red) follows the setpoint (dashed); the tangential force (blue) is the
 # friction opposing the motion; orange is the sensorless estimate.
 
@@ -82,13 +82,13 @@ for name in ("path_deviation.png", "vehicle_displacement.png", "thruster_command
         display(Image(filename=str(path)))
 
 # %% [markdown]
-# ## Comparisons: feed-forward off, double correction off, raw navigation, the seed's force measure
+# ## Comparisons: feed-forward off, double correction off, raw navigation, the paper's force measure
 # Stage 3 (the arm's wrench fed forward to the thrusters) and the double correction
 # (tool setpoint corrected for the vehicle's measured drift) switched off one at a time;
 # the vehicle's inertial navigation (the IMU-aided filter that carries the pose
 # through the navigation's 100 ms delay, for the stabiliser and the correction along
 # the tool axis) replaced by the raw, delayed, noisy samples; and the force loop
-# regulating the estimated force along the planned tool axis a_j, as the seed does,
+# regulating the estimated force along the planned tool axis a_j, as the paper does,
 # instead of the friction-cone measure (|F| / sqrt(1 + μ̂²) while sliding), which does
 # not let the friction leak in where the real surface turns away from a_j.
 

@@ -25,9 +25,7 @@ from uuv_drake.plant.statics import (
     make_net_weight_gravity,
     restoring_wrench_V,
 )
-
-KNOWN_STAGES = ("stabiliser", "camera", "identifier", "arm_control",
-                "disturbance")
+from uuv_drake.scenarios import KNOWN_STAGES
 
 
 @dataclasses.dataclass

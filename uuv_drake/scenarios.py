@@ -37,7 +37,6 @@ from uuv_drake.control.navigation import NavigationConfig
 from uuv_drake.control.navigation_filter import NavigationFilterConfig
 from uuv_drake.control.stabiliser import StabiliserConfig
 from uuv_drake.control.torque_observer import TorqueObserverConfig
-from uuv_drake.diagram import KNOWN_STAGES
 from uuv_drake.errors import ScenarioError, ScenarioWarning
 from uuv_drake.perception.camera import StereoCameraConfig
 from uuv_drake.perception.identifier import IdentificationConfig
@@ -63,6 +62,9 @@ from uuv_drake.schema import (
     validate,
 )
 
+KNOWN_STAGES = ("stabiliser", "camera", "identifier", "arm_control", "disturbance")
+"""The stages a scenario may put in the loop (the plant, hydrodynamics and thrusters are
+always there)."""
 
 @dataclasses.dataclass
 class OutputConfig:

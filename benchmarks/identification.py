@@ -37,7 +37,7 @@ from scipy.spatial.transform import Rotation
 from uuv_drake.perception.camera import StereoCameraConfig, pixel_rays, raycast_depth, stereo_cloud
 from uuv_drake.perception.identifier import (
     SYMMETRY_OF_KIND,
-    IdentificationConfig,
+    IdentifierParams,
     identify_cloud,
     model_for_object,
 )
@@ -216,7 +216,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("out/benchmarks/identification"))
     args = parser.parse_args()
     camera = StereoCameraConfig()
-    config = IdentificationConfig()
+    config = IdentifierParams()
     t0 = time.perf_counter()
     model = model_for_object(ObjectConfig(kind="barrel"), config)
     print(f"model preparation {1e3 * (time.perf_counter() - t0):.0f} ms "

@@ -10,6 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from uuv_drake.perception.camera import (
     RaycastDepthCamera,
     StereoCameraConfig,
+    StereoCameraParams,
     add_stereo_camera,
     pixel_rays,
     raycast_depth,
@@ -54,10 +55,10 @@ def _hold_arm(scene, scenario, context):
 
 
 def test_noise_std_on_flat_target_matches_stereo_model():
-    config = dataclasses.replace(SMALL, grazing_angle_max_deg=89.0)
-    cloud = stereo_cloud(_flat(1.0), config, np.random.default_rng(0))
+    cloud = stereo_cloud(_flat(1.0), SMALL, np.random.default_rng(0),
+                         params=StereoCameraParams(grazing_angle_max_deg=89.0))
     z = cloud[..., 2]
-    sigma_z = config.sigma_z_m(1.0)
+    sigma_z = SMALL.sigma_z_m(1.0)
     assert sigma_z == pytest.approx(2.38e-3, rel=0.01)
     assert np.nanstd(z) == pytest.approx(sigma_z, rel=0.2)
     assert abs(np.nanmean(z) - 1.0) < 0.2 * sigma_z
@@ -105,10 +106,11 @@ def test_grazing_surface_drops_out():
 
 
 def test_depth_edge_gives_flying_pixels_or_dropouts():
-    config = dataclasses.replace(SMALL, sigma_disparity_px=0.0, flying_pixel_probability=0.5)
+    config = dataclasses.replace(SMALL, sigma_disparity_px=0.0)
     depth = _flat(1.0, config)
     depth[:, config.width_px // 2:] = 2.0
-    z = stereo_cloud(depth, config, np.random.default_rng(0))[..., 2]
+    z = stereo_cloud(depth, config, np.random.default_rng(0),
+                     params=StereoCameraParams(flying_pixel_probability=0.5))[..., 2]
     edge = z[:, config.width_px // 2 - 1: config.width_px // 2 + 1]
     inside = edge[np.isfinite(edge)]
     assert np.isnan(edge).mean() > 0.3
@@ -129,7 +131,7 @@ def test_rendered_barrel_at_expected_range():
     X_WC = camera.camera_pose.GetOutputPort("X_WC").Eval(
         camera.camera_pose.GetMyContextFromRoot(context))
     # The barrel alone (the first surface), ray-cast with Open3D from the same pose.
-    barrel_only = RaycastDepthCamera(scenario.camera, scene_surfaces_W(scene, scenario.camera)[:1])
+    barrel_only = RaycastDepthCamera(scenario.camera, scene_surfaces_W(scene)[:1])
     reference = raycast_depth(barrel_only._scene, X_WC, barrel_only._rays, scenario.camera)
     mask = np.isfinite(reference)
     assert mask.mean() > 0.2  # the barrel fills a good part of the image

@@ -45,8 +45,7 @@ def barrel_cloud():
 
 @pytest.fixture(scope="module")
 def barrel_model(barrel_cloud):
-    config = IdentificationConfig()
-    return model_for_object(ObjectConfig(kind="barrel"), config), config
+    return model_for_object(ObjectConfig(kind="barrel")), IdentificationConfig()
 
 
 def test_identifier_holds_result_between_identifications(barrel_cloud, barrel_model):

@@ -50,10 +50,21 @@ def test_every_field_of_the_scenario_tree_is_declared():
     a length. A new field without ``param(...)`` fails here."""
     assert schema.undeclared(Scenario) == []
     keys = [key for key, _, _ in schema.walk(Scenario)]
-    assert len(keys) > 300
+    assert len(keys) > 200
     assert "plant.multibody.time_step" in keys  # Drake's config, declared where used
-    assert "identification.model.units.max_extent_m" in keys
+    assert "identification.check_period_s" in keys
     assert "objects.0.dents.0.depth_m" in keys
+
+
+def test_algorithm_constants_are_not_scenario_fields():
+    """A scenario describes the experiment; the identifier's constants (segmentation,
+    registration, verification) are Python parameters (``IdentifierParams``), not keys."""
+    keys = {key for key, _, _ in schema.walk(Scenario)}
+    for key in ("identification.registration", "identification.verification",
+                "identification.model", "identification.edge_filter_jump_fraction"):
+        assert key not in keys
+    assert "identification.registration" in _refused(
+        "barrel_identification", ["identification.registration.seed=1"])
 
 
 def test_the_declarations_leave_the_defaults_alone():

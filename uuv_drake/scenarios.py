@@ -350,15 +350,9 @@ def _check_consistency(scenario: Scenario) -> None:
     camera = scenario.camera
     _ordered(camera.min_range_m, camera.max_range_m, "camera.min_range_m",
              "camera.max_range_m")
-    _ordered(camera.clipping_near_m, camera.clipping_far_m, "camera.clipping_near_m",
-             "camera.clipping_far_m")
     pid = scenario.force_pid
     _ordered(pid.sliding_ratio_low, pid.sliding_ratio_high, "force_pid.sliding_ratio_low",
              "force_pid.sliding_ratio_high")
-    registration = scenario.identification.registration
-    _ordered(registration.min_size_ratio, registration.max_size_ratio,
-             "identification.registration.min_size_ratio",
-             "identification.registration.max_size_ratio", strict=False)
     thrusters = scenario.thrusters
     _ordered(thrusters.dead_band_rps, thrusters.max_rotor_speed_rps, "thrusters.dead_band_rps",
              "thrusters.max_rotor_speed_rps")
@@ -390,9 +384,9 @@ def _check_consistency(scenario: Scenario) -> None:
         comparison_names[comparison.name] = key
 
 
-def _ordered(low: float, high: float, low_key: str, high_key: str, strict: bool = True) -> None:
-    if low > high or (strict and low == high):
-        fail(low_key, low, f"must be {'<' if strict else '<='} {high_key} = {show(high)}")
+def _ordered(low: float, high: float, low_key: str, high_key: str) -> None:
+    if low >= high:
+        fail(low_key, low, f"must be < {high_key} = {show(high)}")
 
 
 def load_scenario(

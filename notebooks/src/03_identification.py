@@ -31,7 +31,7 @@ from pydrake.perception import BaseField, Fields, PointCloud
 
 import uuv_drake
 from uuv_drake.diagram import make_diagram
-from uuv_drake.perception.identifier import SYMMETRY_OF_KIND
+from uuv_drake.perception.identifier import SYMMETRY_OF_KIND, IdentifierParams
 from uuv_drake.perception.scenario_metrics import export_scene
 from uuv_drake.perception.symmetry import rotation_error_deg
 from uuv_drake.perception.verification import verify
@@ -148,7 +148,7 @@ fig.tight_layout()
 # the identified pose differs slightly from the identifier's.
 
 # %%
-verification = scenario.identification.verification
+verification = IdentifierParams().verification  # the identifier's (not a scenario's)
 surface_O = identifier.model.surface
 center_C = X_CO.translation()
 
@@ -290,15 +290,11 @@ csv_path = REPO / "out" / "benchmarks" / "identification" / "identification.csv"
 def small_table(standoffs, n_seeds, with_baseline):
     """The benchmark's trials (random orientation, new stereo noise per seed)."""
     from uuv_drake.perception.camera import StereoCameraConfig
-    from uuv_drake.perception.identifier import (
-        IdentificationConfig,
-        identify_cloud,
-        model_for_object,
-    )
+    from uuv_drake.perception.identifier import identify_cloud, model_for_object
     from uuv_drake.plant.objects import ObjectConfig
 
     cam = StereoCameraConfig()
-    config = IdentificationConfig()
+    config = IdentifierParams()
     model = model_for_object(ObjectConfig(kind="barrel"), config)
     if with_baseline:
         return bench.sweep(model, config, cam, standoffs, n_seeds)

@@ -37,7 +37,7 @@ from uuv_drake.perception.verification import (
 @dataclasses.dataclass
 class IdentificationParams:
     """All parameters of one identification from files or arrays (``identify``,
-    ``uuv-drake identify``); the simulation's identifier takes ``IdentificationConfig``."""
+    ``uuv-drake identify``); the simulation's identifier takes ``identifier.IdentifierParams``."""
 
     model: ModelParams = dataclasses.field(default_factory=ModelParams)
     registration: RegistrationParams = dataclasses.field(default_factory=RegistrationParams)

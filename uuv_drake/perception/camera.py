@@ -14,7 +14,8 @@ Both depth sources evaluate lazily, when their output is pulled; ``StereoNoise``
 it only in its periodic capture event, so the scene is rendered ``rate_hz`` times per
 second and never by a simulator step or a publish (``StereoNoise.capture_count``).
 
-Stereo error model (per capture, in this order):
+Stereo error model (per capture, in this order; the scenario's ``StereoCameraConfig`` sets
+the optics, noise level and range, ``StereoCameraParams`` holds the matcher's constants):
 
 1. depth edges: a pixel whose ``edge_window_px`` neighbourhood spans a depth jump larger
    than ``edge_jump_fraction`` of its depth is a mixed (foreground/background) matching
@@ -51,7 +52,9 @@ RENDERER_NAME = "uuv_drake_vtk"
 
 @dataclasses.dataclass
 class StereoCameraConfig:
-    """The stereo camera (ZED 2 defaults at HD720) and its error model."""
+    """The stereo camera of an experiment: frame, image, optics, noise, range and capture
+    times (ZED 2 defaults at HD720; scenario key ``camera``). The error model's matcher
+    constants and the depth sources' are ``StereoCameraParams``."""
 
     frame_name: str = param("camera")
     """Frame of the vehicle model the left optical centre is on (Drake camera convention)."""
@@ -63,20 +66,10 @@ class StereoCameraConfig:
     """Stereo baseline [m]."""
     sigma_disparity_px: float = param(0.2, "px", ge=0, warn_above=10.0)
     """Std of the disparity error after matching [px]."""
-    matching_window_px: int = param(7, "px", ge=1)
-    """Side of the block-matching window [px]: the disparity noise is correlated over it."""
     min_range_m: float = param(0.3, "m", gt=0)
     """Nearest valid depth [m] (z along the optical axis; below ``max_range_m``)."""
     max_range_m: float = param(10.0, "m", gt=0)
     """Farthest valid depth [m]."""
-    grazing_angle_max_deg: float = param(80.0, "deg", gt=0, le=90)
-    """Pixels whose surface is seen more obliquely than this (normal vs ray) are dropped [deg]."""
-    edge_jump_fraction: float = param(0.03, "", ge=0)
-    """A depth jump over more than this fraction of the depth marks a depth edge."""
-    edge_window_px: int = param(3, "px", ge=1)
-    """Side of the window in which a depth edge corrupts the match [px]."""
-    flying_pixel_probability: float = param(0.3, "", ge=0, le=1)
-    """Probability that a corrupted edge pixel is kept as a flying pixel (else dropped)."""
     scale_error: float = param(0.003, "", gt=-1, warn_above=0.1)
     """Residual calibration scale error: ranges are multiplied by (1 + scale_error)."""
     rate_hz: float = param(2.0, "Hz", gt=0, warn_above=100.0)
@@ -89,12 +82,6 @@ class StereoCameraConfig:
     render: bool = param(True)
     """True: Drake RgbdSensor with RenderEngineVtk (headless EGL); False: Open3D ray cast of
     the scene's object meshes and seabed (same pinhole model, no renderer needed)."""
-    clipping_near_m: float = param(0.05, "m", gt=0)
-    """Renderer near clipping plane [m] (below min_range_m so noise can cross the gate)."""
-    clipping_far_m: float = param(20.0, "m", gt=0)
-    """Renderer far clipping plane [m] (beyond max_range_m)."""
-    seabed_half_size_m: float = param(10.0, "m", gt=0)
-    """Half-size of the seabed square in the ray-cast depth source [m] (render: false)."""
 
     def camera_info(self) -> CameraInfo:
         """Drake intrinsics of the left image (principal point at the image centre)."""
@@ -109,6 +96,33 @@ class StereoCameraConfig:
         return np.asarray(z_m) ** 2 * self.sigma_disparity_px / (
             self.focal_length_px * self.baseline_m
         )
+
+
+@dataclasses.dataclass
+class StereoCameraParams:
+    """Constants of the ZED 2's block matcher in the error model and of the depth sources.
+
+    Not part of a scenario (they describe the camera model, not an experiment): the
+    simulation uses these defaults; a Python user passes an instance to
+    ``add_stereo_camera``, ``StereoNoise``, ``stereo_cloud`` or the ray-cast source.
+    """
+
+    matching_window_px: int = param(7, "px", ge=1)
+    """Side of the block-matching window [px]: the disparity noise is correlated over it."""
+    grazing_angle_max_deg: float = param(80.0, "deg", gt=0, le=90)
+    """Pixels whose surface is seen more obliquely than this (normal vs ray) are dropped [deg]."""
+    edge_jump_fraction: float = param(0.03, "", ge=0)
+    """A depth jump over more than this fraction of the depth marks a depth edge."""
+    edge_window_px: int = param(3, "px", ge=1)
+    """Side of the window in which a depth edge corrupts the match [px]."""
+    flying_pixel_probability: float = param(0.3, "", ge=0, le=1)
+    """Probability that a corrupted edge pixel is kept as a flying pixel (else dropped)."""
+    clipping_near_m: float = param(0.05, "m", gt=0)
+    """Renderer near clipping plane [m] (below min_range_m so noise can cross the gate)."""
+    clipping_far_m: float = param(20.0, "m", gt=0)
+    """Renderer far clipping plane [m] (beyond max_range_m); the ray cast's too."""
+    seabed_half_size_m: float = param(10.0, "m", gt=0)
+    """Half-size of the seabed square in the ray-cast depth source [m] (render: false)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -144,15 +158,17 @@ def correlated_unit_noise(rng: np.random.Generator, shape, window_px: int) -> np
 
 def stereo_cloud(
     depth_m: np.ndarray, config: StereoCameraConfig, rng: np.random.Generator,
-    rays: np.ndarray | None = None,
+    rays: np.ndarray | None = None, params: StereoCameraParams | None = None,
 ) -> np.ndarray:
     """The stereo error model (module docstring) applied to a true z-depth image.
 
-    depth_m (H, W) true z-depth [m], inf/0/NaN where nothing was hit.
+    depth_m (H, W) true z-depth [m], inf/0/NaN where nothing was hit; params: the matcher's
+    constants (default ``StereoCameraParams()``).
     Returns the organised cloud (H, W, 3) float32 in the camera frame C, NaN where invalid.
     """
     from scipy.ndimage import maximum_filter, minimum_filter
 
+    params = params or StereoCameraParams()
     if rays is None:
         rays = pixel_rays(config.camera_info())
     z = np.asarray(depth_m, dtype=np.float32).copy()
@@ -161,12 +177,12 @@ def stereo_cloud(
     z_far_filled = np.where(valid, z, np.inf).astype(np.float32)
 
     # 1. Depth edges: mixed matching windows → flying pixels or dropouts.
-    near = minimum_filter(z_far_filled, size=config.edge_window_px, mode="nearest")
-    far = maximum_filter(z_far_filled, size=config.edge_window_px, mode="nearest")
+    near = minimum_filter(z_far_filled, size=params.edge_window_px, mode="nearest")
+    far = maximum_filter(z_far_filled, size=params.edge_window_px, mode="nearest")
     with np.errstate(invalid="ignore"):
-        edge = valid & ((far - near) > config.edge_jump_fraction * near)
+        edge = valid & ((far - near) > params.edge_jump_fraction * near)
     flying = edge & np.isfinite(far) & (
-        rng.random(z.shape, dtype=np.float32) < config.flying_pixel_probability
+        rng.random(z.shape, dtype=np.float32) < params.flying_pixel_probability
     )
     mix = rng.random(z.shape, dtype=np.float32)
     z = np.where(flying, near + mix * (np.where(np.isfinite(far), far, near) - near), z)
@@ -185,13 +201,13 @@ def stereo_cloud(
         cos_incidence = z_over_f / (
             np.sqrt(z_u * z_u + z_v * z_v + n_z * n_z) * np.sqrt(x * x + y * y + 1.0)
         )
-        grazing = cos_incidence < np.cos(np.radians(config.grazing_angle_max_deg))
+        grazing = cos_incidence < np.cos(np.radians(params.grazing_angle_max_deg))
     # Where the gradient is undefined (a lone pixel) the pixel is kept; flying pixels stay.
     valid &= ~(grazing & ~flying)
 
     # 3. Correlated disparity noise, d = f·b/z.
     fb = config.focal_length_px * config.baseline_m
-    noise = correlated_unit_noise(rng, z.shape, config.matching_window_px)
+    noise = correlated_unit_noise(rng, z.shape, params.matching_window_px)
     with np.errstate(divide="ignore", invalid="ignore"):
         disparity = np.float32(fb) / z + np.float32(config.sigma_disparity_px) * noise
         valid &= disparity > 0
@@ -225,12 +241,15 @@ class StereoNoise(LeafSystem):
                                             before the first capture
 
     The depth input is evaluated only in the periodic capture event (``rate_hz``), so an
-    upstream renderer runs once per capture; ``capture_count`` counts them.
+    upstream renderer runs once per capture; ``capture_count`` counts them. ``params``: the
+    error model's matcher constants (``stereo_cloud``).
     """
 
-    def __init__(self, config: StereoCameraConfig, seed: int = 0):
+    def __init__(self, config: StereoCameraConfig, seed: int = 0,
+                 params: StereoCameraParams | None = None):
         super().__init__()
         self._config = config
+        self._params = params or StereoCameraParams()
         self._seed = int(seed)
         self._rays = pixel_rays(config.camera_info())
         self.capture_count = 0
@@ -262,7 +281,7 @@ class StereoNoise(LeafSystem):
         rng = np.random.default_rng([self._seed, index])
         depth = np.asarray(self._depth.Eval(context).data, dtype=np.float32)[..., 0]
         self.capture_count += 1
-        cloud = stereo_cloud(depth, self._config, rng, self._rays)
+        cloud = stereo_cloud(depth, self._config, rng, self._rays, self._params)
         state.get_mutable_abstract_state(int(self._cloud_state)).set_value(cloud)
         if self._X_WC.HasValue(context):
             state.get_mutable_abstract_state(int(self._pose_state)).set_value(
@@ -308,14 +327,17 @@ class RaycastDepthCamera(LeafSystem):
       depth_image_32f (abstract ImageDepth32F)  z-depth [m], inf where nothing is hit
 
     The geometry is what ``add_scene`` put in the plant: each object's real mesh at its
-    welded pose, and the seabed's top face. The output is computed when pulled.
+    welded pose, and the seabed's top face (``scene_surfaces_W``). The output is computed
+    when pulled; hits beyond ``params.clipping_far_m`` are inf.
     """
 
-    def __init__(self, config: StereoCameraConfig, surfaces_W):
+    def __init__(self, config: StereoCameraConfig, surfaces_W,
+                 params: StereoCameraParams | None = None):
         super().__init__()
         import open3d as o3d
 
         self._config = config
+        self._params = params or StereoCameraParams()
         self._rays = pixel_rays(config.camera_info()).reshape(-1, 3)
         self._scene = o3d.t.geometry.RaycastingScene()
         for vertices, triangles in surfaces_W:
@@ -332,28 +354,33 @@ class RaycastDepthCamera(LeafSystem):
 
     def _calc(self, context, output) -> None:
         X_WC = self._X_WC.Eval(context)
-        depth = raycast_depth(self._scene, X_WC, self._rays, self._config)
+        depth = raycast_depth(self._scene, X_WC, self._rays, self._config, self._params)
         image = output.get_mutable_value()
         image.mutable_data[:, :, 0] = depth
 
 
 def raycast_depth(scene, X_WC: RigidTransform, rays_C: np.ndarray,
-                  config: StereoCameraConfig) -> np.ndarray:
-    """(H, W) z-depth [m] of an Open3D RaycastingScene (world frame) seen from X_WC."""
+                  config: StereoCameraConfig,
+                  params: StereoCameraParams | None = None) -> np.ndarray:
+    """(H, W) z-depth [m] of an Open3D RaycastingScene (world frame) seen from X_WC, inf
+    beyond ``params.clipping_far_m`` (default ``StereoCameraParams()``)."""
     import open3d as o3d
 
+    params = params or StereoCameraParams()
     R = X_WC.rotation().matrix()
     directions = rays_C @ R.T
     origins = np.broadcast_to(X_WC.translation(), directions.shape)
     query = np.hstack([origins, directions]).astype(np.float32)
     t = scene.cast_rays(o3d.core.Tensor(query))["t_hit"].numpy()
     # Rays are (x/z, y/z, 1) in C, so the hit parameter t is the z-depth itself.
-    t = np.where(t <= config.clipping_far_m, t, np.inf)
+    t = np.where(t <= params.clipping_far_m, t, np.inf)
     return t.reshape(config.height_px, config.width_px).astype(np.float32)
 
 
-def scene_surfaces_W(scene, config: StereoCameraConfig) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(vertices in W, triangles) of every object's real mesh and of the seabed's top face."""
+def scene_surfaces_W(scene, params: StereoCameraParams | None = None
+                     ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(vertices in W, triangles) of every object's real mesh and of the seabed's top face
+    (a square of half-size ``params.seabed_half_size_m``)."""
     from pydrake.math import RollPitchYaw
 
     from uuv_drake.plant.objects import real_mesh
@@ -366,7 +393,7 @@ def scene_surfaces_W(scene, config: StereoCameraConfig) -> list[tuple[np.ndarray
     if scene.plant.HasModelInstanceNamed("seabed"):
         seabed = scene.plant.GetBodyByName("seabed")
         z = seabed_top_z(scene.plant, seabed)
-        h = config.seabed_half_size_m
+        h = (params or StereoCameraParams()).seabed_half_size_m
         V = np.array([[-h, -h, z], [h, -h, z], [h, h, z], [-h, h, z]])
         surfaces.append((V, np.array([[0, 1, 2], [0, 2, 3]])))
     return surfaces
@@ -394,9 +421,11 @@ class StereoCamera:
 
 
 def add_stereo_camera(builder: DiagramBuilder, scene, config: StereoCameraConfig,
-                      seed: int = 0, name: str = "camera") -> StereoCamera:
+                      seed: int = 0, name: str = "camera",
+                      params: StereoCameraParams | None = None) -> StereoCamera:
     """Add the depth source, the pose of the camera and the stereo noise to ``builder``.
 
+    params: the camera model's constants (default ``StereoCameraParams()``).
     May be called after ``add_scene`` (after ``plant.Finalize()``): SceneGraph hands every
     geometry with the perception role to a renderer whenever it is added, and
     ``RegisterVisualGeometry`` gives visuals that role. Systems are named ``<name>_depth``,
@@ -406,13 +435,15 @@ def add_stereo_camera(builder: DiagramBuilder, scene, config: StereoCameraConfig
     camera_pose = builder.AddSystem(CameraPose(plant, config.frame_name, scene.vehicle))
     camera_pose.set_name(f"{name}_pose")
     builder.Connect(plant.get_body_poses_output_port(), camera_pose.GetInputPort("body_poses"))
+    params = params or StereoCameraParams()
     if config.render:
-        depth_source = _add_rgbd_sensor(builder, scene, config)
+        depth_source = _add_rgbd_sensor(builder, scene, config, params)
     else:
-        depth_source = builder.AddSystem(RaycastDepthCamera(config, scene_surfaces_W(scene, config)))
+        depth_source = builder.AddSystem(
+            RaycastDepthCamera(config, scene_surfaces_W(scene, params), params))
         builder.Connect(camera_pose.GetOutputPort("X_WC"), depth_source.GetInputPort("X_WC"))
     depth_source.set_name(f"{name}_depth")
-    noise = builder.AddSystem(StereoNoise(config, seed))
+    noise = builder.AddSystem(StereoNoise(config, seed, params))
     noise.set_name(name)
     builder.Connect(depth_source.GetOutputPort("depth_image_32f"), noise.GetInputPort("depth_image"))
     builder.Connect(camera_pose.GetOutputPort("X_WC"), noise.GetInputPort("X_WC"))
@@ -445,7 +476,8 @@ def add_obj_normals(path) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def _add_rgbd_sensor(builder: DiagramBuilder, scene, config: StereoCameraConfig):
+def _add_rgbd_sensor(builder: DiagramBuilder, scene, config: StereoCameraConfig,
+                     params: StereoCameraParams):
     """Drake RgbdSensor (depth camera) on the vehicle's camera frame, VTK renderer."""
     from pydrake.geometry import (
         ClippingRange,
@@ -465,10 +497,10 @@ def _add_rgbd_sensor(builder: DiagramBuilder, scene, config: StereoCameraConfig)
     frame = plant.GetFrameByName(config.frame_name, scene.vehicle)
     core = RenderCameraCore(
         RENDERER_NAME, config.camera_info(),
-        ClippingRange(config.clipping_near_m, config.clipping_far_m), RigidTransform(),
+        ClippingRange(params.clipping_near_m, params.clipping_far_m), RigidTransform(),
     )  # fmt: skip
-    depth_camera = DepthRenderCamera(core, DepthRange(config.clipping_near_m,
-                                                      config.clipping_far_m))
+    depth_camera = DepthRenderCamera(core, DepthRange(params.clipping_near_m,
+                                                      params.clipping_far_m))
     sensor = builder.AddSystem(RgbdSensor(
         parent_id=plant.GetBodyFrameIdOrThrow(frame.body().index()),
         X_PB=frame.GetFixedPoseInBodyFrame(), depth_camera=depth_camera,
@@ -499,6 +531,7 @@ __all__ = [
     "RaycastDepthCamera",
     "StereoCamera",
     "StereoCameraConfig",
+    "StereoCameraParams",
     "StereoNoise",
     "add_stereo_camera",
     "correlated_unit_noise",

@@ -11,9 +11,6 @@ arrives (the first one at or after ``identify_at_s``, or every one with ``repeat
 holds the result in its state until the next identification.
 """
 
-# ruff: noqa: RUF009 (param() and section() of uuv_drake.schema return dataclasses.field();
-# pyproject's flake8-bugbear.extend-immutable-calls should name them, then this goes)
-
 # No "from __future__ import annotations": yaml_load_typed needs real field types.
 import copy
 import dataclasses
@@ -42,23 +39,7 @@ from uuv_drake.perception.verification import (
     grid_triangulate,
     verify,
 )
-from uuv_drake.schema import param, section, spec
-
-SEED = {"ge": 0, "le": 2**31 - 1}
-"""A seed's range (Open3D's and NumPy's generators take it)."""
-MODEL_PARAMS_FIELDS = {
-    "spacing_m": spec("m", gt=0, warn_below=1e-4),
-    "sampling": spec(choices=("uniform", "poisson_disk")),
-    "seed": spec("", **SEED),
-    "units": spec(fields={
-        "max_extent_m": spec("m", gt=0),
-        "max_median_spacing_m": spec("m", gt=0),
-        "spacing_sample_size": spec("", ge=1),
-        "seed": spec("", **SEED),
-    }),
-}
-"""Declarations of perception.io's ModelParams and UnitCheckParams (``identification.model``;
-that module's dataclasses are shared with the ``identify`` command and declared here)."""
+from uuv_drake.schema import param
 
 STARFISH_FLIP_SYMMETRY = Symmetry(
     n_fold=STARFISH_SYMMETRY.n_fold, n_fold_axis=STARFISH_SYMMETRY.n_fold_axis,
@@ -72,7 +53,10 @@ SYMMETRY_OF_KIND = {"barrel": BARREL_SYMMETRY, "starfish": STARFISH_FLIP_SYMMETR
 
 @dataclasses.dataclass
 class IdentificationConfig:
-    """Which object to look for, when, and the parameters of registration and verification."""
+    """Which object to look for and when (scenario key ``identification``).
+
+    How it is looked for (segmentation, registration, verification) are the identifier's
+    own parameters, ``IdentifierParams``, not the scenario's."""
 
     object_name: str = param("barrel")
     """Name of the scene object (``objects[].name``) whose MODEL is looked for."""
@@ -82,6 +66,18 @@ class IdentificationConfig:
     """Identify again on every later cloud (False: once, then hold the result)."""
     check_period_s: float = param(0.05, "s", gt=0)
     """How often the identifier looks for a new cloud [s] (its update period)."""
+
+
+@dataclasses.dataclass
+class IdentifierParams:
+    """The algorithm constants of ``identify_cloud`` and ``ObjectIdentifier``.
+
+    Not part of a scenario: the simulation's identifier uses these defaults; a Python
+    user tunes them by passing an instance to ``model_for_object``/
+    ``make_identification_model``, ``identify_cloud`` or ``ObjectIdentifier``. (The file
+    API's ``uuv_drake.perception.api.IdentificationParams`` holds the same sections.)
+    """
+
     edge_filter_jump_fraction: float = param(0.02, "", ge=0)
     """Pixels whose ``edge_filter_window_px`` neighbourhood spans a depth jump larger than
     this fraction of their depth are dropped before segmentation (flying pixels between
@@ -96,9 +92,9 @@ class IdentificationConfig:
     identified centre (object plus the background around it, for verification)."""
     triangulation_max_points: int = param(40000, "", ge=3)
     """The triangulated window is subsampled by a pixel stride to about this many points."""
-    model: ModelParams = section(ModelParams, fields=MODEL_PARAMS_FIELDS)
-    registration: RegistrationParams = section(RegistrationParams)
-    verification: VerificationParams = section(VerificationParams)
+    model: ModelParams = dataclasses.field(default_factory=ModelParams)
+    registration: RegistrationParams = dataclasses.field(default_factory=RegistrationParams)
+    verification: VerificationParams = dataclasses.field(default_factory=VerificationParams)
 
 
 @dataclasses.dataclass
@@ -150,22 +146,26 @@ def empty_surface(frame: str) -> TriangleSurface:
 
 def make_identification_model(
     vertices: np.ndarray, triangles: np.ndarray, symmetry: Symmetry | None,
-    config: IdentificationConfig,
+    params: IdentifierParams | None = None,
 ) -> IdentificationModel:
-    """Sample the model mesh into K_q with face normals and prepare it for registration."""
+    """Sample the model mesh into K_q with face normals and prepare it for registration
+    (``params.model``, ``params.registration``; default ``IdentifierParams()``)."""
+    params = params or IdentifierParams()
     surface = TriangleSurface(vertices, triangles, "O")
-    points, normals = sample_surface(surface, config.model)
+    points, normals = sample_surface(surface, params.model)
     symmetry = symmetry or NO_SYMMETRY
-    prepared = prepare_model(points, normals, symmetry=symmetry, params=config.registration)
+    prepared = prepare_model(points, normals, symmetry=symmetry, params=params.registration)
     return IdentificationModel(surface, prepared, principal_extents(points), symmetry)
 
 
 def identify_cloud(
-    grid_C: np.ndarray, model: IdentificationModel, config: IdentificationConfig,
+    grid_C: np.ndarray, model: IdentificationModel, params: IdentifierParams | None = None,
     camera: StereoDepthModel | None = None,
 ) -> IdentificationResult:
     """Identify and verify the model in one organised cloud (H, W, 3) in the camera frame.
 
+    params: the algorithm's constants (default ``IdentifierParams()``, as the model was
+    prepared with).
     camera: the camera's f, b and σ_d (a ``StereoCameraConfig`` serves; default
     ``StereoDepthModel()``, the ZED 2): the pixel footprint of the segmentation stride and
     the verification threshold scale with them. Never raises for "not there": a scene
@@ -176,20 +176,21 @@ def identify_cloud(
     grid = np.asarray(grid_C)
     if grid.ndim != 3 or grid.shape[-1] != 3:
         raise InputDataError(f"camera cloud must be organised (H, W, 3), got {grid.shape}")
+    params = params or IdentifierParams()
     camera = camera or StereoDepthModel()
-    stride = segmentation_stride(grid, config, camera.focal_length_px)
+    stride = segmentation_stride(grid, params, camera.focal_length_px)
     sub = grid[::stride, ::stride]
     finite = np.isfinite(sub).all(axis=-1)
     if not finite.any():
         raise InputDataError("camera cloud has no valid depth; is the object in range/view?")
     # Range rather than z: the cloud may be in any frame with the camera at its origin.
-    clean = finite & ~depth_edge_mask(np.linalg.norm(sub, axis=-1), config)
+    clean = finite & ~depth_edge_mask(np.linalg.norm(sub, axis=-1), params)
     try:
         segment = segment_object(
-            sub[clean].astype(np.float64), model.extents_m, config.registration
+            sub[clean].astype(np.float64), model.extents_m, params.registration
         )
         registration = register(
-            model.prepared, segment.points, np.zeros(3), params=config.registration
+            model.prepared, segment.points, np.zeros(3), params=params.registration
         )
     except IdentificationError as error:
         return IdentificationResult(
@@ -198,10 +199,10 @@ def identify_cloud(
         )  # fmt: skip
     X_CO = registration.X_SM
     center_C = registration.aligned_model_points.mean(axis=0)
-    scan = _triangulate_around(grid, sub, finite, stride, center_C, model, config,
+    scan = _triangulate_around(grid, sub, finite, stride, center_C, model, params,
                                segment.plane)
     model_C = model.surface.transformed(X_CO, "C")
-    check = verify(scan, model_C, np.zeros(3), center=center_C, params=config.verification,
+    check = verify(scan, model_C, np.zeros(3), center=center_C, params=params.verification,
                    camera=camera)
     return IdentificationResult(
         X_CO=RigidTransform(X_CO),
@@ -221,7 +222,7 @@ def identify_cloud(
     )
 
 
-def depth_edge_mask(z: np.ndarray, config: IdentificationConfig) -> np.ndarray:
+def depth_edge_mask(z: np.ndarray, params: IdentifierParams) -> np.ndarray:
     """Pixels next to a depth discontinuity (relative jump over the edge filter's window).
 
     z: (H, W) depth or range image, NaN where invalid. A pixel is marked when any pixel
@@ -229,13 +230,13 @@ def depth_edge_mask(z: np.ndarray, config: IdentificationConfig) -> np.ndarray:
     ``edge_filter_jump_fraction`` of its own (a cross-shaped window: shifted differences
     are several times cheaper than 2-D min/max filters).
     """
-    if config.edge_filter_jump_fraction <= 0:
+    if params.edge_filter_jump_fraction <= 0:
         return np.zeros(z.shape, bool)
     z = np.asarray(z, dtype=np.float32)
-    limit = np.float32(config.edge_filter_jump_fraction) * z
+    limit = np.float32(params.edge_filter_jump_fraction) * z
     edge = np.zeros(z.shape, bool)
     with np.errstate(invalid="ignore"):
-        for k in range(1, config.edge_filter_window_px // 2 + 1):
+        for k in range(1, params.edge_filter_window_px // 2 + 1):
             for axis in (0, 1):
                 a = [slice(None)] * 2
                 b = [slice(None)] * 2
@@ -247,7 +248,7 @@ def depth_edge_mask(z: np.ndarray, config: IdentificationConfig) -> np.ndarray:
     return edge & np.isfinite(z)
 
 
-def segmentation_stride(grid: np.ndarray, config: IdentificationConfig,
+def segmentation_stride(grid: np.ndarray, params: IdentifierParams,
                         focal_length_px: float) -> int:
     """Pixel stride keeping the pixel spacing at the median range under the voxel fraction.
 
@@ -259,7 +260,7 @@ def segmentation_stride(grid: np.ndarray, config: IdentificationConfig,
     if len(sample) == 0:
         return 1
     pixel_m = float(np.median(sample)) / focal_length_px
-    target_m = config.segmentation_spacing_fraction * config.registration.fine_voxel_m
+    target_m = params.segmentation_spacing_fraction * params.registration.fine_voxel_m
     return max(1, int(target_m / pixel_m))
 
 
@@ -267,7 +268,7 @@ _DEPTH_SAMPLE_STRIDE_PX = 8
 """Sparse sample of the depth image for its median: ~10⁴ pixels of a 1280×720 image."""
 
 
-def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, config, plane=None):
+def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, params, plane=None):
     """Grid-triangulate the pixel box of the scan points near the identified centre.
 
     The box is found on the subsampled grid ``sub`` (every ``stride``-th pixel), then cut
@@ -276,7 +277,7 @@ def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, config, 
     lying on it (a starfish) would otherwise have the plane between its arms counted as
     unexplained scanned matter by the verification.
     """
-    radius = config.crop_radius_fraction * model.prepared.diameter_m
+    radius = params.crop_radius_fraction * model.prepared.diameter_m
     d = sub - center_C.astype(sub.dtype)
     with np.errstate(invalid="ignore"):
         near = finite_sub & (np.einsum("ijk,ijk->ij", d, d) < radius * radius)
@@ -285,13 +286,13 @@ def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, config, 
         return empty_surface("C")
     r0, r1 = rows.min() * stride, rows.max() * stride + 1
     c0, c1 = cols.min() * stride, cols.max() * stride + 1
-    step = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / config.triangulation_max_points))))
+    step = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / params.triangulation_max_points))))
     window = np.array(grid[r0:r1:step, c0:c1:step], dtype=np.float64)
     if plane is not None:
         with np.errstate(invalid="ignore"):
-            on_plane = np.abs(window @ plane[:3] + plane[3]) <= config.registration.plane_distance_m
+            on_plane = np.abs(window @ plane[:3] + plane[3]) <= params.registration.plane_distance_m
         window[on_plane] = np.nan
-    return grid_triangulate(window, config.verification, frame="C")
+    return grid_triangulate(window, params.verification, frame="C")
 
 
 class ObjectIdentifier(LeafSystem):
@@ -314,15 +315,18 @@ class ObjectIdentifier(LeafSystem):
 
     A periodic check (``check_period_s``) compares capture_time_s with the last cloud it
     used; the identification runs in that unrestricted update, so outputs change only then.
-    ``camera``: the f, b and σ_d of the camera that took the clouds (``identify_cloud``).
+    ``camera``: the f, b and σ_d of the camera that took the clouds; ``params``: the
+    algorithm's constants (both as ``identify_cloud``; ``params`` as the model was made with).
     """
 
     def __init__(self, model: IdentificationModel, config: IdentificationConfig,
-                 camera: StereoDepthModel | None = None):
+                 camera: StereoDepthModel | None = None,
+                 params: IdentifierParams | None = None):
         super().__init__()
         self._model = model
         self._config = config
         self._camera = camera or StereoDepthModel()
+        self._params = params or IdentifierParams()
         self.identification_count = 0
         self._cloud = self.DeclareAbstractInputPort(
             "point_cloud_C", AbstractValue.Make(np.zeros((0, 0, 3), dtype=np.float32))
@@ -379,7 +383,7 @@ class ObjectIdentifier(LeafSystem):
         if not due or (held.count > 0 and not self._config.repeat):
             return
         X_WC = RigidTransform(self._X_WC.Eval(context))  # a copy: the port's value is reused
-        result = identify_cloud(self._cloud.Eval(context), self._model, self._config,
+        result = identify_cloud(self._cloud.Eval(context), self._model, self._params,
                                 self._camera)
         self.identification_count += 1
         new = _Held(
@@ -413,11 +417,12 @@ class _Held:
         return copy.copy(self)
 
 
-def model_for_object(object_config, config: IdentificationConfig) -> IdentificationModel:
+def model_for_object(object_config, params: IdentifierParams | None = None
+                     ) -> IdentificationModel:
     """The identification model of a scene object: its nominal mesh and declared symmetry."""
     from uuv_drake.plant.objects import model_mesh
 
     vertices, triangles = model_mesh(object_config)
     return make_identification_model(
-        vertices, triangles, SYMMETRY_OF_KIND.get(object_config.kind), config
+        vertices, triangles, SYMMETRY_OF_KIND.get(object_config.kind), params
     )

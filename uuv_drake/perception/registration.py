@@ -69,7 +69,8 @@ __all__ = [
 
 @dataclasses.dataclass
 class RegistrationParams:
-    """Parameters of segmentation and registration (embedded in the scenario).
+    """Parameters of segmentation and registration (``IdentifierParams.registration``,
+    ``IdentificationParams.registration``; not a scenario's: Python parameters).
 
     Lengths in metres; fractions are of the model's diameter (bounding-box diagonal) so the
     same defaults serve a 1 m barrel and a 0.3 m starfish.

@@ -22,7 +22,8 @@ def add_identification_stages(builder: DiagramBuilder, scene, scenario) -> dict:
     identifier stage, ``identifier`` and ``X_WC`` (an OutputPort, not a system: the camera
     pose of the held identification, for projecting paths along o from the camera). The
     identifier looks for the MODEL of ``scenario.identification.object_name`` (nominal
-    mesh, no dents or fouling) and its verification uses the camera's f, b and σ_d.
+    mesh, no dents or fouling) and its verification uses the camera's f, b and σ_d; the
+    algorithm's constants are ``IdentifierParams()``'s.
     """
     systems: dict = {}
     if "camera" not in scenario.stages and "identifier" not in scenario.stages:
@@ -41,7 +42,7 @@ def add_identification_stages(builder: DiagramBuilder, scene, scenario) -> dict:
         raise ScenarioError(
             f"identification.object_name '{name}' is not a scene object; objects: {known}"
         )
-    model = model_for_object(scene.object_configs[name], config)
+    model = model_for_object(scene.object_configs[name])
     identifier = builder.AddSystem(ObjectIdentifier(model, config, camera=scenario.camera))
     identifier.set_name("identifier")
     builder.Connect(camera.noise.GetOutputPort("point_cloud_C"),

@@ -31,7 +31,8 @@ from uuv_drake.schema import param
 
 @dataclasses.dataclass
 class VerificationParams:
-    """Check path, acceptance rule and scan triangulation (embedded in the scenario)."""
+    """Check path, acceptance rule and scan triangulation (``IdentifierParams.verification``,
+    ``IdentificationParams.verification``; not a scenario's: Python parameters)."""
 
     ring_radius_fractions: list[float] = param([0.1 * k for k in range(1, 15)], "", gt=0,
                                                min_length=1)

@@ -24,7 +24,7 @@ from uuv_drake.planning.paths import (
     save_path_csv,
     transfer_path,
 )
-from uuv_drake.plant.objects import Dent, Fouling, barrel_mesh
+from uuv_drake.plant.objects import BARREL_RADIUS_m, Dent, Fouling, barrel_mesh
 
 R_MODEL = 0.29
 DENT = Dent(center_axial_m=0.11, center_angle_rad=0.0, depth_m=0.020, radius_m=0.06)
@@ -78,7 +78,7 @@ def test_model_paths_lie_on_the_model_with_unit_orthogonal_frames():
     for config in (LONGITUDINAL, TRANSVERSE):
         path = make_model_path(config)
         radius = np.hypot(path.points[:, 1], path.points[:, 2])
-        np.testing.assert_allclose(radius, config.barrel_radius_m, atol=1e-12)
+        np.testing.assert_allclose(radius, BARREL_RADIUS_m, atol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(path.approach, axis=1), 1.0, atol=1e-12)
         np.testing.assert_allclose(np.sum(path.approach * path.along, axis=1), 0.0, atol=1e-12)
         # a' points into the barrel: toward its axis.

@@ -101,9 +101,7 @@ class _RecordingPlanner(TransitPlanner):
 
 def _rehearsed_margins(tool_model: str) -> list:
     model = make_arm_model(tool_model=tool_model)
-    planner = _RecordingPlanner(model, X_WV, SCENARIO.arm_controller,
-                                roll_samples=SCENARIO.trajectory.rehearsal_roll_samples,
-                                newton_steps=SCENARIO.trajectory.rehearsal_newton_steps)
+    planner = _RecordingPlanner(model, X_WV, SCENARIO.arm_controller)
     X_WG_initial = X_WV @ _tool_pose_V(model, STOW)
     plan_phases(_paths(), SCENARIO.trajectory, X_WG_initial, planner, STOW)
     return planner.chosen

@@ -57,11 +57,16 @@ def test_every_field_of_the_scenario_tree_is_declared():
 
 
 def test_algorithm_constants_are_not_scenario_fields():
-    """A scenario describes the experiment; the identifier's constants (segmentation,
-    registration, verification) are Python parameters (``IdentifierParams``), not keys."""
+    """A scenario describes the experiment; the constants of the algorithms are Python
+    parameters, not keys: the identifier's (``IdentifierParams``), the camera model's
+    (``StereoCameraParams``), the rehearsal's (``TransitPlanner``), the arc-length
+    tables' (``SmoothPath``); the barrel paths lie on the identifier's barrel model."""
     keys = {key for key, _, _ in schema.walk(Scenario)}
     for key in ("identification.registration", "identification.verification",
-                "identification.model", "identification.edge_filter_jump_fraction"):
+                "identification.model", "identification.edge_filter_jump_fraction",
+                "camera.matching_window_px", "camera.clipping_far_m",
+                "trajectory.rehearsal_sample_m", "trajectory.friction_feedforward_speed_mps",
+                "paths.0.table_resolution_m", "paths.0.barrel_radius_m"):
         assert key not in keys
     assert "identification.registration" in _refused(
         "barrel_identification", ["identification.registration.seed=1"])

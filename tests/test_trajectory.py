@@ -250,7 +250,7 @@ def test_friction_feedforward_adds_the_sliding_friction_along_the_motion():
     assert sample.s_dot_mps == pytest.approx(CONFIG.speed_mps)
     assert float(F @ a) == pytest.approx(sample.force_N, rel=1e-12)
     across = F - float(F @ a) * a
-    weight = np.tanh(CONFIG.speed_mps / config.friction_feedforward_speed_mps)
+    weight = np.tanh(CONFIG.speed_mps / 0.002)  # ToolTrajectorySource's friction_fade_speed_mps
     assert np.linalg.norm(across) == pytest.approx(mu * weight * sample.force_N, rel=1e-12)
     v = sample.V_WG[3:] - float(sample.V_WG[3:] @ a) * a  # the tool's motion across a
     assert float(across @ v) / (np.linalg.norm(across) * np.linalg.norm(v)) > 0.999

@@ -339,9 +339,7 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
     arm_model = make_arm_model(tool_model=scenario.arm.tool_model_path())
     from uuv_drake.planning.rehearsal import TransitPlanner
 
-    transit = TransitPlanner(arm_model, scenario.vehicle.X_WV_station(), scenario.arm_controller,
-                             roll_samples=scenario.trajectory.rehearsal_roll_samples,
-                             newton_steps=scenario.trajectory.rehearsal_newton_steps)
+    transit = TransitPlanner(arm_model, scenario.vehicle.X_WV_station(), scenario.arm_controller)
     q_initial = plant.GetPositions(context, scene.arm)
     trajectory = builder.AddSystem(ToolTrajectorySource(
         None, scenario.trajectory, X_WG_initial, transit_planner=transit, q_initial=q_initial))

@@ -19,6 +19,7 @@ import numpy as np
 from uuv_drake.errors import ScenarioError
 from uuv_drake.planning.path_io import load_path
 from uuv_drake.planning.tool_path import ToolPath
+from uuv_drake.plant.objects import BARREL_LENGTH_m, BARREL_RADIUS_m
 from uuv_drake.schema import param
 
 __all__ = [
@@ -42,8 +43,8 @@ TOOL_ENVELOPES = ("none", "scan", "section")
 class PathConfig:
     """One tool path of a scenario (``paths:`` list; plain types for ``yaml_load_typed``).
 
-    The barrel paths are generated on the nominal barrel *model* (radius
-    ``barrel_radius_m``, length ``barrel_length_m``, axis along x, origin at its
+    The barrel paths are generated on the nominal barrel *model*, the identifier's
+    (``plant.objects.BARREL_RADIUS_m``, ``BARREL_LENGTH_m``, axis along x, origin at its
     centroid, angle 0 = top generatrix +z); the real barrel may differ and the
     projection step puts the path onto what the camera saw.
     """
@@ -60,8 +61,6 @@ class PathConfig:
     """Force setpoint of each segment [N], pressed along a (into the surface)."""
     segment_fractions: list[float] = param([], "", gt=0, min_length=0)
     """Share of the path length of each segment (one per segment); empty = equal shares."""
-    barrel_radius_m: float = param(0.29, "m", gt=0)
-    barrel_length_m: float = param(0.88, "m", gt=0)
     line_length_m: float = param(0.38, "m", gt=0)
     """Length of the longitudinal line, centred on the barrel [m]. The default stays
     between the two rolling hoops (at ±0.22 m, 30 mm wide, 12 mm high in
@@ -105,8 +104,6 @@ class PathConfig:
     smoothing_max_error_m: float = param(1.5e-4, "m", ge=0)
     """Largest distance allowed between the B-spline and any T_j [m]: the
     smoothing s is halved until it holds (0 = no such bound)."""
-    table_resolution_m: float = param(0.0005, "m", gt=0, warn_below=1e-5)
-    """Spacing of the dense arc-length tables of the smoothed path [m]."""
     tool_envelope: str = param("none", choices=TOOL_ENVELOPES)
     """Where the tool's tip sphere (radius ``TrajectoryConfig.tool_tip_radius_m``) is
     commanded: "none", at T_j − r a_j (the offset of the projected point); "scan", each
@@ -157,10 +154,10 @@ def barrel_longitudinal_path(config: PathConfig) -> ToolPath:
     a' = −z (into the top), b' = +x. By default the line stays between the rolling
     hoops (``PathConfig.line_length_m``); the paper's segments are 60 / 90 / 60 N.
     """
-    length = min(config.line_length_m, config.barrel_length_m)
+    length = min(config.line_length_m, BARREL_LENGTH_m)
     n = max(2, round(length / config.point_spacing_m) + 1)
     x = np.linspace(-length / 2, length / 2, n)
-    points = np.column_stack([x, np.zeros(n), np.full(n, config.barrel_radius_m)])
+    points = np.column_stack([x, np.zeros(n), np.full(n, BARREL_RADIUS_m)])
     forces = _check_forces(config)
     segment = _segments_from_fractions(x - x[0], forces, config.segment_fractions)
     return ToolPath(
@@ -181,7 +178,7 @@ def barrel_transverse_path(config: PathConfig) -> ToolPath:
     X' = (x0, −r sin θ, r cos θ), a' = −X'_radial / r (into the barrel),
     b' = dX'/dθ / r. The paper's segments are 60 / 90 N.
     """
-    r = config.barrel_radius_m
+    r = BARREL_RADIUS_m
     arc_length = r * config.arc_span_rad
     n = max(2, round(arc_length / config.point_spacing_m) + 1)
     direction = -1.0 if config.reverse else 1.0

@@ -70,25 +70,17 @@ class TrajectoryConfig:
     (the diagram gives one). False: a Cartesian move with slerped orientation."""
     transit_joint_speed_radps: float = param(0.3, "rad/s", gt=0)
     """Largest joint speed of a joint-space transit [rad/s]."""
-    rehearsal_roll_samples: int = param(12, "", ge=1)
-    """Tool rolls about a tried for each path's start configuration [-]."""
-    rehearsal_sample_m: float = param(0.005, "m", gt=0)
-    """Spacing of the poses the rehearsal follows along a path [m]."""
-    rehearsal_newton_steps: int = param(10, "", ge=1)
-    """Most damped Newton steps the rehearsal takes to converge each sample [-]."""
     update_period_s: float = param(0.001, "s", gt=0)
     """Period of the discrete update that advances the phase clock [s]."""
     pause_run_on_force_loss: bool = param(False)
     """If true, motion along a path also stops whenever ``force_reached`` drops."""
     friction_feedforward_coefficient: float = param(0.3, "", ge=0)
     """μ of the friction in the expected contact force ``F_expected_W`` while the path
-    runs [-]: F* (a + μ w t̂), t̂ the path's direction across a, w = tanh(ṡ / ``friction_
-    feedforward_speed_mps``). A sliding tool drags the object along with μN; the
-    stabiliser's predicted contact wrench (from ``F_expected_W``) then carries it rather
-    than the estimate's lag. 0 = along a only. ``F_setpoint_W``, which the arm
+    runs [-]: F* (a + μ w t̂), t̂ the path's direction across a, w = tanh(ṡ / v_f), v_f
+    ``ToolTrajectorySource``'s ``friction_fade_speed_mps``. A sliding tool drags the
+    object along with μN; the stabiliser's predicted contact wrench (from
+    ``F_expected_W``) then carries it rather than the estimate's lag. 0 = along a only. ``F_setpoint_W``, which the arm
     controller pushes with, stays F* a."""
-    friction_feedforward_speed_mps: float = param(0.002, "m/s", gt=0)
-    """Path speed over which the expected friction fades in and out [m/s]."""
 
 
 class Phase(enum.IntEnum):
@@ -195,9 +187,9 @@ def _transit_waypoints(X_prev: RigidTransform, X_standoff: RigidTransform,
 
 def _rehearsal_poses(X_over: RigidTransform, X_standoff: RigidTransform,
                      X_contact: RigidTransform, path: SmoothPath, offset: float, roll: float,
-                     config: TrajectoryConfig) -> list[RigidTransform]:
-    """The tool poses (W) from the end of a joint-space transit to the end of the path."""
-    step = config.rehearsal_sample_m
+                     step: float) -> list[RigidTransform]:
+    """The tool poses (W) from the end of a joint-space transit to the end of the path,
+    ``step`` [m] apart (the transit planner's ``sample_m``)."""
     poses = []
     for X0, X1 in ((X_over, X_standoff), (X_standoff, X_contact)):
         n = max(2, math.ceil(np.linalg.norm(X1.translation() - X0.translation()) / step))
@@ -249,7 +241,8 @@ def plan_phases(
             def poses_for_roll(r: float, path=path, offset=offset, X_prev=X_prev):
                 X_c, X_s = _path_start(path, offset, r, c)
                 over = _transit_waypoints(X_prev, X_s, c)[2]
-                return over, _rehearsal_poses(over, X_s, X_c, path, offset, r, c)
+                return over, _rehearsal_poses(over, X_s, X_c, path, offset, r,
+                                              transit_planner.sample_m)
 
             choice = transit_planner.choose(q_up, poses_for_roll)
             roll = choice.roll_rad if choice is not None else 0.0

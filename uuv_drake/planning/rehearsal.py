@@ -103,14 +103,19 @@ class TransitPlanner:
       roll_samples: number of tool rolls about a tried at each path's start.
       newton_steps: the most damped Newton steps per sample; the rehearsal converges
         each sample (to 10 µm, 0.1 mrad) within them, as the 1 kHz controller does
-        between 5 mm samples. (Four fixed steps, as before, let the rehearsal lag
-        12–19 mm behind the path near the wrist singularity, where it then avoided a
-        wrist flip that the controller made.)
+        between samples. (Four fixed steps let the rehearsal lag 12–19 mm behind the
+        path near the wrist singularity, where it then avoided a wrist flip that the
+        controller made.)
+      sample_m: spacing of the poses the rehearsal follows along a path [m] (kept as
+        the attribute ``sample_m``, which ``plan_phases`` reads).
+
+    These are the rehearsal's own constants, not a scenario's: the diagram uses the
+    defaults.
     """
 
     def __init__(self, arm_model: ArmModel, X_WV_station: RigidTransform,
                  controller: ArmControllerConfig, roll_samples: int = 12,
-                 newton_steps: int = 10):
+                 newton_steps: int = 10, sample_m: float = 0.005):
         self._model = arm_model
         self._plant = arm_model.plant
         self._context = self._plant.CreateDefaultContext()
@@ -121,6 +126,7 @@ class TransitPlanner:
         self.q_upper = arm_model.q_upper - margin
         self._roll_samples = max(1, int(roll_samples))
         self._newton_steps = max(1, int(newton_steps))
+        self.sample_m = float(sample_m)
         self._big = np.full(self._plant.num_velocities(), 1e3)
 
     # -- kinematics --

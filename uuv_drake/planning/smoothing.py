@@ -130,7 +130,8 @@ class SmoothPath:
     cubic B-spline of the points' a_j over the same parameter (``orientation_smoothing_*``),
     so the tool's angular velocity is continuous, and b(s) is the spline's unit tangent made
     perpendicular to a(s), so the tool's x axis follows the motion it actually makes. Arc
-    length is tabulated densely (``table_resolution_m``) and inverted by interpolation.
+    length is tabulated densely (every ``table_resolution_m`` [m], a constant of the
+    tables, not of the path) and inverted by interpolation.
     ``SpeedProfile`` gives s(t) at ``speed_mps``; the force setpoint F(s) blends between
     segments over ``force_ramp_s`` of motion.
     Everything a LeafSystem needs per step is a table lookup (``np.interp``).
@@ -142,6 +143,7 @@ class SmoothPath:
         config: PathConfig,
         speed_mps: float,
         start_stop_ramp_s: float,
+        table_resolution_m: float = 0.0005,
     ) -> None:
         from scipy.interpolate import make_splprep
         from scipy.spatial.transform import Rotation
@@ -167,14 +169,14 @@ class SmoothPath:
 
         # Arc length s(u) by trapezoidal integration of |dp/du| on a dense grid.
         chord = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1)))
-        n_dense = max(64, math.ceil(4.0 * chord / config.table_resolution_m))
+        n_dense = max(64, math.ceil(4.0 * chord / table_resolution_m))
         u_dense = np.linspace(u_points[0], u_points[-1], n_dense)
         speed_u = np.linalg.norm(self._spline.derivative(1)(u_dense).T, axis=1)
         s_dense = np.concatenate(
             [[0.0], np.cumsum(0.5 * (speed_u[1:] + speed_u[:-1]) * np.diff(u_dense))]
         )
         self.length_m = float(s_dense[-1])
-        n_tab = max(8, math.ceil(self.length_m / config.table_resolution_m) + 1)
+        n_tab = max(8, math.ceil(self.length_m / table_resolution_m) + 1)
         self._s_tab = np.linspace(0.0, self.length_m, n_tab)
         self._u_tab = np.interp(self._s_tab, s_dense, u_dense)
         self._u_range = (float(u_points[0]), float(u_points[-1]))

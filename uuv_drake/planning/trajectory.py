@@ -135,6 +135,10 @@ class ToolTrajectorySource(LeafSystem):
     rehearsing each path, and each path is run with the tool roll that rehearsal
     chose (see :func:`plan_phases`).
 
+    ``friction_fade_speed_mps``: the path speed over which the expected friction of
+    ``F_expected_W`` fades in and out (w = tanh(ṡ / it)) [m/s]; a smoothing of sign(ṡ),
+    not a scenario's parameter.
+
     Input ports:
       force_reached (1,)      1 if the contact force has reached its setpoint, else 0
       planned_paths           (only with paths=None) list[SmoothPath] in W
@@ -166,9 +170,11 @@ class ToolTrajectorySource(LeafSystem):
         X_WG_initial: RigidTransform | None = None,
         transit_planner=None,
         q_initial: np.ndarray | None = None,
+        friction_fade_speed_mps: float = 0.002,
     ) -> None:
         super().__init__()
         self._config = config or TrajectoryConfig()
+        self._friction_fade_speed_mps = friction_fade_speed_mps
         self._X_WG_initial = X_WG_initial
         self._transit = (transit_planner, q_initial)
         self._dynamic = paths is None
@@ -346,7 +352,7 @@ class ToolTrajectorySource(LeafSystem):
                 across = tangent - float(tangent @ a) * a
                 norm = float(np.sqrt(across @ across))
                 if norm > 1e-9:
-                    weight = np.tanh(sdot / self._config.friction_feedforward_speed_mps)
+                    weight = np.tanh(sdot / self._friction_fade_speed_mps)
                     F_W = force * (a + (mu * weight / norm) * across)
             return _Sample(X, V, force, a, s, int(seg.phase), seg.path_index,
                            s_dot_mps=sdot, F_W=F_W)

@@ -59,6 +59,9 @@ class RunResult:
                              f"ΔR {i['rotation_error_deg']:.3f} deg, "
                              f"Q {i['Q_mm']:.2f} mm, {i['time_ms']:.0f} ms")
         for p in m.get("paths", []):
+            if not p["segments"] or p["rms_path_deviation_mm"] is None:
+                lines.append(f"  path {p['name']}: not reached in this run")
+                continue
             segs = ", ".join(f"{s['setpoint_N']:.0f} N: rms {s['rms_error_N']:.2f} N"
                              for s in p["segments"])
             lines.append(f"  path {p['name']}: {segs}; deviation rms "

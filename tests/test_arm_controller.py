@@ -14,6 +14,7 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from uuv_drake.control.arm_controller import ArmController, ArmControllerConfig
 from uuv_drake.control.arm_ik import (
+    IK_SETTINGS,
     adaptive_damping,
     damped_least_squares_with_limits,
     filter_vehicle_pose,
@@ -164,7 +165,7 @@ def _configure_reflected_inertia(plant: MultibodyPlant, config: JointDrivesConfi
 
 
 def _build(
-    config: ArmControllerConfig, X_WV_true: RigidTransform | None, target, use_drives=True
+    config: ArmControllerConfig, X_WV_true: RigidTransform | None, target
 ):
     """Plant (vehicle, arm, tool) + drives + ArmController.
 
@@ -183,20 +184,16 @@ def _build(
     added = add_arm(plant, parser, plant.GetFrameByName("arm_mount", vehicle),
                     tool_model=MODELS_DIR / "tool.sdf")
     arm, tool = added.arm, added.tool
-    drives_config = JointDrivesConfig(enabled=use_drives)
-    if use_drives:
-        _configure_reflected_inertia(plant, drives_config)
+    drives_config = JointDrivesConfig()
+    _configure_reflected_inertia(plant, drives_config)
     plant.Finalize()
 
-    if use_drives:
-        friction = {
-            "viscous_friction_Nms_per_rad": drives_config.viscous_friction_Nms,
-            "coulomb_friction_Nm": drives_config.coulomb_friction_Nm,
-            "reflected_inertia_kgm2": drives_config.reflected_inertia_kgm2(),
-            "coulomb_velocity_scale_radps": drives_config.coulomb_velocity_scale_radps,
-        }
-    else:
-        friction = {}
+    friction = {
+        "viscous_friction_Nms_per_rad": drives_config.viscous_friction_Nms,
+        "coulomb_friction_Nm": drives_config.coulomb_friction_Nm,
+        "reflected_inertia_kgm2": drives_config.reflected_inertia_kgm2(),
+        "coulomb_velocity_scale_radps": drives_config.coulomb_velocity_scale_radps,
+    }
     controller = builder.AddSystem(
         ArmController(config, X_WV_station=RigidTransform(), **friction)
     )
@@ -357,7 +354,7 @@ def _controller_alone(config: ArmControllerConfig, q_measured, X_WG_target):
 def test_ik_respects_the_joint_limits():
     config = ArmControllerConfig()
     model = ArmController(config).arm_model
-    upper = model.q_upper[0] - config.joint_limit_margin_rad
+    upper = model.q_upper[0] - IK_SETTINGS.joint_limit_margin_rad
     q_start = Q_NOMINAL.copy()
     q_start[0] = upper - 0.1
     # A target that needs joint 1 0.3 rad beyond its limit.
@@ -370,8 +367,8 @@ def test_ik_respects_the_joint_limits():
     simulator = Simulator(controller, context)
     simulator.AdvanceTo(0.5)
     q_d = controller.GetOutputPort("q_desired").Eval(context)
-    assert np.all(q_d <= model.q_upper - config.joint_limit_margin_rad + 1e-12)
-    assert np.all(q_d >= model.q_lower + config.joint_limit_margin_rad - 1e-12)
+    assert np.all(q_d <= model.q_upper - IK_SETTINGS.joint_limit_margin_rad + 1e-12)
+    assert np.all(q_d >= model.q_lower + IK_SETTINGS.joint_limit_margin_rad - 1e-12)
     assert q_d[0] == pytest.approx(upper, abs=1e-6)  # pressed against the limit
     v_d = controller.GetOutputPort("v_desired").Eval(context)
     assert np.all(np.abs(v_d) <= model.v_limit + 1e-12)

@@ -63,14 +63,11 @@ def test_friction_viscous_plus_coulomb_numbers():
     assert f[2] == 0.0
 
 
-def test_saturation_before_friction_and_disabled_passthrough():
+def test_saturation_before_friction():
     config = JointDrivesConfig()
     v = np.array([0.2, 0, 0, 0, 0, 0])
     u = drive_output_torque(np.array([500.0, 0, 0, 0, 0, 0]), v, config)
     assert u[0] == pytest.approx(97.6 - 5.80 * 0.2 - 24.7 * np.tanh(0.2 / 0.05), rel=1e-12)
-    off = JointDrives(JointDrivesConfig(enabled=False))
-    u_off, _ = _eval(off, np.full(6, 500.0), np.full(6, 1.0))
-    np.testing.assert_allclose(u_off, 500.0)
 
 
 def test_shaft_torque_subtracts_reflected_rotor_inertia():

@@ -33,6 +33,7 @@ from uuv_drake.control.puma_force import (
     paper_tool_force_first_four_joints,
     puma_first_four_torque_map,
 )
+from uuv_drake.plant.arm_model import tool_contact_point_G
 from uuv_drake.plant.drives import (
     ARM_JOINT_NAMES,
     JointDrivesConfig,
@@ -111,16 +112,17 @@ def test_recovers_tool_force_underwater_20_random_configurations(tool_name):
     root = diagram.CreateDefaultContext()
     context = plant.GetMyMutableContextFromRoot(root)
     config = ForceEstimatorConfig()
+    p_GP = tool_contact_point_G(tool_name)
     estimator = ForceEstimator(
-        plant, config, link_hydrodynamics_from(hydro, plant, ["puma560", "tool"])
-    )
+        plant, config, link_hydrodynamics_from(hydro, plant, ["puma560", "tool"]),
+        p_GP_contact_m=p_GP)
     hull = plant.GetBodyByName("hull", vehicle)
     arm_v = [plant.GetJointByName(n, arm).velocity_start() for n in ARM_JOINT_NAMES]
     reflected = drives.reflected_inertia_kgm2()
     # The tool point P in the flange frame 6 (= tool_body): G's pose there, then p_GP.
     X_6G = plant.GetFrameByName("tool_tip").GetFixedPoseInBodyFrame()
     R_6G = X_6G.rotation().matrix()
-    p_tool_P = X_6G.translation() + R_6G @ np.asarray(config.p_GP_contact_m)
+    p_tool_P = X_6G.translation() + R_6G @ p_GP
     X_V0 = plant.GetFrameByName("arm_mount", vehicle).GetFixedPoseInBodyFrame()
     rng = np.random.default_rng(20240601)
     worst_force, worst_wrench, worst_paper = 0.0, 0.0, 0.0
@@ -249,7 +251,7 @@ def test_predicted_contact_wrench_is_the_lagged_setpoint_pushed_back_at_the_tool
     F_pred = F_W * (1.0 - (1.0 - fraction) ** steps)
     # By hand: −F_pred at P, about C (= V's origin), in V.
     G = plant.GetFrameByName("tool_tip", tool)
-    p_WP = plant.CalcPointsPositions(plant_context, G, np.array(config.p_GP_contact_m),
+    p_WP = plant.CalcPointsPositions(plant_context, G, tool_contact_point_G(),
                                      plant.world_frame()).ravel()
     R_VW = X_WV.rotation().inverse()
     f_V = R_VW @ -F_pred

@@ -11,7 +11,9 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from uuv_drake.control.force_pid import (
     ForcePid,
+    FORCE_PID_SETTINGS,
     ForcePidConfig,
+    ForcePidSettings,
     ForcePidState,
     force_pid_initial_state,
     force_pid_step,
@@ -114,15 +116,15 @@ def test_idle_negative_k_is_held_then_returned_slowly():
         x = force_pid_step(x, 10.0, 40.0, config)
     k0 = ForcePidState(x).k
     assert k0 < -1e-3
-    steps_hold = round(config.idle_hold_s / h)
+    steps_hold = round(FORCE_PID_SETTINGS.idle_hold_s / h)
     for _ in range(steps_hold - 2):
         x = force_pid_step(x, 0.0, 0.0, config)
     assert ForcePidState(x).k == pytest.approx(k0)  # held
     for _ in range(1002):
         x = force_pid_step(x, 0.0, 0.0, config)
     # then returned at the slow idle rate (1 s after the hold ended).
-    assert ForcePidState(x).k == pytest.approx(k0 + config.idle_return_rate_mps * 1.0, abs=2 * h * config.idle_return_rate_mps)
-    for _ in range(int(-k0 / config.idle_return_rate_mps / h) + 10):
+    assert ForcePidState(x).k == pytest.approx(k0 + FORCE_PID_SETTINGS.idle_return_rate_mps * 1.0, abs=2 * h * FORCE_PID_SETTINGS.idle_return_rate_mps)
+    for _ in range(int(-k0 / FORCE_PID_SETTINGS.idle_return_rate_mps / h) + 10):
         x = force_pid_step(x, 0.0, 0.0, config)
     assert ForcePidState(x).k == 0.0
 
@@ -206,9 +208,8 @@ def test_friction_coefficient_adapts_while_sliding_and_the_loop_regulates_the_co
     goes from the 0.3 prior to μ (the tilt's first-order share of the ratio averages
     out), and the measured force to N on both slopes."""
     contacts = [_sliding_contact(np.radians(theta), N=60.0, mu=0.25) for theta in (4.0, -4.0)]
-    config = ForcePidConfig(friction_adaptation_time_s=0.5,
-                            sliding_ratio_low=0.3, sliding_ratio_high=0.5)
-    pid = ForcePid(config)
+    pid = ForcePid(ForcePidConfig(), ForcePidSettings(
+        friction_adaptation_time_s=0.5, sliding_ratio_low=0.3, sliding_ratio_high=0.5))
     context = pid.CreateDefaultContext()
     pid.GetInputPort("force_setpoint_N").FixValue(context, [60.0])
     pid.GetInputPort("approach_W").FixValue(context, [0.0, 0.0, 1.0])
@@ -246,8 +247,10 @@ def test_a_moving_tool_stays_sliding_where_the_tilt_hides_its_friction():
     assert friction_cone_measure(hidden, a, 0.3, 0.6, 0.85, sliding=True)[0] == pytest.approx(
         90.0, rel=1e-12)
 
+    still_mu = ForcePidSettings(friction_adaptation_time_s=0.0)
+
     def measured_after(config, speed_mps, contacts):
-        pid = ForcePid(config)
+        pid = ForcePid(config, still_mu)
         context = pid.CreateDefaultContext()
         pid.GetInputPort("force_setpoint_N").FixValue(context, [90.0])
         pid.GetInputPort("approach_W").FixValue(context, a)
@@ -258,7 +261,7 @@ def test_a_moving_tool_stays_sliding_where_the_tilt_hides_its_friction():
             simulator.AdvanceTo(0.01 * (k + 1))
         return pid.GetOutputPort("force_measured_N").Eval(context)[0]
 
-    config = ForcePidConfig(friction_adaptation_time_s=0.0, sliding_speed_mps=0.01)
+    config = ForcePidConfig(sliding_speed_mps=0.01)
     flat_then_hidden = [_sliding_contact(0.0), hidden]
     assert measured_after(config, 0.02, flat_then_hidden) == pytest.approx(90.0, rel=1e-9)
     # Not moving (or too slowly), or never seen sliding: the ratio decides.
@@ -266,7 +269,7 @@ def test_a_moving_tool_stays_sliding_where_the_tilt_hides_its_friction():
     assert measured_after(config, 0.005, flat_then_hidden) == pytest.approx(along_a)
     assert measured_after(config, 0.02, [hidden, hidden]) == pytest.approx(along_a)
     # Off: the ratio decides while moving too.
-    off = ForcePidConfig(friction_adaptation_time_s=0.0, sliding_speed_mps=0.0)
+    off = ForcePidConfig(sliding_speed_mps=0.0)
     assert measured_after(off, 0.02, flat_then_hidden) == pytest.approx(along_a)
 
 

@@ -69,6 +69,7 @@ class _BodyWrench(LeafSystem):
 
 
 def _make(config=None, tau_B=None, gravity=True, arm=False, current=None, mass=MASS,
+          extrapolation=1.0,
           inertia=I_CG, r_g=R_G):
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
@@ -93,7 +94,8 @@ def _make(config=None, tau_B=None, gravity=True, arm=False, current=None, mass=M
                                                      RigidTransform([0, 0, 0.4])))
     if not gravity:
         plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
-    model = add_hydrodynamics(plant, scene_graph, hull, config or HydrodynamicsConfig())
+    model = add_hydrodynamics(plant, scene_graph, hull, config or HydrodynamicsConfig(),
+                              extrapolation)
     plant.Finalize()
     hydro = builder.AddSystem(HydrodynamicForces(plant, model, current, seed=1))
     builder.Connect(plant.get_body_poses_output_port(), hydro.get_input_port(0))
@@ -273,13 +275,13 @@ def test_surge_terminal_speed_quadratic_damping():
 @pytest.mark.parametrize("axis", range(6))
 @pytest.mark.parametrize("extrapolation", [0.0, 1.0])
 def test_step_response_acceleration_equals_force_over_total_mass(axis, extrapolation):
-    config = _config(vehicle_volume_m3=_neutral_volume(), added_mass_extrapolation=extrapolation,
+    config = _config(vehicle_volume_m3=_neutral_volume(),
                      vehicle_linear_damping_diagonal=[0.0] * 6,
                      vehicle_quadratic_damping_diagonal=[0.0] * 6)
     tau = np.zeros(6)
     tau[axis] = 100.0
     # CG at the CB so the axes decouple; zero gravity so there is no restoring moment.
-    sim = _make(config, tau_B=tau, gravity=False, r_g=np.zeros(3))
+    sim = _make(config, tau_B=tau, gravity=False, r_g=np.zeros(3), extrapolation=extrapolation)
     ts, _, Vs = _log(sim, 0.1)
     drake_index = [3, 4, 5, 0, 1, 2][axis]
     rigid = MASS if axis < 3 else I_CG[axis - 3, axis - 3]

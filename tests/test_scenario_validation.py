@@ -66,8 +66,25 @@ def test_algorithm_constants_are_not_scenario_fields():
                 "identification.model", "identification.edge_filter_jump_fraction",
                 "camera.matching_window_px", "camera.clipping_far_m",
                 "trajectory.rehearsal_sample_m", "trajectory.friction_feedforward_speed_mps",
-                "paths.0.table_resolution_m", "paths.0.barrel_radius_m"):
+                "paths.0.table_resolution_m", "paths.0.barrel_radius_m",
+                "arm_controller.ik_damping", "force_estimator.max_damping",
+                "force_pid.idle_hold_s", "force_pid.sliding_ratio_low",
+                "navigation_filter.update_offset_s", "stabiliser.allocation.regularisation",
+                "hydrodynamics.added_mass_extrapolation", "arm.hold_kp_Nm_per_rad"):
         assert key not in keys
+
+
+def test_derived_and_unadopted_fields_are_gone():
+    """One source for each value: the tip's radius and contact point come from the tool's
+    SDF, the expected friction coefficient is the force loop's prior; switches nobody
+    runs (and an option measured and not adopted) are not fields."""
+    keys = {key for key, _, _ in schema.walk(Scenario)}
+    for key in ("trajectory.tool_tip_radius_m", "force_estimator.p_GP_contact_m",
+                "trajectory.friction_feedforward_coefficient", "force_pid.enabled",
+                "force_estimator.enabled", "drives.enabled",
+                "navigation_filter.feed_arm_controller", "trajectory.pause_run_on_force_loss"):
+        assert key not in keys
+    assert Scenario().arm.tool_tip_radius_m() == 0.025  # models/tool.sdf's tip sphere
     assert "identification.registration" in _refused(
         "barrel_identification", ["identification.registration.seed=1"])
 

@@ -12,6 +12,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from uuv_drake.errors import UnreachablePathError
+from uuv_drake.plant.arm_model import tool_tip_radius_m
 from uuv_drake.planning.paths import PathConfig, SmoothPath, make_model_path, transfer_path
 from uuv_drake.planning.phases import Phase, TrajectoryConfig, plan_phases
 from uuv_drake.planning.trajectory import ToolTrajectorySource
@@ -61,7 +62,7 @@ def test_force_not_reached_holds_the_first_point_for_any_t(source):
     contact = paths[0].pose(0.0)
     a0 = contact.rotation().matrix()[:, 2]
     # G is held the tip radius plus the contact clearance off the surface (guarded move).
-    p_contact = contact.translation() - (CONFIG.tool_tip_radius_m + CONFIG.contact_clearance_m) * a0
+    p_contact = contact.translation() - (tool_tip_radius_m() + CONFIG.contact_clearance_m) * a0
     simulator = Simulator(source)
     context = simulator.get_mutable_context()
     source.GetInputPort("force_reached").FixValue(context, [0.0])
@@ -235,14 +236,12 @@ def test_reachability_leaves_the_tool_roll_free_by_default():
 
 
 def test_friction_feedforward_adds_the_sliding_friction_along_the_motion():
-    """friction_feedforward_coefficient μ: while the path runs, F_expected_W is F* along a
+    """friction_coefficient μ: while the path runs, F_expected_W is F* along a
     plus μ F* along the motion (across a); at rest, or with μ = 0, it is F* a.
     F_setpoint_W (the arm's) stays F* a."""
     mu = 0.3
-    config = TrajectoryConfig(**{**CONFIG.__dict__, "friction_feedforward_coefficient": mu})
-    plain = ToolTrajectorySource(short_paths(), TrajectoryConfig(
-        **{**CONFIG.__dict__, "friction_feedforward_coefficient": 0.0}))
-    with_friction = ToolTrajectorySource(short_paths(), config)
+    plain = ToolTrajectorySource(short_paths(), CONFIG, friction_coefficient=0.0)
+    with_friction = ToolTrajectorySource(short_paths(), CONFIG, friction_coefficient=mu)
     k = next(i for i, seg in enumerate(with_friction.plan) if seg.phase == Phase.RUN)
     cruising = CONFIG.start_stop_ramp_s + 0.5  # past the speed-up: ṡ = speed_mps
     sample = with_friction.evaluate(k, cruising)
@@ -298,7 +297,7 @@ def test_run_time_plan_is_made_once_per_set_of_paths_and_follows_new_ones(monkey
 
     made = []
     monkeypatch.setattr(trajectory, "plan_phases",
-                        lambda paths, *args: made.append(paths) or plan_phases(paths, *args))
+                        lambda paths, *args, **kw: made.append(paths) or plan_phases(paths, *args, **kw))
     builder = DiagramBuilder()
     held = builder.AddSystem(_PathSource())
     source = builder.AddSystem(ToolTrajectorySource(

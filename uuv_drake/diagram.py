@@ -262,8 +262,6 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
             builder.Connect(navigation.GetOutputPort(name), nav_filter.GetInputPort(name))
         if filter_config.feed_stabiliser:
             navigation_for["stabiliser"] = nav_filter
-        if filter_config.feed_arm_controller:
-            navigation_for["arm_controller"] = nav_filter
     frames = scenario.thrusters.frame_names
     B = allocation_matrix_from_plant(plant, scene.vehicle, frames)
     allocator = ThrustAllocator(B, *thrust_limits_N(scenario.thrusters, len(frames)),
@@ -304,7 +302,7 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
     from uuv_drake.errors import ScenarioError
     from uuv_drake.planning.planner import PathPlanner
     from uuv_drake.planning.trajectory import ToolTrajectorySource
-    from uuv_drake.plant.arm_model import make_arm_model
+    from uuv_drake.plant.arm_model import make_arm_model, tool_contact_point_G
     from uuv_drake.plant.contact_truth import ArmBaseWrenchTruth, ToolContactTruth
     from uuv_drake.plant.drives import JointDrives
 
@@ -329,7 +327,8 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
         scenario.paths, scenario.trajectory, period_s=scenario.trajectory.update_period_s * 10,
         reachability=(_reachability_check(scene, scenario)
                       if scenario.planner.check_reachability else None),
-        symmetry=SYMMETRY_OF_KIND.get(target.kind), config=scenario.planner))
+        symmetry=SYMMETRY_OF_KIND.get(target.kind), config=scenario.planner,
+        tip_radius_m=scenario.arm.tool_tip_radius_m()))
     planner.set_name("path_planner")
     identifier = perception["identifier"]
     for name in ("X_WO_identified", "accepted", "scanned_surface_W"):
@@ -342,7 +341,9 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
     transit = TransitPlanner(arm_model, scenario.vehicle.X_WV_station(), scenario.arm_controller)
     q_initial = plant.GetPositions(context, scene.arm)
     trajectory = builder.AddSystem(ToolTrajectorySource(
-        None, scenario.trajectory, X_WG_initial, transit_planner=transit, q_initial=q_initial))
+        None, scenario.trajectory, X_WG_initial, transit_planner=transit, q_initial=q_initial,
+        tip_radius_m=scenario.arm.tool_tip_radius_m(),
+        friction_coefficient=scenario.force_pid.friction_coefficient_prior))
     trajectory.set_name("trajectory")
     builder.Connect(planner.GetOutputPort("planned_paths"), trajectory.GetInputPort("planned_paths"))
 
@@ -352,10 +353,11 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
                                                   seed=scenario.seed))
     observer.set_name("torque_observer")
     # The model torques get the observer's own lag (none for a shaft sensor).
+    p_GP = tool_contact_point_G(scenario.arm.tool_model)
     estimator = builder.AddSystem(ForceEstimator(
         plant, scenario.force_estimator,
         link_hydrodynamics_from(hydro, plant, scenario.hydrodynamics.link_model_names),
-        model_filter_bandwidth_radps=observer.lag_bandwidth_radps))
+        model_filter_bandwidth_radps=observer.lag_bandwidth_radps, p_GP_contact_m=p_GP))
     estimator.set_name("force_estimator")
     force_pid = builder.AddSystem(ForcePid(scenario.force_pid))
     force_pid.set_name("force_pid")
@@ -368,7 +370,7 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
         generalized_gravity=make_net_weight_gravity(
             arm_model, scene.hydro_model, plant.gravity_field().gravity_vector()),
         arm_model=arm_model,
-        p_GP_contact_m=np.asarray(scenario.force_estimator.p_GP_contact_m)))
+        p_GP_contact_m=p_GP))
     controller.set_name("arm_controller")
 
     arm_state = plant.get_state_output_port(scene.arm)
@@ -517,7 +519,7 @@ def _reachability_check(scene: Scene, scenario):
 
     def check(paths) -> None:
         for path in paths:
-            s, poses = path_tool_poses(path, 0.01, scenario.trajectory.tool_tip_radius_m)
+            s, poses = path_tool_poses(path, 0.01, scenario.arm.tool_tip_radius_m())
             check_reachable(arm, X_WV, X_VB, poses, s, path_name=path.name)
 
     return check

@@ -267,7 +267,7 @@ def paths_block(diagram, scenario, logs, context, series: ContactSeries | None =
                 **_prefixed(vehicle_block_where(diagram, scenario, logs, t_seg, vehicle),
                             "vehicle_"),
             })
-        deviation = path_deviation(smooth, scenario.trajectory.tool_tip_radius_m,
+        deviation = path_deviation(smooth, scenario.arm.tool_tip_radius_m(),
                                    series.p_WG[run], series.s_m[run])
         contact = run & series.in_contact
         est_error = np.linalg.norm(series.F_est_W[contact] - series.f_W[contact], axis=1)

@@ -176,7 +176,7 @@ def write_plots(diagram, scenario, logs, folder: Path, comparison_logs=None, ser
             plot_forces(series, plan.name, k, path)
             written.append(path)
         path = folder / "path_deviation.png"
-        plot_path_deviation(series, planned, scenario.trajectory.tool_tip_radius_m, path)
+        plot_path_deviation(series, planned, scenario.arm.tool_tip_radius_m(), path)
         written.append(path)
     if planned:
         path = folder / "paths.png"

@@ -46,7 +46,8 @@ def _check_paths_plan(scene, scenario) -> None:
     X_WO = RigidTransform(RollPitchYaw(config.rpy_W_rad), config.position_W_m)
     try:
         plan_paths(scenario.paths, scenario.trajectory, X_WO, scan_W=None,
-                   symmetry=SYMMETRY_OF_KIND.get(config.kind), planner_config=scenario.planner)
+                   symmetry=SYMMETRY_OF_KIND.get(config.kind), planner_config=scenario.planner,
+                   tip_radius_m=scenario.arm.tool_tip_radius_m())
     except UuvDrakeError as e:
         raise type(e)(f"paths (planned on the model before the run): {e}") from e
     except (ValueError, ArithmeticError) as e:

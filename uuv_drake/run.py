@@ -285,7 +285,8 @@ def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) ->
         planned = plan_paths(scenario.paths, scenario.trajectory, held.X_WO,
                              held.scanned_surface_W, held.X_WC.translation(),
                              symmetry=SYMMETRY_OF_KIND.get(config.kind),
-                             planner_config=scenario.planner)
+                             planner_config=scenario.planner,
+                             tip_radius_m=scenario.arm.tool_tip_radius_m())
     if planned:
         (out / "paths").mkdir(parents=True, exist_ok=True)
         for plan in planned:

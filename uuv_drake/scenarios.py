@@ -340,7 +340,7 @@ def _check_consistency(scenario: Scenario) -> None:
         if path.kind == "file" and not Path(path.file).is_file():
             fail(f"{key}.file", path.file, "must name an existing CSV or YAML file "
                  f"({key}.kind is 'file')")
-        if "arm_control" in stages and scenario.force_pid.enabled:
+        if "arm_control" in stages:
             floor = scenario.force_pid.min_active_setpoint_N
             for j, force in enumerate(path.segment_forces_N):
                 if force < floor:
@@ -350,9 +350,6 @@ def _check_consistency(scenario: Scenario) -> None:
     camera = scenario.camera
     _ordered(camera.min_range_m, camera.max_range_m, "camera.min_range_m",
              "camera.max_range_m")
-    pid = scenario.force_pid
-    _ordered(pid.sliding_ratio_low, pid.sliding_ratio_high, "force_pid.sliding_ratio_low",
-             "force_pid.sliding_ratio_high")
     thrusters = scenario.thrusters
     _ordered(thrusters.dead_band_rps, thrusters.max_rotor_speed_rps, "thrusters.dead_band_rps",
              "thrusters.max_rotor_speed_rps")

@@ -56,13 +56,15 @@ __all__ = [
 ]
 
 
+REGULARISATION = 1e-9
+"""ε of the allocation QP, relative to the largest eigenvalue of BᵀWᵀWB (only picks among
+equal-error solutions when the active set drops rank)."""
+
+
 @dataclasses.dataclass
 class AllocationConfig:
     """Parameters of the saturation-aware allocation."""
 
-    regularisation: float = param(1e-9, "", ge=0)
-    """ε of the QP, relative to the largest eigenvalue of BᵀWᵀWB (only picks among
-    equal-error solutions when the active set drops rank)."""
     wrench_error_weights: list[float] = param([1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
                                               "1/(N·m) ×3, 1/N ×3", length=6, gt=0)
     """Diagonal of W, Drake order [mx my mz fx fy fz] [1/(N m), 1/N up to a common scale]."""
@@ -144,7 +146,7 @@ class ThrustAllocator:
         self._WB = W @ self.B
         self._W2B_T = self._WB.T @ W  # (n, 6): gradient term Bᵀ WᵀW
         H = self._WB.T @ self._WB
-        epsilon = config.regularisation * np.linalg.eigvalsh(H).max()
+        epsilon = REGULARISATION * np.linalg.eigvalsh(H).max()
         self._hessian = 2.0 * (H + epsilon * np.eye(n))
         self._prog = MathematicalProgram()
         self._T = self._prog.NewContinuousVariables(n, "T")

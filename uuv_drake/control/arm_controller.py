@@ -43,6 +43,8 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, Uniform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from uuv_drake.control.arm_ik import (
+    IK_SETTINGS,
+    IkSettings,
     adaptive_damping,
     damped_least_squares_with_limits,
     filter_vehicle_pose,
@@ -52,7 +54,7 @@ from uuv_drake.control.arm_ik import (
     weight_tool_roll,
 )
 from uuv_drake.geometry import cross3
-from uuv_drake.plant.arm_model import ArmModel, make_arm_model
+from uuv_drake.plant.arm_model import ArmModel, make_arm_model, tool_contact_point_G
 from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, drive_friction_torque
 from uuv_drake.schema import param
 
@@ -90,21 +92,6 @@ class ArmControllerConfig:
     tool_roll_weight: float = param(0.05, "", ge=0)
     """Weight of the tool's roll about its own axis in the IK (1 = full 6-DOF pose;
     small = the roll is nearly free, as it may be for a sphere-tipped tool) [-]."""
-    ik_damping: float = param(1e-3, "", ge=0)
-    """Damping λ of the damped least squares, in the Jacobian's units (m, rad)."""
-    ik_singular_value_threshold: float = param(0.08, "", ge=0)
-    """Below this smallest singular value of the tool Jacobian the damping grows [-]:
-    where the hanging Puma's forearm sweeps through the tool axis (q5 = 0, σ_min ≈ 0.01
-    against ≈ 0.2 elsewhere) a fixed small λ whips the wrist round and loses the
-    contact."""
-    ik_max_damping: float = param(0.05, "", ge=0)
-    """Damping added at σ_min = 0: λ² = λ₀² + (1 − (σ_min/threshold)²) λ_max² below the
-    threshold [-]. The tool axis then lags by a fraction of a degree in the one
-    direction the wrist cannot turn instantaneously, instead of the wrist whipping."""
-    joint_limit_margin_rad: float = param(0.02, "rad", ge=0)
-    """Commanded joint positions stay this far inside the model's joint limits [rad]."""
-    ik_max_locking_passes: int = param(NUM_ARM_JOINTS, "", ge=0)
-    """How many times the IK may lock joints at a position limit and re-solve."""
 
     # Joint servo (computed torque; gains in acceleration units, independent of inertia).
     servo_natural_frequency_rad_per_s: list[float] = param([38.0] * NUM_ARM_JOINTS, "rad/s",
@@ -189,8 +176,8 @@ class ArmController(LeafSystem):
         if None). Its joint position, velocity and effort limits are the IK's and the
         servo's.
       p_GP_contact_m: (3,) point P of the tool, in G, where the fed-forward set force
-        acts [m]; the diagram passes the force estimator's ``p_GP_contact_m`` (default:
-        the tip sphere's surface on its axis, models/tool*.sdf).
+        acts [m]; the diagram passes the force estimator's (default: the tip sphere's
+        surface on its axis, :func:`uuv_drake.plant.arm_model.tool_contact_point_G`).
     """
 
     def __init__(
@@ -205,6 +192,7 @@ class ArmController(LeafSystem):
         gravity_W_mps2: np.ndarray | None = None,
         arm_model: ArmModel | None = None,
         p_GP_contact_m: np.ndarray | None = None,
+        ik: IkSettings = IK_SETTINGS,
     ):
         super().__init__()
         n = NUM_ARM_JOINTS
@@ -245,9 +233,10 @@ class ArmController(LeafSystem):
         )
         self._gravity_fn = generalized_gravity
         self._p_GP = np.asarray(p_GP_contact_m if p_GP_contact_m is not None
-                                else [0.0, 0.0, 0.025], dtype=float).reshape(3)
+                                else tool_contact_point_G(), dtype=float).reshape(3)
 
-        margin = config.joint_limit_margin_rad
+        self._ik = ik
+        margin = ik.joint_limit_margin_rad
         self._q_lower = model.q_lower + margin
         self._q_upper = model.q_upper - margin
         self._speed_limit = as_vector(model.v_limit, None)
@@ -453,14 +442,14 @@ class ArmController(LeafSystem):
                 v_correction += float((R_VW @ v_a + cross3(w_a, p_VG_star)) @ a_V) * a_V
             V_VG[3:] -= v_correction
         # The singularity measure is the full pose Jacobian's (before the roll weighting).
-        damping = adaptive_damping(J, config.ik_damping, config.ik_singular_value_threshold,
-                                   config.ik_max_damping)
+        ik = self._ik
+        damping = adaptive_damping(J, ik.damping, ik.singular_value_threshold, ik.max_damping)
         if config.tool_roll_weight < 1.0:
             J, V_VG = weight_tool_roll(J, V_VG, R_VG_star[:, 2], config.tool_roll_weight)
         v_d = damped_least_squares_with_limits(
             J, V_VG, damping,
             (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,
-            self._speed_limit, config.ik_max_locking_passes,
+            self._speed_limit, ik.max_locking_passes,
         )
         return v_d, q_d + dt * v_d
 

@@ -10,12 +10,16 @@ pose through two cascaded first-order stages (:func:`filter_vehicle_pose`).
 Each is tested on its own with known answers (tests/test_arm_controller.py).
 """
 
+import dataclasses
+
 import numpy as np
 from scipy.linalg.lapack import dposv
 
 from uuv_drake.geometry import so3_exp, so3_log
 
 __all__ = [
+    "IK_SETTINGS",
+    "IkSettings",
     "POSE_FILTER_SIZE",
     "adaptive_damping",
     "damped_least_squares_with_limits",
@@ -31,6 +35,32 @@ _STAGE_SIZE = 12
 _P, _R = slice(0, 3), slice(3, 12)
 POSE_FILTER_SIZE = _STAGES * _STAGE_SIZE
 """The pose filter's memory: per stage [p_WV (3), R_WV row-major (9)], first stage first."""
+
+
+@dataclasses.dataclass(frozen=True)
+class IkSettings:
+    """The differential IK's numerical constants (the arm controller's and the
+    rehearsal's; not a scenario's: an experiment does not change them)."""
+
+    damping: float = 1e-3
+    """Damping λ₀ of the damped least squares, in the Jacobian's units (m, rad)."""
+    singular_value_threshold: float = 0.08
+    """Below this smallest singular value of the tool Jacobian the damping grows [-]:
+    where the hanging Puma's forearm sweeps through the tool axis (q5 = 0, σ_min ≈ 0.01
+    against ≈ 0.2 elsewhere) a fixed small λ whips the wrist round and loses the
+    contact."""
+    max_damping: float = 0.05
+    """Damping added at σ_min = 0: λ² = λ₀² + (1 − (σ_min/threshold)²) λ_max² below the
+    threshold [-]. The tool axis then lags by a fraction of a degree in the one
+    direction the wrist cannot turn instantaneously, instead of the wrist whipping."""
+    joint_limit_margin_rad: float = 0.02
+    """Commanded joint positions stay this far inside the model's joint limits [rad]."""
+    max_locking_passes: int = 6
+    """How many times the IK may lock joints at a position limit and re-solve."""
+
+
+IK_SETTINGS = IkSettings()
+"""The defaults, which the diagram uses."""
 
 
 def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:

@@ -57,7 +57,12 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, MultibodyForces, SpatialInertia
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from uuv_drake.plant.arm_model import ARM_MODEL_NAME, TOOL_FRAME, TOOL_MODEL_NAME
+from uuv_drake.plant.arm_model import (
+    ARM_MODEL_NAME,
+    TOOL_FRAME,
+    TOOL_MODEL_NAME,
+    tool_contact_point_G,
+)
 from uuv_drake.plant.drives import ARM_JOINT_NAMES, arm_actuators
 from uuv_drake.schema import param
 
@@ -71,16 +76,6 @@ LinkHydrodynamics = Callable[[Context, np.ndarray, MultibodyForces], None]
 class ForceEstimatorConfig:
     """Force estimation from the arm's load torques (the paper's eq. 4-5 and F_M, M_M)."""
 
-    enabled: bool = param(True)
-    """False: the outputs stay zero."""
-    p_GP_contact_m: list[float] = param([0.0, 0.0, 0.025], "m", length=3)
-    """Point P of the tool where the contact force is taken to act, in G [m]; default: the
-    tip sphere's surface on its axis (tip radius of models/tool*.sdf), where a tool held
-    normal to the surface touches it."""
-    singular_value_threshold: float = param(0.05, "m", ge=0)
-    """Damping fades in when the smallest singular value of J_Pᵀ falls below this [m]."""
-    max_damping: float = param(0.02, "m", ge=0)
-    """Damping factor lambda at a singular value of zero [m]."""
     period_s: float = param(1e-3, "s", gt=0)
     """Update period [s]; the links' hydrodynamic forces are recomputed every period (held
     longer, their added-mass and drag terms lag the arm's motion inside the force loop)."""
@@ -130,6 +125,13 @@ def _smallest_eigenvalue_3x3(S: np.ndarray) -> float:
     r = 0.5 * (a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c))
     phi = math.acos(min(max(r, -1.0), 1.0)) / 3.0
     return q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+
+
+SINGULAR_VALUE_THRESHOLD_m = 0.05
+"""The force solve's damping fades in when the smallest singular value of J_Pᵀ falls
+below this [m]."""
+MAX_DAMPING_m = 0.02
+"""The force solve's damping factor λ at a singular value of zero [m]."""
 
 
 def damped_pseudo_inverse_solve(
@@ -228,6 +230,7 @@ class ForceEstimator(LeafSystem):
         link_hydrodynamics: LinkHydrodynamics | None = None,
         *,
         model_filter_bandwidth_radps: float = 0.0,
+        p_GP_contact_m: np.ndarray | None = None,
     ):
         """``plant`` is only read (a context of its own is made); it holds the arm and tool
         of :func:`uuv_drake.plant.arm_model.add_arm`. ``link_hydrodynamics`` adds the arm
@@ -235,7 +238,11 @@ class ForceEstimator(LeafSystem):
         ``model_filter_bandwidth_radps``: the torque observer's K_O, the first-order lag the
         model torques pass through before the subtraction (see the module docstring;
         :attr:`uuv_drake.control.torque_observer.TorqueObserver.lag_bandwidth_radps`)
-        [rad/s]; 0 = none (a shaft sensor, or the estimator on its own)."""
+        [rad/s]; 0 = none (a shaft sensor, or the estimator on its own).
+        ``p_GP_contact_m``: point P of the tool where the contact force is taken to act,
+        in G [m]; default: the tip sphere's surface on its axis
+        (:func:`uuv_drake.plant.arm_model.tool_contact_point_G` of ``tool.sdf``), where a
+        tool held normal to the surface touches it."""
         super().__init__()
         self._plant = plant
         self._config = config
@@ -253,7 +260,8 @@ class ForceEstimator(LeafSystem):
         for actuator in arm_actuators(plant, arm):
             actuator.SetRotorInertia(self._context, 0.0)
         self._frame_G = plant.GetFrameByName(TOOL_FRAME, tool)
-        self._p_GP = np.asarray(config.p_GP_contact_m, dtype=float).reshape(3, 1)
+        self._p_GP = np.asarray(tool_contact_point_G() if p_GP_contact_m is None
+                                else p_GP_contact_m, dtype=float).reshape(3, 1)
         self._world = plant.world_frame()
         self._wrt = JacobianWrtVariable.kV
         self._vehicle = self._find_vehicle_body(plant, arm, tool)
@@ -348,12 +356,11 @@ class ForceEstimator(LeafSystem):
             tau_id = tau_id_filter(tau_id)
         M_ez = np.asarray(tau_load) - tau_id[self._arm_v]
 
-        cfg = self._config
         J_P = plant.CalcJacobianTranslationalVelocity(
             context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
         )
         F_W = damped_pseudo_inverse_solve(
-            J_P[:, self._arm_v].T, M_ez, cfg.singular_value_threshold, cfg.max_damping
+            J_P[:, self._arm_v].T, M_ez, SINGULAR_VALUE_THRESHOLD_m, MAX_DAMPING_m
         )
         R_WG = self._frame_G.CalcPoseInWorld(context).rotation().matrix()
         F_G = R_WG.T @ F_W
@@ -378,8 +385,6 @@ class ForceEstimator(LeafSystem):
         return _in_V(-J_V.T @ np.asarray(F_W, dtype=float), estimate.R_WV)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        if not self._config.enabled:
-            return
         # The measured acceleration wins when connected: in contact a position servo
         # commands v̇ = Kp·e into the surface that the arm never makes, and M·v̇_cmd would
         # then be booked as inertia instead of contact (a large under-estimate).

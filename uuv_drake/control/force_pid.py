@@ -21,7 +21,7 @@ Details a real loop needs:
   integrator resets and k returns to zero. A positive k (the target beyond the
   planned surface) goes back at once at the rate limit: that is away from the
   surface. A negative k (left by the release, which backs the tool off until the
-  force is gone) is held for ``idle_hold_s`` and then returned at
+  force is gone) is held for ``ForcePidSettings.idle_hold_s`` and then returned at
   ``idle_return_rate_mps``, slower than the retract moves away: returning it at
   once would throw the tool back into the surface it has just left;
 * the force measured (``friction_cone``): the paper's F_imp along a_j
@@ -55,8 +55,6 @@ from uuv_drake.schema import param
 class ForcePidConfig:
     """Gains and limits of the force loop (force error [N] -> displacement k [m])."""
 
-    enabled: bool = param(True)
-    """False: k stays zero and force_reached is 1 (position control only)."""
     kp_m_per_N: float = param(1e-5, "m/N", ge=0)
     """Proportional gain [m/N]; small, so that little of the estimate's noise reaches k."""
     ki_m_per_Ns: float = param(4e-3, "m/(N·s)", ge=0)
@@ -81,12 +79,6 @@ class ForcePidConfig:
     """Largest |dk/dt| [m/s]."""
     min_active_setpoint_N: float = param(1.0, "N", ge=0)
     """Setpoints below this mean 'no contact wanted': the loop idles [N]."""
-    idle_hold_s: float = param(1.0, "s", ge=0)
-    """When the loop goes idle, a negative k (toward −a, off the surface) is held this
-    long before it returns to zero [s]."""
-    idle_return_rate_mps: float = param(0.002, "m/s", ge=0)
-    """Rate at which a negative k returns to zero once idle (toward the surface) [m/s];
-    keep it below the trajectory's retract speed."""
     reached_band_fraction: float = param(0.05, "", gt=0)
     """force_reached band: |error| < this x setpoint [-]."""
     reached_hold_s: float = param(0.5, "s", ge=0)
@@ -101,15 +93,8 @@ class ForcePidConfig:
     is measured (see :func:`friction_cone_measure`)."""
     friction_coefficient_prior: float = param(0.3, "", ge=0)
     """μ̂ at the start: the tool-on-object friction coefficient expected [-]. μ̂ is kept
-    from one contact to the next (the same tool on the same object)."""
-    friction_adaptation_time_s: float = param(3.0, "s", ge=0)
-    """Time constant of μ̂'s adaptation toward the measured tangential/along-a ratio while
-    sliding (scaled by the sliding weight) in firm contact (the force along a_j at least
-    half the setpoint) [s]; 0: μ̂ stays at the prior."""
-    sliding_ratio_low: float = param(0.6, "", ge=0)
-    sliding_ratio_high: float = param(0.85, "", gt=0)
-    """The friction-cone measure's weight w ramps from 0 to 1 as the tangential/along-a
-    ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts at the rate w."""
+    from one contact to the next (the same tool on the same object). The trajectory's
+    expected contact force (the stabiliser's feed-forward) uses it too."""
     sliding_speed_mps: float = param(0.01, "m/s", ge=0)
     """With the friction cone: while the path runs at least this fast (the
     ``path_speed_mps`` input) and the force has shown the tool sliding once since it
@@ -120,6 +105,31 @@ class ForcePidConfig:
     sliding tool."""
     period_s: float = param(1e-3, "s", gt=0)
     """Update period [s]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ForcePidSettings:
+    """The force loop's idle behaviour and the friction cone's adaptation: constants of
+    the method, not of an experiment (a scenario does not set them)."""
+
+    idle_hold_s: float = 1.0
+    """When the loop goes idle, a negative k (toward −a, off the surface) is held this
+    long before it returns to zero [s]."""
+    idle_return_rate_mps: float = 0.002
+    """Rate at which a negative k returns to zero once idle (toward the surface) [m/s];
+    below the trajectory's retract speed."""
+    friction_adaptation_time_s: float = 3.0
+    """Time constant of μ̂'s adaptation toward the measured tangential/along-a ratio while
+    sliding (scaled by the sliding weight) in firm contact (the force along a_j at least
+    half the setpoint) [s]; 0: μ̂ stays at the prior."""
+    sliding_ratio_low: float = 0.6
+    sliding_ratio_high: float = 0.85
+    """The friction-cone measure's weight w ramps from 0 to 1 as the tangential/along-a
+    ratio goes from low·μ̂ to high·μ̂ [-]; μ̂ adapts at the rate w."""
+
+
+FORCE_PID_SETTINGS = ForcePidSettings()
+"""The defaults, which the diagram uses."""
 
 
 def friction_cone_measure(
@@ -169,7 +179,8 @@ def force_pid_initial_state() -> np.ndarray:
 
 
 def force_pid_step(
-    x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig
+    x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig,
+    settings: ForcePidSettings = FORCE_PID_SETTINGS,
 ) -> np.ndarray:
     """One step of ``config.period_s``: state x -> next state (see :data:`ForcePidState`).
 
@@ -178,6 +189,7 @@ def force_pid_step(
       setpoint_N: F*_imp along a_j [N] (>= 0: pressing).
       force_N: estimated F_imp along a_j [N] (force of the tool on the object).
       config: gains and limits.
+      settings: the idle behaviour.
     """
     # Plain floats: namedview access costs more than the arithmetic here.
     h = config.period_s
@@ -189,8 +201,8 @@ def force_pid_step(
         idle_s = time_in_band + h if setpoint < config.min_active_setpoint_N else h
         if k_previous >= 0.0:  # back off the surface at once
             k = k_previous - min(k_previous, max_step)
-        elif idle_s >= config.idle_hold_s:  # toward the surface: late and slowly
-            k = k_previous + min(-k_previous, config.idle_return_rate_mps * h)
+        elif idle_s >= settings.idle_hold_s:  # toward the surface: late and slowly
+            k = k_previous + min(-k_previous, settings.idle_return_rate_mps * h)
         else:
             k = k_previous
         return np.array([k, k, force_N, 0.0, idle_s, 0.0, setpoint_N, 0.0])
@@ -243,9 +255,10 @@ class ForcePid(LeafSystem):
       friction_coefficient (1,) μ̂ (the prior unless ``friction_cone`` adapts it) [-]
     """
 
-    def __init__(self, config: ForcePidConfig):
+    def __init__(self, config: ForcePidConfig, settings: ForcePidSettings = FORCE_PID_SETTINGS):
         super().__init__()
         self._config = config
+        self._settings = settings
         self._setpoint = self.DeclareVectorInputPort(name="force_setpoint_N", size=1)
         self._F_W = self.DeclareVectorInputPort(name="F_W_estimated", size=3)
         self._approach = self.DeclareVectorInputPort(name="approach_W", size=3)
@@ -254,8 +267,8 @@ class ForcePid(LeafSystem):
         measure = ForceMeasureState(np.zeros(len(ForceMeasureState.get_fields())))
         measure.mu_hat = config.friction_coefficient_prior
         self._measure = self.DeclareDiscreteState(measure[:])
-        self._mu_alpha = (0.0 if config.friction_adaptation_time_s <= 0 else
-                          1.0 - np.exp(-config.period_s / config.friction_adaptation_time_s))
+        tau = settings.friction_adaptation_time_s
+        self._mu_alpha = 0.0 if tau <= 0 else 1.0 - np.exp(-config.period_s / tau)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=config.period_s, offset_sec=0.0, update=self._update
         )
@@ -282,9 +295,7 @@ class ForcePid(LeafSystem):
                 prerequisites_of_calc={self.xd_ticket()})
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        config = self._config
-        if not config.enabled:
-            return
+        config, settings = self._config, self._settings
         a = self._approach.Eval(context)
         a = a / max(float(np.sqrt(a @ a)), 1e-12)
         F_W = self._F_W.Eval(context)
@@ -295,7 +306,7 @@ class ForcePid(LeafSystem):
         if config.friction_cone:
             moving = config.sliding_speed_mps > 0.0 and speed >= config.sliding_speed_mps
             force, ratio, w = friction_cone_measure(
-                F_W, a, mu_hat, config.sliding_ratio_low, config.sliding_ratio_high,
+                F_W, a, mu_hat, settings.sliding_ratio_low, settings.sliding_ratio_high,
                 sliding=moving and latch > 0.5)
             # The latch: set once the ratio shows sliding while moving, cleared on stopping.
             latch = 1.0 if moving and (latch > 0.5 or w >= 1.0) else 0.0
@@ -308,15 +319,12 @@ class ForcePid(LeafSystem):
             force = float(F_W @ a)
         state.set_value(self._measure, [force, mu_hat, latch])  # ForceMeasureState
         x = context.get_discrete_state(self._state).get_value()
-        state.set_value(self._state, force_pid_step(x, setpoint, force, config))
+        state.set_value(self._state, force_pid_step(x, setpoint, force, config, settings))
 
     def _calc_k(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
         output.SetAtIndex(0, x[self._k_index])
 
     def _calc_reached(self, context: Context, output: BasicVector) -> None:
-        if not self._config.enabled:
-            output.SetAtIndex(0, 1.0)
-            return
         x = context.get_discrete_state(self._state).get_value()
         output.SetAtIndex(0, x[self._reached_index])

@@ -23,7 +23,7 @@ the discrete Riccati equation for the configured process and measurement noise
 reproduced exactly, delay and all; the noise is averaged with the velocities
 carrying the estimate between samples, so it costs no lag.
 
-The filter updates once per navigation sample, ``update_offset_s`` after the
+The filter updates once per navigation sample, ``UPDATE_OFFSET_s`` (1 ms) after the
 navigation's own update (so it reads the new sample); its outputs are functions
 of time between updates (the dead reckoning), with the navigation's port names,
 so either can feed the arm controller and the stabiliser.
@@ -49,18 +49,20 @@ _P, _VEL, _R, _W, _T = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 18), 18
 STATE_SIZE = 19
 
 
+UPDATE_OFFSET_s = 1e-3
+"""The filter's correction runs this long after each navigation update [s] (one IMU
+period: the navigation's sample is in by then)."""
+
+
 @dataclasses.dataclass
 class NavigationFilterConfig:
     """The vehicle's own pose estimate (off by default): by default an INS on the hull's
     IMU feeding the stabiliser and the double correction along the tool axis."""
 
     enabled: bool = param(False)
-    feed_arm_controller: bool = param(False)
-    """The arm controller's double correction uses the filtered pose."""
     feed_arm_controller_axial: bool = param(True)
     """The double correction along the tool axis only uses the filtered pose (the arm
-    controller's ``p_WV_axial`` / ``R_WV_axial``); across it, the pose
-    ``feed_arm_controller`` says. Along a, where the contact is stiff (~75 N/mm), the
+    controller's ``p_WV_axial`` / ``R_WV_axial``); across it, the raw navigation's. Along a, where the contact is stiff (~75 N/mm), the
     filter's timeliness is what the force needs; across it the tool is held by static
     friction while the force builds, and the inertial filter's slow (seconds) error
     of a few tenths of a mm loads it sideways until it slips, where the raw samples'
@@ -73,8 +75,6 @@ class NavigationFilterConfig:
     more closely (less lag, more noise)."""
     angular_acceleration_noise_radps2: float = param(0.05, "rad/s²", gt=0)
     """σ of the vehicle's angular acceleration per axis, likewise [rad/s²]."""
-    update_offset_s: float = param(1e-3, "s", ge=0)
-    """The filter's update runs this long after each navigation update [s]."""
     imu: bool = param(True)
     """Inertial aiding (:class:`InertialNavigationFilter`): an IMU on the hull (gyro and
     accelerometer, resolved in W) carries the estimate between the samples and through
@@ -143,7 +143,7 @@ class NavigationFilter(LeafSystem):
         self._config = config
         self._period_s = 1.0 / navigation.update_rate_hz
         # Age of the sample the navigation shows at this filter's update.
-        self._sample_age_s = delay_samples(navigation) * self._period_s + config.update_offset_s
+        self._sample_age_s = delay_samples(navigation) * self._period_s + UPDATE_OFFSET_s
         self._K_linear = steady_state_gain(self._period_s, navigation.position_noise_m,
                                            navigation.linear_velocity_noise_mps,
                                            config.acceleration_noise_mps2)
@@ -161,7 +161,7 @@ class NavigationFilter(LeafSystem):
         self._state = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period_s, offset_sec=config.update_offset_s, update=self._update)
+            period_sec=self._period_s, offset_sec=UPDATE_OFFSET_s, update=self._update)
 
         ticket = {self.discrete_state_ticket(self._state), self.time_ticket()}
         self.DeclareVectorOutputPort("p_WV_measured", 3,
@@ -284,7 +284,7 @@ class InertialNavigationFilter(LeafSystem):
         self._h = float(config.imu_period_s)
         self._T = 1.0 / navigation.update_rate_hz
         self._steps_per_sample = round(self._T / self._h)
-        self._offset_steps = round(config.update_offset_s / self._h)
+        self._offset_steps = round(UPDATE_OFFSET_s / self._h)
         self._delay_steps = delay_samples(navigation) * self._steps_per_sample
         # The ring reaches back from the present to the previous sample's time.
         self._ring = self._delay_steps + self._steps_per_sample + self._offset_steps + 2

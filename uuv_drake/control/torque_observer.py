@@ -91,7 +91,7 @@ class TorqueObserver(LeafSystem):
         self._h = config.period_s
         self._alpha = 1.0 - np.exp(-config.bandwidth_radps * config.period_s)
         self._drives = drives
-        self._reflected = drives.reflected_inertia_kgm2() if drives.enabled else np.zeros(n)
+        self._reflected = drives.reflected_inertia_kgm2()
         self._estimate = self.DeclareDiscreteState(n)
         if config.kind == "observer":
             self._command = self.DeclareVectorInputPort(name="motor_torque_command", size=n)

@@ -105,7 +105,7 @@ class PathConfig:
     """Largest distance allowed between the B-spline and any T_j [m]: the
     smoothing s is halved until it holds (0 = no such bound)."""
     tool_envelope: str = param("none", choices=TOOL_ENVELOPES)
-    """Where the tool's tip sphere (radius ``TrajectoryConfig.tool_tip_radius_m``) is
+    """Where the tool's tip sphere (radius: the tool model's, ``ArmConfig.tool_tip_radius_m()``) is
     commanded: "none", at T_j − r a_j (the offset of the projected point); "scan", each
     T_j lifted along −a_j until the sphere rests on the scanned surface instead of
     cutting into it (:func:`drop_tool_sphere`, a ball-end cutter's "drop cutter");

@@ -18,6 +18,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from uuv_drake.errors import ScenarioError
+from uuv_drake.plant.arm_model import tool_tip_radius_m
 from uuv_drake.planning.smoothing import SmoothPath, SpeedProfile
 from uuv_drake.schema import param
 
@@ -54,10 +55,6 @@ class TrajectoryConfig:
     and down, so they do not cut through the object [m]."""
     move_ramp_s: float = param(1.0, "s", ge=0)
     """Smooth start/stop duration of approach, retract and transit moves [s]."""
-    tool_tip_radius_m: float = param(0.025, "m", ge=0)
-    """Radius of the tool's tip sphere [m] (models/tool*.sdf: 0.025): the commanded G
-    (the sphere's centre) is this far off the surface along −a, so the sphere just
-    touches the path point."""
     contact_clearance_m: float = param(0.003, "m", ge=0)
     """The position target stays this far off the planned surface along −a [m]: the
     approach ends just short of the surface and the force loop's displacement k closes
@@ -72,15 +69,6 @@ class TrajectoryConfig:
     """Largest joint speed of a joint-space transit [rad/s]."""
     update_period_s: float = param(0.001, "s", gt=0)
     """Period of the discrete update that advances the phase clock [s]."""
-    pause_run_on_force_loss: bool = param(False)
-    """If true, motion along a path also stops whenever ``force_reached`` drops."""
-    friction_feedforward_coefficient: float = param(0.3, "", ge=0)
-    """μ of the friction in the expected contact force ``F_expected_W`` while the path
-    runs [-]: F* (a + μ w t̂), t̂ the path's direction across a, w = tanh(ṡ / v_f), v_f
-    ``ToolTrajectorySource``'s ``friction_fade_speed_mps``. A sliding tool drags the
-    object along with μN; the stabiliser's predicted contact wrench (from
-    ``F_expected_W``) then carries it rather than the estimate's lag. 0 = along a only. ``F_setpoint_W``, which the arm
-    controller pushes with, stays F* a."""
 
 
 class Phase(enum.IntEnum):
@@ -207,8 +195,13 @@ def plan_phases(
     X_WG_initial: RigidTransform | None = None,
     transit_planner=None,
     q_initial: np.ndarray | None = None,
+    tip_radius_m: float | None = None,
 ) -> list[PhaseSegment]:
     """The sequence of phases through ``paths``.
+
+    G, the tip sphere's centre, is commanded ``tip_radius_m`` (the tool's tip sphere;
+    None: :func:`uuv_drake.plant.arm_model.tool_tip_radius_m` of ``tool.sdf``) plus
+    ``contact_clearance_m`` off the surface along −a.
 
     For each path: [TRANSIT] → APPROACH (standoff → contact along a) → PRESS →
     RUN → DWELL → RELEASE → RETRACT, then DONE. The first TRANSIT is there only
@@ -223,13 +216,15 @@ def plan_phases(
     if not paths:
         raise ScenarioError("the trajectory has no paths; add at least one to `paths:`")
     c = config
+    if tip_radius_m is None:
+        tip_radius_m = tool_tip_radius_m()
     plan: list[PhaseSegment] = []
     X_prev = X_WG_initial
     q_prev = None
     if transit_planner is not None and q_initial is not None and c.joint_space_transit:
         q_prev = np.asarray(q_initial, dtype=float)
     for k, path in enumerate(paths):
-        offset = c.tool_tip_radius_m + c.contact_clearance_m
+        offset = tip_radius_m + c.contact_clearance_m
 
         roll = 0.0
         choice = None

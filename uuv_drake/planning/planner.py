@@ -18,6 +18,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from uuv_drake.geometry import TriangleSurface
+from uuv_drake.plant.arm_model import tool_tip_radius_m
 from uuv_drake.planning.path_kinds import PathConfig, make_model_path
 from uuv_drake.planning.phases import TrajectoryConfig
 from uuv_drake.planning.projection import drop_tool_sphere, project_path
@@ -95,12 +96,14 @@ def plan_paths(
     reachability=None,
     symmetry=None,
     planner_config: PlannerConfig | None = None,
+    tip_radius_m: float | None = None,
 ) -> list[PlannedPath]:
     """Model paths → eq. (3) transfer → projection onto ``scan_W`` → B-spline.
 
     The identified pose is first made definite for a symmetric object
     (``canonical_pose``). reachability: optional callable(list[SmoothPath]) that
-    raises UnreachablePathError.
+    raises UnreachablePathError. ``tip_radius_m``: the tool's tip sphere (None:
+    :func:`uuv_drake.plant.arm_model.tool_tip_radius_m` of ``tool.sdf``).
     """
     X_WO = canonical_pose(X_WO, symmetry, planner_config or PlannerConfig())
     planned = []
@@ -118,7 +121,7 @@ def plan_paths(
         if config.tool_envelope == "section" or (config.tool_envelope == "scan"
                                                  and scan_W is not None):
             projected = drop_tool_sphere(
-                projected, trajectory.tool_tip_radius_m,
+                projected, tool_tip_radius_m() if tip_radius_m is None else tip_radius_m,
                 surface=scan_W if config.tool_envelope == "scan" else None)
         smooth = SmoothPath(projected, config, trajectory.speed_mps, trajectory.start_stop_ramp_s)
         planned.append(PlannedPath(config.name, model, transferred, projected, smooth))
@@ -154,8 +157,9 @@ class PathPlanner(LeafSystem):
 
     def __init__(self, path_configs: list[PathConfig], trajectory: TrajectoryConfig,
                  period_s: float, reachability=None, symmetry=None,
-                 config: PlannerConfig | None = None):
+                 config: PlannerConfig | None = None, tip_radius_m: float | None = None):
         super().__init__()
+        self._tip_radius_m = tip_radius_m
         self._symmetry = symmetry
         self._planner_config = config or PlannerConfig()
         self._configs = list(path_configs)
@@ -187,7 +191,8 @@ class PathPlanner(LeafSystem):
         planned = plan_paths(self._configs, self._trajectory, self._X_WO.Eval(context),
                              self._scan.Eval(context),
                              None if X_WC is None else X_WC.translation(),
-                             self._reachability, self._symmetry, self._planner_config)
+                             self._reachability, self._symmetry, self._planner_config,
+                             self._tip_radius_m)
         state.get_mutable_abstract_state(self._planned).set_value(_Frozen(planned))
 
     def planned(self, context) -> list[PlannedPath]:

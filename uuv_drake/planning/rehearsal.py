@@ -48,6 +48,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from uuv_drake.control.arm_controller import ArmControllerConfig
 from uuv_drake.control.arm_ik import (
+    IK_SETTINGS,
     adaptive_damping,
     damped_least_squares_with_limits,
     rotation_error,
@@ -121,7 +122,8 @@ class TransitPlanner:
         self._context = self._plant.CreateDefaultContext()
         self._X_VW = X_WV_station.inverse()
         self._config = controller
-        margin = controller.joint_limit_margin_rad
+        self._ik = IK_SETTINGS
+        margin = self._ik.joint_limit_margin_rad
         self.q_lower = arm_model.q_lower + margin
         self.q_upper = arm_model.q_upper - margin
         self._roll_samples = max(1, int(roll_samples))
@@ -147,15 +149,14 @@ class TransitPlanner:
         V = np.empty(6)
         V[:3] = rotation_error(R_target, X.rotation().matrix())
         V[3:] = X_target.translation() - X.translation()
-        c = self._config
         # The singularity measure is the full pose Jacobian's (before the roll weighting).
-        damping = adaptive_damping(J, c.ik_damping, c.ik_singular_value_threshold,
-                                   c.ik_max_damping)
+        ik = self._ik
+        damping = adaptive_damping(J, ik.damping, ik.singular_value_threshold, ik.max_damping)
         if roll_weight < 1.0:
             J, V = weight_tool_roll(J, V, R_target[:, 2], roll_weight)
         dq = damped_least_squares_with_limits(
             J, V, damping, self.q_lower - q, self.q_upper - q, self._big,
-            self._config.ik_max_locking_passes)
+            ik.max_locking_passes)
         return q + dq, float(np.linalg.norm(V[3:])), float(np.linalg.norm(V[:3]))
 
     def solve_ik(self, X_VG: RigidTransform, q_seed: np.ndarray, roll_weight: float = 1.0,

@@ -29,6 +29,7 @@ from pydrake.systems.framework import (
 )
 
 from uuv_drake.errors import ScenarioError
+from uuv_drake.plant.arm_model import tool_tip_radius_m
 from uuv_drake.planning.phases import Phase, PhaseSegment, TrajectoryConfig, plan_phases
 from uuv_drake.planning.smoothing import SmoothPath
 
@@ -120,8 +121,9 @@ class ToolTrajectorySource(LeafSystem):
 
     Tool frame G: z_G = a (approach, into the surface), x_G = b (along the
     motion), y_G = a × b; G's origin is the tip-sphere centre,
-    ``tool_tip_radius_m + contact_clearance_m`` off the surface point along −a (the
-    force loop's k closes the clearance).
+    ``tip_radius_m`` (the tool's tip sphere, :func:`plan_phases`) ``+
+    contact_clearance_m`` off the surface point along −a (the force loop's k closes
+    the clearance).
 
     With ``paths=None`` the paths arrive at run time on the abstract input
     ``planned_paths`` (a list of SmoothPath, empty until the object has been
@@ -152,7 +154,7 @@ class ToolTrajectorySource(LeafSystem):
                               (= force_setpoint_N · a)
       force_setpoint_N (1,)   its magnitude along a [N]
       F_expected_W (3,)       the force with the expected sliding friction
-                              (``friction_feedforward_coefficient``), W [N]
+                              (``friction_coefficient``), W [N]
       approach_W (3,)         unit approach direction a (= +z of G desired), W [-]
       path_s_m (1,)           arc length reached along the current path [m]
       path_speed_mps (1,)     its rate ds/dt while a path runs, else 0 [m/s]
@@ -171,9 +173,21 @@ class ToolTrajectorySource(LeafSystem):
         transit_planner=None,
         q_initial: np.ndarray | None = None,
         friction_fade_speed_mps: float = 0.002,
+        tip_radius_m: float | None = None,
+        friction_coefficient: float = 0.0,
     ) -> None:
+        """``friction_coefficient``: μ of the friction in the expected contact force
+        ``F_expected_W`` while the path runs [-]: F* (a + μ w t̂), t̂ the path's direction
+        across a, w = tanh(ṡ / v_f), v_f = ``friction_fade_speed_mps``. A sliding tool
+        drags the object along with μN; the stabiliser's predicted contact wrench (from
+        ``F_expected_W``) then carries it rather than the estimate's lag. 0: along a
+        only. The diagram passes the force loop's prior μ̂
+        (``force_pid.friction_coefficient_prior``). ``F_setpoint_W``, which the arm
+        controller pushes with, stays F* a."""
         super().__init__()
+        self._friction_coefficient = float(friction_coefficient)
         self._config = config or TrajectoryConfig()
+        self._tip_radius_m = tool_tip_radius_m() if tip_radius_m is None else tip_radius_m
         self._friction_fade_speed_mps = friction_fade_speed_mps
         self._X_WG_initial = X_WG_initial
         self._transit = (transit_planner, q_initial)
@@ -184,7 +198,8 @@ class ToolTrajectorySource(LeafSystem):
             self._paths, self._plan = [], []
         else:
             self._paths = list(paths)
-            self._plan = plan_phases(self._paths, self._config, X_WG_initial, *self._transit)
+            self._plan = plan_phases(self._paths, self._config, X_WG_initial, *self._transit,
+                                     tip_radius_m=self._tip_radius_m)
         self._period = self._config.update_period_s
 
         self._force_reached = self.DeclareVectorInputPort(name="force_reached", size=1)
@@ -264,8 +279,8 @@ class ToolTrajectorySource(LeafSystem):
         paths = self._planned_paths.Eval(context)
         if value.get_value().made_from(paths):
             return
-        phases = plan_phases(paths, self._config, self._X_WG_initial, *self._transit) \
-            if paths else []
+        phases = plan_phases(paths, self._config, self._X_WG_initial, *self._transit,
+                             tip_radius_m=self._tip_radius_m) if paths else []
         value.set_value(_Plan(tuple(paths), tuple(phases)))
 
     def _paths_and_plan(self, context: Context):
@@ -295,10 +310,6 @@ class ToolTrajectorySource(LeafSystem):
             tau = min(tau + dt, segment.duration_s)
             if tau >= segment.duration_s and self._force_reached.Eval(context)[0] > 0.5:
                 k, tau = k + 1, 0.0
-        elif segment.phase == Phase.RUN and self._config.pause_run_on_force_loss and (
-            self._force_reached.Eval(context)[0] <= 0.5
-        ):
-            pass
         elif segment.phase != Phase.DONE:
             tau += dt
             # Carry the remainder over finished timed phases (never past a PRESS).
@@ -337,7 +348,7 @@ class ToolTrajectorySource(LeafSystem):
             if seg.roll_rad != 0.0:
                 R = R @ RotationMatrix.MakeZRotation(seg.roll_rad).matrix()
             a = R[:, 2]
-            r_tip = self._config.tool_tip_radius_m + self._config.contact_clearance_m
+            r_tip = self._tip_radius_m + self._config.contact_clearance_m
             w = omega_s * sdot
             # G sits r off the spline along −a, so v_G = ṡ·t − r·ȧ with ȧ = ω × a.
             w_cross_a = np.array([w[1] * a[2] - w[2] * a[1], w[2] * a[0] - w[0] * a[2],
@@ -347,7 +358,7 @@ class ToolTrajectorySource(LeafSystem):
             V[3:] = tangent * sdot - r_tip * w_cross_a
             X = RigidTransform(RotationMatrix(R), p - r_tip * a)
             F_W = None
-            mu = self._config.friction_feedforward_coefficient
+            mu = self._friction_coefficient
             if mu > 0.0 and sdot > 0.0:
                 across = tangent - float(tangent @ a) * a
                 norm = float(np.sqrt(across @ across))

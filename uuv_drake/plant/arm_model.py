@@ -9,7 +9,9 @@ check's (``planning/reachability.py``, world = the arm base).
 """
 
 import dataclasses
+import functools
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -32,6 +34,8 @@ __all__ = [
     "make_arm_model",
     "make_parser",
     "resolve_tool_model",
+    "tool_contact_point_G",
+    "tool_tip_radius_m",
 ]
 
 ARM_MODEL_NAME = "puma560"
@@ -61,6 +65,31 @@ def resolve_tool_model(name: str | Path) -> Path:
     known = ", ".join(sorted(p.name for p in MODELS_DIR.glob("tool*.sdf")))
     raise ScenarioError(f"arm.tool_model: '{name}' is neither a file in models/ ({known}) "
                         "nor an existing path")
+
+
+@functools.lru_cache(maxsize=None)
+def _tip_radius(path: str) -> float:
+    spheres = []
+    for collision in ElementTree.parse(path).getroot().iter("collision"):
+        radius = collision.find("geometry/sphere/radius")
+        if radius is not None:
+            spheres.append(float(radius.text))
+    if len(spheres) != 1:
+        raise ScenarioError(f"arm.tool_model: {path} must have exactly one collision sphere "
+                            f"(the tip), not {len(spheres)}")
+    return spheres[0]
+
+
+def tool_tip_radius_m(tool_model: str | Path = "tool.sdf") -> float:
+    """Radius of the tool's tip sphere [m]: its one collision sphere in the tool's SDF
+    (:func:`resolve_tool_model`), centred on the frame ``tool_tip`` (G)."""
+    return _tip_radius(str(resolve_tool_model(tool_model).resolve()))
+
+
+def tool_contact_point_G(tool_model: str | Path = "tool.sdf") -> np.ndarray:
+    """Point P where a tool held normal to a surface touches it, in G [m]: the tip
+    sphere's surface on its axis, (0, 0, r)."""
+    return np.array([0.0, 0.0, tool_tip_radius_m(tool_model)])
 
 
 @dataclasses.dataclass

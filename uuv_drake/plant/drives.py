@@ -57,8 +57,6 @@ ARM_JOINT_NAMES = tuple(f"puma_joint_{i}" for i in range(1, 7))
 class JointDrivesConfig:
     """Motor + gearbox parameters of each arm joint (order puma_joint_1 ... 6)."""
 
-    enabled: bool = param(True)
-    """Model the drives; False: command passes straight to the plant (no friction, no limit)."""
     gear_ratio: list[float] = param([62.61, 107.82, 53.71, 76.04, 71.92, 76.69], "", length=6,
                                     gt=0)
     """Gearbox ratio N (motor turns per joint turn) [-]."""
@@ -96,11 +94,8 @@ def drive_output_torque(
 ) -> np.ndarray:
     """Torque the drive applies to the joint: clip(command, +-limit) - friction(v) [N m].
 
-    ``limit`` is :func:`arm_torque_limits_Nm`. With ``config.enabled`` False the command
-    itself (no limit, no friction).
+    ``limit`` is :func:`arm_torque_limits_Nm`.
     """
-    if not config.enabled:
-        return np.asarray(motor_torque_command, dtype=float)
     limit = arm_torque_limits_Nm()
     friction = drive_friction_torque(
         np.asarray(v, dtype=float),
@@ -154,10 +149,8 @@ def configure_joint_actuators(
     """Set gear ratio and rotor inertia (Drake's reflected inertia) on the arm's actuators.
 
     Call before ``plant.Finalize()``; the plant then carries N² I_rotor on each
-    joint's diagonal of the mass matrix. Does nothing if ``config.enabled`` is False.
+    joint's diagonal of the mass matrix.
     """
-    if not config.enabled:
-        return
     for actuator, ratio, inertia in zip(
         arm_actuators(plant, arm), config.gear_ratio, config.rotor_inertia_kgm2, strict=True
     ):
@@ -178,8 +171,6 @@ class JointDrives(LeafSystem):
                             clip(command) - friction(v) [N m]
       shaft_torque (6,)     load torque on the output shaft, joint_actuation - N² I_rotor v̇
                             (what a one-axis shaft torque sensor reads) [N m]
-
-    With ``config.enabled`` False the command passes through unchanged.
     """
 
     def __init__(self, config: JointDrivesConfig):
@@ -213,6 +204,6 @@ class JointDrives(LeafSystem):
 
     def _calc_shaft_torque(self, context: Context, output: BasicVector) -> None:
         tau = self._actuation(context)
-        if self._config.enabled and self._arm_acceleration.HasValue(context):
+        if self._arm_acceleration.HasValue(context):
             tau = tau - self._reflected * self._arm_acceleration.Eval(context)
         output.SetFromVector(tau)

@@ -59,9 +59,15 @@ def _apply_override(params: HydroBodyParameters, override: BodyHydroConfig) -> N
 
 
 def add_hydrodynamics(
-    plant: MultibodyPlant, scene_graph: SceneGraph, hull, config: HydrodynamicsConfig
+    plant: MultibodyPlant, scene_graph: SceneGraph, hull, config: HydrodynamicsConfig,
+    added_mass_extrapolation: float = 1.0,
 ) -> HydrodynamicModel:
     """Resolve all hydro parameters and add the welded added-mass bodies (before Finalize).
+
+    ``added_mass_extrapolation``: β ∈ [0, 1] of the residual added-mass acceleration
+    estimate a₁ + β(a₁ − a₂) (a₁, a₂ the last two steps' accelerations). 0: plain lag,
+    monotone convergence but an O(h) anti-damping; 1 (the default): linear
+    extrapolation, O(h²) [-].
 
     ``hull`` is the vehicle's body (it gets the vehicle's Fossen parameters). Call after
     every model is parsed and before ``plant.Finalize()``; pass the result to
@@ -157,8 +163,8 @@ def add_hydrodynamics(
             SpatialInertia.MakeFromCentralInertia(m_f, np.zeros(3), I))
         plant.WeldFrames(body.body_frame(), fold_body.body_frame(),
                          RigidTransform(params.p_BC_m))
-    if not 0.0 <= config.added_mass_extrapolation <= 1.0:
-        raise ScenarioError("hydrodynamics.added_mass_extrapolation must lie in [0, 1]")
+    if not 0.0 <= added_mass_extrapolation <= 1.0:
+        raise ValueError("added_mass_extrapolation must lie in [0, 1]")
     return HydrodynamicModel(water_density_kgpm3=rho, bodies=bodies,
-                             added_mass_extrapolation=float(config.added_mass_extrapolation))
+                             added_mass_extrapolation=float(added_mass_extrapolation))
 

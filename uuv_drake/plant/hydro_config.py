@@ -90,10 +90,6 @@ class HydrodynamicsConfig:
     """Morison drag coefficient C_d on the projected areas of the links [-]."""
     bodies: list[BodyHydroConfig] = section(list, min_length=0)
     """Per-body overrides (and extra bodies outside link_model_names)."""
-    added_mass_extrapolation: float = param(1.0, "", ge=0, le=1)
-    """β ∈ [0, 1] of the residual added-mass acceleration estimate a₁ + β(a₁ − a₂)
-    (a₁, a₂ the last two steps' accelerations). 0: plain lag, monotone convergence
-    but an O(h) anti-damping; 1: linear extrapolation, O(h²) [-]."""
 
 
 @dataclasses.dataclass

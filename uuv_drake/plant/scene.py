@@ -27,7 +27,7 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 
-from uuv_drake.plant.arm_model import add_arm, make_parser, resolve_tool_model
+from uuv_drake.plant.arm_model import add_arm, make_parser, resolve_tool_model, tool_tip_radius_m
 from uuv_drake.plant.drives import ARM_JOINT_NAMES, JointDrivesConfig, configure_joint_actuators
 from uuv_drake.plant.hydro_bodies import add_hydrodynamics
 from uuv_drake.plant.hydro_config import HydrodynamicModel
@@ -103,6 +103,12 @@ class VehicleConfig:
         return RigidTransform(RollPitchYaw(rpy), p)
 
 
+ARM_HOLD_KP_Nm_per_rad = (2000.0, 4000.0, 1500.0, 200.0, 200.0, 100.0)
+ARM_HOLD_KD_Nms_per_rad = (200.0, 400.0, 150.0, 10.0, 10.0, 5.0)
+"""Gains of the plant's built-in joint PD that holds the arm still when no arm
+controller runs (hover, identification) [N·m/rad, N·m·s/rad]."""
+
+
 @dataclasses.dataclass
 class ArmConfig:
     """The PUMA arm's start and, when no arm controller runs, how it is held."""
@@ -110,11 +116,6 @@ class ArmConfig:
     initial_q_rad: list[float] = param([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "rad", length=6)
     """Initial joint angles (within the arm model's joint limits: checked by
     :func:`uuv_drake.preflight.preflight`)."""
-    hold_kp_Nm_per_rad: list[float] = param([2000.0, 4000.0, 1500.0, 200.0, 200.0, 100.0],
-                                            "N·m/rad", length=6, ge=0)
-    """Stiffness of the plant's built-in joint PD that holds the arm still (no arm controller)."""
-    hold_kd_Nms_per_rad: list[float] = param([200.0, 400.0, 150.0, 10.0, 10.0, 5.0],
-                                             "N·m·s/rad", length=6, ge=0)
     tool: bool = param(True)
     tool_model: str = param("tool.sdf")
     """The tool welded on the flange: a file in ``models/`` or a path to an SDF whose
@@ -126,6 +127,10 @@ class ArmConfig:
     def tool_model_path(self) -> Path:
         """The tool model's file; ScenarioError if there is none."""
         return resolve_tool_model(self.tool_model)
+
+    def tool_tip_radius_m(self) -> float:
+        """The tool's tip-sphere radius, from its model [m]."""
+        return tool_tip_radius_m(self.tool_model)
 
 
 @dataclasses.dataclass
@@ -186,7 +191,7 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None, *
     if arm_drives is not None:
         configure_joint_actuators(plant, arm, arm_drives)  # reflected rotor inertia
     else:
-        _hold_arm_with_joint_pd(plant, arm, scenario.arm)
+        _hold_arm_with_joint_pd(plant, arm)
     plant.Finalize()
     _filter_hull_arm_collisions(plant, scene_graph, vehicle, arm)
     _set_default_state(plant, vehicle, arm, scenario)
@@ -194,13 +199,13 @@ def add_scene(builder: DiagramBuilder, scenario, mesh_dir: Path | None = None, *
                  hydro_model)
 
 
-def _hold_arm_with_joint_pd(plant: MultibodyPlant, arm: ModelInstanceIndex, config: ArmConfig):
+def _hold_arm_with_joint_pd(plant: MultibodyPlant, arm: ModelInstanceIndex):
     """Give the arm actuators the plant's built-in (implicit) PD gains for holding still."""
     for i, name in enumerate(ARM_JOINTS):
         # Drake names an SDF joint's actuator after the joint.
         actuator = plant.GetJointActuatorByName(name, arm)
         actuator.set_controller_gains(
-            PdControllerGains(p=config.hold_kp_Nm_per_rad[i], d=config.hold_kd_Nms_per_rad[i])
+            PdControllerGains(p=ARM_HOLD_KP_Nm_per_rad[i], d=ARM_HOLD_KD_Nms_per_rad[i])
         )
 
 

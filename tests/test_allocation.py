@@ -50,8 +50,8 @@ def test_wrenches_inside_the_envelope_are_reproduced(allocator):
     for _ in range(50):
         T_true = rng.uniform(THRUST_MIN_N, THRUST_MAX_N, 6)
         w = allocator.B @ T_true
-        T = allocator.thrusts(w)
-        assert not allocator.last_saturated
+        T, saturated = allocator.allocate(w)
+        assert not saturated
         np.testing.assert_allclose(allocator.B @ T, w, atol=1e-9)
 
 
@@ -62,8 +62,8 @@ def test_wrenches_outside_the_envelope_beat_clipping_and_respect_limits(allocato
         T_true = rng.uniform(3 * THRUST_MIN_N, 3 * THRUST_MAX_N, 6)
         T_true[0] = 2.5 * THRUST_MAX_N  # at least one thruster is out of range
         w = allocator.B @ T_true
-        T = allocator.thrusts(w)
-        assert allocator.last_saturated
+        T, saturated = allocator.allocate(w)
+        assert saturated
         assert np.all(T >= THRUST_MIN_N) and np.all(T <= THRUST_MAX_N)
         error_qp = np.linalg.norm(allocator.B @ T - w)
         error_clip = np.linalg.norm(

@@ -123,8 +123,8 @@ class ThrustAllocator:
 
     ``thrusts(w)`` returns ``B⁺ w`` when that is within ``[thrust_min_N,
     thrust_max_N]`` (the fast path, a 6x6 product), else the solution of the
-    box-constrained QP in the module docstring. ``last_saturated`` tells which
-    path the last call took.
+    box-constrained QP in the module docstring. ``allocate(w)`` also says which path
+    it took (the allocator holds no state: the same wrench, the same answer).
     """
 
     def __init__(
@@ -155,10 +155,15 @@ class ThrustAllocator:
         )
         self._prog.AddBoundingBoxConstraint(self.thrust_min_N, self.thrust_max_N, self._T)
         self._solver = ClarabelSolver()
-        self.last_saturated = False
 
     def thrusts(self, wrench: np.ndarray) -> np.ndarray:
-        """Thrusts T (n,) [N] for the wrench (6,) [N m, N], Drake order, about the CB in V.
+        """Thrusts T (n,) [N] for the wrench (6,) [N m, N], Drake order, about the CB in V
+        (see :meth:`allocate`)."""
+        return self.allocate(wrench)[0]
+
+    def allocate(self, wrench: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(thrusts T (n,) [N], saturated: whether a limit held them, the QP's path) for
+        the wrench (6,) [N m, N], Drake order, about the CB in V.
 
         Raises SimulationError for a non-finite wrench, or when the QP fails (a clipped
         pseudo-inverse would hide a run that has gone wrong)."""
@@ -167,9 +172,7 @@ class ThrustAllocator:
             raise SimulationError("thrust allocation: non-finite wrench demand "
                                   f"{np.array2string(np.asarray(wrench), precision=3)}")
         if np.all(T >= self.thrust_min_N) and np.all(T <= self.thrust_max_N):
-            self.last_saturated = False
-            return T
-        self.last_saturated = True
+            return T, False
         self._cost.evaluator().UpdateCoefficients(
             self._hessian, -2.0 * (self._W2B_T @ wrench), 0.0, is_convex=True
         )
@@ -179,7 +182,7 @@ class ThrustAllocator:
                 f"thrust allocation: the QP failed ({result.get_solution_result()}) for the "
                 f"wrench {np.array2string(wrench, precision=3)}")
         # Interior-point solutions sit a hair inside the bounds; put them on them.
-        return np.clip(result.GetSolution(self._T), self.thrust_min_N, self.thrust_max_N)
+        return np.clip(result.GetSolution(self._T), self.thrust_min_N, self.thrust_max_N), True
 
     def wrench(self, thrusts: np.ndarray) -> np.ndarray:
         """Wrench B T (6,) that the thrusts put on the vehicle."""

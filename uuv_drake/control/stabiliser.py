@@ -202,8 +202,7 @@ class VehicleStabiliser(LeafSystem):
         if self._config.feedforward and self._arm_wrench.HasValue(context):
             arm = self._arm_wrench.Eval(context)
             wrench = wrench - arm
-        thrust = self._allocator.thrusts(wrench)
-        saturated = self._allocator.last_saturated
+        thrust, saturated = self._allocator.allocate(wrench)
         rotor = np.asarray(self._to_rotor(thrust), dtype=float)
         lead = self._lead_s
         change = arm - context.get_discrete_state(self._arm_previous).value()

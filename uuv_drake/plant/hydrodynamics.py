@@ -75,6 +75,7 @@ acceleration are accounted for in the force law (:mod:`~uuv_drake.plant.hydro_la
 ``Propeller`` that turns the body-frame wrenches into the plant's applied spatial forces.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -101,6 +102,19 @@ from uuv_drake.plant.hydro_law import (
     transposed,
     wrenches_for_plant_state,
 )
+
+
+_NOISE_BLOCK = 1024
+
+
+@functools.lru_cache(maxsize=2)
+def _current_noise_block(seed: int, block: int) -> np.ndarray:
+    """Standard-normal noise (3,) of the current's Gauss–Markov steps block·1024 …
+    block·1024 + 1023, keyed by (seed, block) (read-only; cached: one generator per
+    1024 steps)."""
+    noise = np.random.default_rng([seed, block]).standard_normal((_NOISE_BLOCK, 3))
+    noise.flags.writeable = False
+    return noise
 
 
 class HydrodynamicWrenches(LeafSystem):
@@ -143,7 +157,6 @@ class HydrodynamicWrenches(LeafSystem):
         self._gm_b = self._current_std * math.sqrt(1.0 - self._gm_a ** 2)
         self._gm_active = bool(np.any(self._current_std > 0.0))
         self._seed = int(seed)
-        self._noise_block = (-1, None)
         n = self._S.n
         self._n = n
         self._indices = [int(i) for i in self._S.body_indices]
@@ -218,14 +231,10 @@ class HydrodynamicWrenches(LeafSystem):
         output.SetFromVector(work.f[0] @ self._vehicle_weights[work.weights_row])
 
     def _noise(self, step: int) -> np.ndarray:
-        # Blocks of samples keyed by (seed, block): a pure function of the step index,
-        # so reruns and re-initialised contexts reproduce the same current.
-        block_size = 1024
-        block, offset = divmod(step, block_size)
-        if self._noise_block[0] != block:
-            rng = np.random.default_rng([self._seed, block])
-            self._noise_block = (block, rng.standard_normal((block_size, 3)))
-        return self._noise_block[1][offset]
+        # A pure function of (seed, step index), so reruns and re-initialised contexts
+        # reproduce the same current.
+        block, offset = divmod(step, _NOISE_BLOCK)
+        return _current_noise_block(self._seed, block)[offset]
 
     def _update(self, context, state):
         # An unrestricted update: a discrete plant with sampled output ports steps in

@@ -1,4 +1,4 @@
-# Stage 3 of the seed's method in isolation: a known 90 N push at the arm mount
+# Stage 3 of the paper's method in isolation: a known 90 N push at the arm mount
 # (the reaction of the arm pressing on an object) for 20 s, then released, in a
 # 0.2 m/s current. The main run feeds the wrench forward to the thrusters (with
 # the lead that cancels the rotors' lag); the comparison run does not. The push acts on 30–50.5 s; the vehicle block is
@@ -7,6 +7,10 @@ description: 90 N push at the arm mount for 20 s in a 0.2 m/s current, with and 
 seed: 2
 duration_s: 60.0
 stages: [stabiliser, disturbance]
+# No tool contact: the plant steps at the stabiliser's 100 Hz (docs/architecture.md, Rates).
+plant:
+  multibody:
+    time_step: 0.01
 current:
   velocity_W_mps: [0.2, 0.0, 0.0]
 disturbance:

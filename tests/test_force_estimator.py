@@ -188,7 +188,7 @@ def test_system_ports_and_per_step_cost():
     simulator.AdvanceTo(0.01)
     n = 200
     start = time.perf_counter()
-    simulator.AdvanceTo(0.01 + n * ForceEstimatorConfig().period_s)
+    simulator.AdvanceTo(0.01 + n * 1e-3)
     per_step_us = (time.perf_counter() - start) / n * 1e6
     print(f"ForceEstimator: {per_step_us:.0f} us/step (simulator, update event + dispatch)")
     # Zero load torque on a still arm: M_ez = -M_wz, a finite force; ports have sizes.
@@ -246,8 +246,8 @@ def test_predicted_contact_wrench_is_the_lagged_setpoint_pushed_back_at_the_tool
     simulator = Simulator(estimator, context)
     t = 0.05
     simulator.AdvanceTo(t)
-    steps = round(t / config.period_s)  # updates at 0, 1, …, 49 ms (50 ms is the next step)
-    fraction = 1.0 - np.exp(-config.period_s / config.setpoint_lag_s)
+    steps = round(t / 1e-3)  # updates at 0, 1, …, 49 ms (50 ms is the next step)
+    fraction = 1.0 - np.exp(-1e-3 / config.setpoint_lag_s)
     F_pred = F_W * (1.0 - (1.0 - fraction) ** steps)
     # By hand: −F_pred at P, about C (= V's origin), in V.
     G = plant.GetFrameByName("tool_tip", tool)

@@ -20,6 +20,9 @@ from uuv_drake.control.force_pid import (
     friction_cone_measure,
 )
 
+H = 1e-3
+"""The force PID's default step [s]."""
+
 K_ENV_N_per_m = 2.0e4
 GAP_m = 0.004
 ESTIMATE_LAG_s = 0.02  # the torque observer's 1/K_O
@@ -31,7 +34,7 @@ PLAIN_PI = {"kp_m_per_N": 2e-5, "ki_m_per_Ns": 4e-4, "kd_m_s_per_N": 0.0,
 
 def _run_pure(config, setpoints, duration_s):
     """Closed loop with the pure step; setpoints: list of (t_start, F*)."""
-    h = config.period_s
+    h = H
     x = force_pid_initial_state()
     estimate, log = 0.0, []
     a = 1.0 - np.exp(-h / ESTIMATE_LAG_s)
@@ -65,7 +68,7 @@ def test_converges_without_overshoot_and_reached_after_hold():
     assert t_reached - t_band == pytest.approx(config.reached_hold_s, abs=3 * ESTIMATE_LAG_s)
     assert reached[first][-1] == 1.0
     # A new setpoint re-qualifies: reached drops at 4 s and comes back later.
-    after = t > 4.0 + config.period_s
+    after = t > 4.0 + H
     assert reached[after][0] == 0.0
     assert reached[-1] == 1.0
 
@@ -73,7 +76,7 @@ def test_converges_without_overshoot_and_reached_after_hold():
 def test_reached_hold_time_exact_in_steps_and_latched():
     config = ForcePidConfig()
     x = force_pid_initial_state()
-    n_hold = round(config.reached_hold_s / config.period_s)
+    n_hold = round(config.reached_hold_s / H)
     for i in range(n_hold - 1):
         x = force_pid_step(x, 60.0, 59.0, config)  # 1.7 % error: in band
         assert ForcePidState(x).reached == 0.0, i
@@ -91,7 +94,7 @@ def test_direction_rate_limit_and_antiwindup():
     for _ in range(100):
         x = force_pid_step(x, 60.0, 0.0, config)  # too light -> k toward the surface
     s = ForcePidState(x)
-    assert s.k == pytest.approx(100 * config.k_rate_limit_mps * config.period_s, rel=1e-9)
+    assert s.k == pytest.approx(100 * config.k_rate_limit_mps * H, rel=1e-9)
     assert s.integral == pytest.approx(s.k, rel=1e-9)  # clamped: no windup beyond k
     for _ in range(20000):
         x = force_pid_step(x, 60.0, 0.0, config)
@@ -103,14 +106,14 @@ def test_direction_rate_limit_and_antiwindup():
     # Idle setpoint: k returns to zero at the rate limit.
     x = force_pid_step(x, 0.0, 0.0, config)
     assert ForcePidState(x).k == pytest.approx(
-        config.k_max_m - 2 * config.k_rate_limit_mps * config.period_s, rel=1e-9)
+        config.k_max_m - 2 * config.k_rate_limit_mps * H, rel=1e-9)
 
 
 
 def test_idle_negative_k_is_held_then_returned_slowly():
     """After a release k < 0 (backed off); it must not jump back toward the surface."""
     config = ForcePidConfig()
-    h = config.period_s
+    h = H
     x = force_pid_initial_state()
     for _ in range(2000):  # too hard: k goes negative
         x = force_pid_step(x, 10.0, 40.0, config)
@@ -281,7 +284,7 @@ def test_double_integrator_follows_a_surface_ramp_the_pi_lags():
     def final_error(corner):
         config = ForcePidConfig(kp_m_per_N=1e-5, ki_m_per_Ns=4e-3,
                                 double_integral_corner_rad_per_s=corner)
-        h = config.period_s
+        h = H
         x = force_pid_initial_state()
         estimate = 0.0
         a = 1.0 - np.exp(-h / ESTIMATE_LAG_s)

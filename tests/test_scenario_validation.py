@@ -132,7 +132,7 @@ def test_each_shipped_scenario_loads_with_no_warning(name):
     ("paths.0.segment_forces_N=[-5, 90, 60]", "paths.0.segment_forces_N.0 = -5: must be >= 0 [N]"),
     ("plant.multibody.time_step=nan", "plant.multibody.time_step = nan: must be finite"),
     ("plant.multibody.time_step=0", "plant.multibody.time_step = 0: must be > 0 [s]"),
-    ("force_pid.period_s=nan", "force_pid.period_s = nan"),
+    ("arm_controller.period_s=nan", "arm_controller.period_s = nan"),
     ("current.velocity_W_mps=[0.1, 0]", "current.velocity_W_mps = [0.1, 0]: must have 3 elements"),
     ("arm.initial_q_rad=[0, 0, 0]", "arm.initial_q_rad = [0, 0, 0]: must have 6 elements"),
     ("observer.kind=kalman", "observer.kind = 'kalman': must be one of 'observer', 'sensor'"),

@@ -289,6 +289,13 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
                           stabiliser=stabiliser, pose_for_arm=navigation_for["arm_controller"])
 
 
+_STAGE_OFFSET_s = 1e-4
+"""One control cycle's stages run in order, as on the vehicle's computer: the torque
+observer at the cycle's start, the force estimator this long after it, the force PID
+after the estimator, the arm controller after the PID (each reads what the stage before
+computed in the same cycle), all before the plant's next step."""
+
+
 def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
                     vehicle_control: VehicleControl | None, perception: dict) -> ArmControl:
     """The paper's position-force control: path → force PID → double correction + IK +
@@ -354,12 +361,15 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
     observer.set_name("torque_observer")
     # The model torques get the observer's own lag (none for a shaft sensor).
     p_GP = tool_contact_point_G(scenario.arm.tool_model)
+    cycle_s = scenario.arm_controller.period_s
     estimator = builder.AddSystem(ForceEstimator(
         plant, scenario.force_estimator,
         link_hydrodynamics_from(hydro, plant, scenario.hydrodynamics.link_model_names),
-        model_filter_bandwidth_radps=observer.lag_bandwidth_radps, p_GP_contact_m=p_GP))
+        model_filter_bandwidth_radps=observer.lag_bandwidth_radps, p_GP_contact_m=p_GP,
+        period_s=cycle_s, offset_s=_STAGE_OFFSET_s))
     estimator.set_name("force_estimator")
-    force_pid = builder.AddSystem(ForcePid(scenario.force_pid))
+    force_pid = builder.AddSystem(ForcePid(scenario.force_pid, period_s=cycle_s,
+                                           offset_s=2 * _STAGE_OFFSET_s))
     force_pid.set_name("force_pid")
     controller = builder.AddSystem(ArmController(
         scenario.arm_controller, scenario.vehicle.X_WV_station(),
@@ -370,7 +380,7 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
         generalized_gravity=make_net_weight_gravity(
             arm_model, scene.hydro_model, plant.gravity_field().gravity_vector()),
         arm_model=arm_model,
-        p_GP_contact_m=p_GP))
+        p_GP_contact_m=p_GP, offset_s=3 * _STAGE_OFFSET_s))
     controller.set_name("arm_controller")
 
     arm_state = plant.get_state_output_port(scene.arm)

@@ -72,8 +72,10 @@ _MOVING, _MOVE_Q_START = 0, slice(1, 1 + NUM_ARM_JOINTS)
 class ArmControllerConfig:
     """Parameters of the arm controller (double correction, IK, joint servo)."""
 
-    period_s: float = param(1e-3, "s", gt=0)
-    """Update period of the controller [s] (1 kHz)."""
+    period_s: float = param(4e-3, "s", gt=0)
+    """The control cycle [s] (250 Hz): the period of the arm controller, and in the
+    diagram of the force estimator and the force PID, which run in order within each
+    cycle (docs/architecture.md, "Rates")."""
     double_correction: bool = param(True)
     """Express the world target in V with the *measured* vehicle pose (the paper's
     double correction); false: with the station pose (tool fixed relative to V)."""
@@ -193,6 +195,7 @@ class ArmController(LeafSystem):
         arm_model: ArmModel | None = None,
         p_GP_contact_m: np.ndarray | None = None,
         ik: IkSettings = IK_SETTINGS,
+        offset_s: float = 0.0,
     ):
         super().__init__()
         n = NUM_ARM_JOINTS
@@ -292,7 +295,7 @@ class ArmController(LeafSystem):
 
         self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._dt, offset_sec=0.0, update=self._update
+            period_sec=self._dt, offset_sec=offset_s, update=self._update
         )
 
     @property

@@ -76,9 +76,6 @@ LinkHydrodynamics = Callable[[Context, np.ndarray, MultibodyForces], None]
 class ForceEstimatorConfig:
     """Force estimation from the arm's load torques (the paper's eq. 4-5 and F_M, M_M)."""
 
-    period_s: float = param(1e-3, "s", gt=0)
-    """Update period [s]; the links' hydrodynamic forces are recomputed every period (held
-    longer, their added-mass and drag terms lag the arm's motion inside the force loop)."""
     vehicle_acceleration_source: str = param("none", choices=("none", "imu", "plant"))
     """Where the inverse dynamics gets the hull's acceleration (the arm's base moves with
     it): 'none' (hover: zero), 'imu' (the navigation filter's IMU, linear acceleration
@@ -231,6 +228,8 @@ class ForceEstimator(LeafSystem):
         *,
         model_filter_bandwidth_radps: float = 0.0,
         p_GP_contact_m: np.ndarray | None = None,
+        period_s: float = 1e-3,
+        offset_s: float = 0.0,
     ):
         """``plant`` is only read (a context of its own is made); it holds the arm and tool
         of :func:`uuv_drake.plant.arm_model.add_arm`. ``link_hydrodynamics`` adds the arm
@@ -242,10 +241,13 @@ class ForceEstimator(LeafSystem):
         ``p_GP_contact_m``: point P of the tool where the contact force is taken to act,
         in G [m]; default: the tip sphere's surface on its axis
         (:func:`uuv_drake.plant.arm_model.tool_contact_point_G` of ``tool.sdf``), where a
-        tool held normal to the surface touches it."""
+        tool held normal to the surface touches it. ``period_s``: the update period (the
+        diagram's control cycle, ``arm_controller.period_s``; the links' hydrodynamic
+        forces are recomputed every period) [s]; ``offset_s`` its offset [s]."""
         super().__init__()
         self._plant = plant
         self._config = config
+        self._period_s = period_s
         self._hydro = link_hydrodynamics
         # Scratch: every call sets the context's state and these forces before use.
         self._context = plant.CreateDefaultContext()
@@ -286,13 +288,13 @@ class ForceEstimator(LeafSystem):
         self._wrench_predicted = self.DeclareDiscreteState(6)
         self._setpoint_alpha = (
             1.0 if config.setpoint_lag_s <= 0 else
-            1.0 - np.exp(-config.period_s / config.setpoint_lag_s))
+            1.0 - np.exp(-period_s / config.setpoint_lag_s))
         self._tau_id_filtered = self.DeclareDiscreteState(nv)
         self._filter_alpha = (
             1.0 if model_filter_bandwidth_radps <= 0 else
-            1.0 - np.exp(-model_filter_bandwidth_radps * config.period_s))
+            1.0 - np.exp(-model_filter_bandwidth_radps * period_s))
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=config.period_s, offset_sec=0.0, update=self._update
+            period_sec=period_s, offset_sec=offset_s, update=self._update
         )
         self.DeclareStateOutputPort("F_G_estimated", self._F_G)
         self.DeclareStateOutputPort("F_W_estimated", self._F_W)
@@ -400,7 +402,7 @@ class ForceEstimator(LeafSystem):
             else None
         )
         previous = context.get_discrete_state(self._tau_id_filtered).get_value()
-        started = round(context.get_time() / self._config.period_s) > 0
+        started = context.get_time() >= self._period_s
         alpha = self._filter_alpha
 
         def matched_lag(tau_id: np.ndarray) -> np.ndarray:

@@ -103,8 +103,6 @@ class ForcePidConfig:
     θ, the ratio is (μ ∓ tan θ)/(1 ± μ tan θ) on one side of the turn (at 9° below the
     band): from the ratio alone the measure would fall back to the force along a_j on a
     sliding tool."""
-    period_s: float = param(1e-3, "s", gt=0)
-    """Update period [s]."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,8 +179,9 @@ def force_pid_initial_state() -> np.ndarray:
 def force_pid_step(
     x: np.ndarray, setpoint_N: float, force_N: float, config: ForcePidConfig,
     settings: ForcePidSettings = FORCE_PID_SETTINGS,
+    period_s: float = 1e-3,
 ) -> np.ndarray:
-    """One step of ``config.period_s``: state x -> next state (see :data:`ForcePidState`).
+    """One step of ``period_s``: state x -> next state (see :data:`ForcePidState`).
 
     Args:
       x: (8,) current state.
@@ -190,9 +189,10 @@ def force_pid_step(
       force_N: estimated F_imp along a_j [N] (force of the tool on the object).
       config: gains and limits.
       settings: the idle behaviour.
+      period_s: the step [s] (in the diagram: the control cycle, ``arm_controller.period_s``).
     """
     # Plain floats: namedview access costs more than the arithmetic here.
-    h = config.period_s
+    h = period_s
     (k_previous, integral, force_previous, derivative, time_in_band, reached, setpoint,
      integral2) = (float(value) for value in x)
     max_step = config.k_rate_limit_mps * h
@@ -255,8 +255,10 @@ class ForcePid(LeafSystem):
       friction_coefficient (1,) μ̂ (the prior unless ``friction_cone`` adapts it) [-]
     """
 
-    def __init__(self, config: ForcePidConfig, settings: ForcePidSettings = FORCE_PID_SETTINGS):
+    def __init__(self, config: ForcePidConfig, settings: ForcePidSettings = FORCE_PID_SETTINGS,
+                 period_s: float = 1e-3, offset_s: float = 0.0):
         super().__init__()
+        self._period_s = period_s
         self._config = config
         self._settings = settings
         self._setpoint = self.DeclareVectorInputPort(name="force_setpoint_N", size=1)
@@ -268,9 +270,9 @@ class ForcePid(LeafSystem):
         measure.mu_hat = config.friction_coefficient_prior
         self._measure = self.DeclareDiscreteState(measure[:])
         tau = settings.friction_adaptation_time_s
-        self._mu_alpha = 0.0 if tau <= 0 else 1.0 - np.exp(-config.period_s / tau)
+        self._mu_alpha = 0.0 if tau <= 0 else 1.0 - np.exp(-period_s / tau)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=config.period_s, offset_sec=0.0, update=self._update
+            period_sec=period_s, offset_sec=offset_s, update=self._update
         )
         self._k_index = ForcePidState.get_fields().index("k")
         self._reached_index = ForcePidState.get_fields().index("reached")
@@ -319,7 +321,8 @@ class ForcePid(LeafSystem):
             force = float(F_W @ a)
         state.set_value(self._measure, [force, mu_hat, latch])  # ForceMeasureState
         x = context.get_discrete_state(self._state).get_value()
-        state.set_value(self._state, force_pid_step(x, setpoint, force, config, settings))
+        state.set_value(self._state, force_pid_step(x, setpoint, force, config, settings,
+                                                   self._period_s))
 
     def _calc_k(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()

@@ -67,8 +67,9 @@ class TrajectoryConfig:
     (the diagram gives one). False: a Cartesian move with slerped orientation."""
     transit_joint_speed_radps: float = param(0.3, "rad/s", gt=0)
     """Largest joint speed of a joint-space transit [rad/s]."""
-    update_period_s: float = param(0.001, "s", gt=0)
-    """Period of the discrete update that advances the phase clock [s]."""
+    update_period_s: float = param(0.004, "s", gt=0)
+    """Period of the discrete update that advances the phase clock and samples the path
+    [s] (the control cycle's 250 Hz: the arm controller reads each sample)."""
 
 
 class Phase(enum.IntEnum):

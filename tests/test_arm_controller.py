@@ -517,12 +517,17 @@ def test_friction_reference_filter_smooths_the_coulomb_term_near_rest():
     vs, tau_f = 0.05, 0.02
     q_end = Q_NOMINAL + np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # v_d = λ̇ on joint 1 only
 
+    # At 1 kHz, where a 10 ms filter takes a period-to-period jitter down 20-fold (at the
+    # default 250 Hz the same filter passes α/(2 − α) = 17 % of it).
+    PERIOD_s = 1e-3
+
     def friction_torque(filter_s, speeds):
         """Joint 1's friction compensation [N·m] after each period with v_d = speeds[i]."""
         torques = {}
         for fraction in (1.0, 0.0):
             config = ArmControllerConfig(friction_compensation_fraction=fraction,
-                                         friction_reference_filter_s=filter_s)
+                                         friction_reference_filter_s=filter_s,
+                                         period_s=PERIOD_s)
             controller = ArmController(config, viscous_friction_Nms_per_rad=np.zeros(6),
                                        coulomb_velocity_scale_radps=vs,
                                        coulomb_friction_Nm=coulomb)
@@ -544,7 +549,7 @@ def test_friction_reference_filter_smooths_the_coulomb_term_near_rest():
             torques[fraction] = np.array(out)
         return torques[1.0] - torques[0.0]
 
-    period = ArmControllerConfig().period_s
+    period = PERIOD_s
     n = round(0.2 / period)
     jitter = 0.5 * vs * (-1.0) ** np.arange(n)
     raw = friction_torque(0.0, jitter)

@@ -29,8 +29,8 @@ def _eval(system, command, v, vdot=None):
     context = system.CreateDefaultContext()
     system.GetInputPort("motor_torque_command").FixValue(context, command)
     system.GetInputPort("arm_state").FixValue(context, np.concatenate([np.zeros(6), v]))
-    if vdot is not None:
-        system.GetInputPort("arm_acceleration").FixValue(context, vdot)
+    system.GetInputPort("arm_acceleration").FixValue(
+        context, np.zeros(6) if vdot is None else vdot)
     return (
         system.GetOutputPort("joint_actuation").Eval(context),
         system.GetOutputPort("shaft_torque").Eval(context),

@@ -12,9 +12,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder, ConstantVectorSource
+from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from uuv_drake.control.torque_observer import TorqueObserver, TorqueObserverConfig
 from uuv_drake.plant.drives import (
@@ -147,15 +146,16 @@ def test_observer_converges_to_JtF_with_arm_held_by_pd_and_friction():
         _StepSources(plant.GetBodyByName("tool_body").index(), np.zeros(6), np.zeros(6))
     )
     kp = np.array([2000.0, 4000.0, 1500.0, 200.0, 200.0, 100.0])
-    pid = builder.AddSystem(PidController(kp=kp, ki=np.zeros(6), kd=0.1 * kp))
-    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([Q0, np.zeros(6)])))
-    feedforward = builder.AddSystem(ConstantVectorSource(-tau_g0))
+    # A stateless PD, u = kp (q0 − q) − kd v − τ_g(q0): the diagram stays discrete
+    # (JointDrives is Drake's stateless SymbolicVectorSystem, which a diagram with
+    # continuous state cannot hold).
+    pd = builder.AddSystem(MatrixGain(-np.hstack([np.diag(kp), np.diag(0.1 * kp)])))
+    feedforward = builder.AddSystem(ConstantVectorSource(kp * Q0 - tau_g0))
     adder = builder.AddSystem(Adder(2, 6))
     drive = builder.AddSystem(JointDrives(drives))
     observer = builder.AddSystem(TorqueObserver(config, drives))
-    builder.Connect(plant.get_state_output_port(arm), pid.get_input_port_estimated_state())
-    builder.Connect(desired.get_output_port(), pid.get_input_port_desired_state())
-    builder.Connect(pid.get_output_port_control(), adder.get_input_port(0))
+    builder.Connect(plant.get_state_output_port(arm), pd.get_input_port())
+    builder.Connect(pd.get_output_port(), adder.get_input_port(0))
     builder.Connect(feedforward.get_output_port(), adder.get_input_port(1))
     builder.Connect(adder.get_output_port(), drive.GetInputPort("motor_torque_command"))
     builder.Connect(adder.get_output_port(), observer.GetInputPort("motor_torque_command"))

@@ -44,7 +44,9 @@ import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JointActuator, JointActuatorIndex, ModelInstanceIndex
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake import symbolic
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import MatrixGain, Multiplexer, SymbolicVectorSystem
 
 from uuv_drake.resources import MODELS_DIR, PACKAGE_XML
 from uuv_drake.schema import param
@@ -158,14 +160,18 @@ def configure_joint_actuators(
         actuator.set_default_rotor_inertia(inertia)
 
 
-class JointDrives(LeafSystem):
+class JointDrives(Diagram):
     """Motor + gearbox of the six arm joints: torque limit and friction (stateless).
+
+    Drake's C++ systems, no Python per step: a ``SymbolicVectorSystem`` of
+    clip(command) − :func:`drive_friction_torque` (the one friction law, here evaluated
+    on symbolic variables) and a ``MatrixGain`` for the shaft torque.
 
     Input ports:
       motor_torque_command (6,)  commanded torque at the output shaft [N m]
       arm_state (12,)            arm [q; v] (plant.get_state_output_port(arm)) [rad, rad/s]
       arm_acceleration (6,)      arm v̇ (plant.get_generalized_acceleration_output_port(arm))
-                                 [rad/s²]; only ``shaft_torque`` uses it, zero if unconnected
+                                 [rad/s²]; only ``shaft_torque`` reads it
     Output ports:
       joint_actuation (6,)  torque into the plant's arm actuation input,
                             clip(command) - friction(v) [N m]
@@ -177,33 +183,30 @@ class JointDrives(LeafSystem):
         super().__init__()
         self._config = config
         n = len(ARM_JOINT_NAMES)
-        self._reflected = config.reflected_inertia_kgm2()
-        self._command = self.DeclareVectorInputPort(name="motor_torque_command", size=n)
-        self._arm_state = self.DeclareVectorInputPort(name="arm_state", size=2 * n)
-        self._arm_acceleration = self.DeclareVectorInputPort(name="arm_acceleration", size=n)
-        self._n = n
-        # joint_actuation does not depend on the acceleration: no algebraic loop
-        # through the plant's acceleration output.
-        self.DeclareVectorOutputPort(
-            name="joint_actuation",
-            size=n,
-            calc=self._calc_actuation,
-            prerequisites_of_calc={
-                self.input_port_ticket(self._command.get_index()),
-                self.input_port_ticket(self._arm_state.get_index()),
-            },
-        )
-        self.DeclareVectorOutputPort(name="shaft_torque", size=n, calc=self._calc_shaft_torque)
-
-    def _actuation(self, context: Context) -> np.ndarray:
-        v = self._arm_state.Eval(context)[self._n :]
-        return drive_output_torque(self._command.Eval(context), v, self._config)
-
-    def _calc_actuation(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._actuation(context))
-
-    def _calc_shaft_torque(self, context: Context, output: BasicVector) -> None:
-        tau = self._actuation(context)
-        if self._arm_acceleration.HasValue(context):
-            tau = tau - self._reflected * self._arm_acceleration.Eval(context)
-        output.SetFromVector(tau)
+        limit = arm_torque_limits_Nm()
+        command = symbolic.MakeVectorVariable(n, "u")
+        q = symbolic.MakeVectorVariable(n, "q")
+        v = symbolic.MakeVectorVariable(n, "v")
+        with np.errstate(invalid="ignore"):  # numpy's float checks on symbolic objects
+            friction = drive_friction_torque(
+                v, np.asarray(config.viscous_friction_Nms, dtype=float),
+                np.asarray(config.coulomb_friction_Nm, dtype=float),
+                config.coulomb_velocity_scale_radps)
+        actuation = [symbolic.min(symbolic.max(command[i], -limit[i]), limit[i]) - friction[i]
+                     for i in range(n)]
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([n, 2 * n]))
+        law = builder.AddNamedSystem("drive_law", SymbolicVectorSystem(
+            input=np.concatenate([command, q, v]), output=actuation))
+        shaft_inputs = builder.AddNamedSystem("shaft_inputs", Multiplexer([n, n]))
+        shaft = builder.AddNamedSystem("shaft", MatrixGain(
+            np.hstack([np.eye(n), -np.diag(config.reflected_inertia_kgm2())])))
+        builder.Connect(inputs.get_output_port(), law.get_input_port())
+        builder.Connect(law.get_output_port(), shaft_inputs.get_input_port(0))
+        builder.Connect(shaft_inputs.get_output_port(), shaft.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "motor_torque_command")
+        builder.ExportInput(inputs.get_input_port(1), "arm_state")
+        builder.ExportInput(shaft_inputs.get_input_port(1), "arm_acceleration")
+        builder.ExportOutput(law.get_output_port(), "joint_actuation")
+        builder.ExportOutput(shaft.get_output_port(), "shaft_torque")
+        builder.BuildInto(self)

@@ -12,7 +12,8 @@ one day; these machines vary 2-3x from day to day):
 2. the plant alone (MultibodyPlant + SceneGraph, no Python system, the state and the
    inputs copied from the whole diagram at that moment) in free motion and, for
    barrel_cleaning, with the tool pressing the barrel: the floor under the diagram;
-3. each system's share of a profiled stretch of the simulation (cProfile self time,
+3. each system's share of a profiled stretch of the simulation (from ``PROFILE_FROM_S``:
+   barrel_cleaning after its planning; cProfile self time,
    grouped by uuv_drake module; pydrake and numpy calls made from Python; and the C++
    side of ``Simulator.AdvanceTo``: plant step, contact, C++ systems, dispatch).
 
@@ -33,6 +34,17 @@ FREE_AT_S = {"hover": 5.0, "barrel_cleaning": 3.0}
 """When the plant is in free motion (barrel_cleaning: the arm is still stowed)."""
 CONTACT_AT_S = {"barrel_cleaning": 30.0}
 """When the tool presses the barrel (the longitudinal path's first segment)."""
+PROFILE_FROM_S = {"hover": 5.0, "barrel_cleaning": 25.0}
+"""Where the profiled stretch starts (barrel_cleaning: after the identification, the
+planning and the rehearsal, as the arm approaches and presses the barrel)."""
+
+
+def _release_renderer(diagram, scenario, context) -> None:
+    """As ``uuv_drake.run.simulate`` does once the camera has taken its last capture."""
+    from uuv_drake.perception.camera import release_renderer
+
+    if "camera" in scenario.stages and context.get_time() > scenario.camera.stop_after_s:
+        release_renderer(diagram.scene, context)
 
 
 def whole_command(name: str, overrides: list[str]) -> dict:
@@ -67,6 +79,7 @@ def plant_alone(name: str, overrides: list[str], at_s: float, steps: int) -> dic
         set_initial_velocity(plant, plant_context, diagram.scene, scenario)
         simulator.Initialize()
         simulator.AdvanceTo(at_s)
+        _release_renderer(diagram, scenario, context)
         h = plant.time_step()
         span = steps * h
         start = time.perf_counter()
@@ -104,20 +117,33 @@ def plant_alone(name: str, overrides: list[str], at_s: float, steps: int) -> dic
             "diagram_realtime_factor": span / whole_s}
 
 
-def system_shares(name: str, overrides: list[str], duration_s: float) -> dict:
+def system_shares(name: str, overrides: list[str], duration_s: float,
+                  from_s: float = 0.0) -> dict:
     """Self time per group (uuv_drake module, pydrake, numpy, C++ AdvanceTo) over a
-    profiled ``duration_s`` of the scenario, in µs per simulated millisecond."""
+    profiled ``duration_s`` of the scenario from ``from_s``, in µs per simulated
+    millisecond."""
+    from pydrake.systems.analysis import Simulator
+
     from uuv_drake.diagram import make_diagram
-    from uuv_drake.run import simulate
+    from uuv_drake.plant.scene import set_initial_velocity
     from uuv_drake.scenarios import load_scenario
 
-    scenario = load_scenario(name, [f"duration_s={duration_s}", "output.recording=false",
-                                    *overrides])
+    scenario = load_scenario(name, ["output.recording=false", *overrides])
     diagram = make_diagram(scenario)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant = diagram.scene.plant
+    set_initial_velocity(plant, plant.GetMyMutableContextFromRoot(context), diagram.scene,
+                         scenario)
+    simulator.Initialize()
+    simulator.AdvanceTo(from_s)
+    _release_renderer(diagram, scenario, context)
     profiler = cProfile.Profile()
+    start = time.perf_counter()
     profiler.enable()
-    _, wall_s = simulate(diagram, scenario, progress=False)
+    simulator.AdvanceTo(from_s + duration_s)
     profiler.disable()
+    wall_s = time.perf_counter() - start
     groups: dict[str, float] = {}
     for (filename, _, function), row in pstats.Stats(profiler).stats.items():
         if "uuv_drake" in filename:
@@ -133,7 +159,7 @@ def system_shares(name: str, overrides: list[str], duration_s: float) -> dict:
         groups[key] = groups.get(key, 0.0) + row[2]
     total = sum(groups.values())
     per_ms = 1e3 * duration_s
-    return {"profiled_s": duration_s, "wall_s_under_profiler": wall_s,
+    return {"profiled_s": duration_s, "from_s": from_s, "wall_s_under_profiler": wall_s,
             "us_per_sim_ms": {k: 1e6 * v / per_ms for k, v in
                               sorted(groups.items(), key=lambda item: -item[1])},
             "share": {k: v / total for k, v in groups.items()}}
@@ -170,9 +196,11 @@ def main() -> None:
                   f"{p['plant_ms_per_step']:.3f} ms per {1e3 * p['time_step_s']:.1f} ms step "
                   f"(x{p['plant_realtime_factor']:.2f}); whole diagram there "
                   f"{p['diagram_ms_per_step']:.3f} ms (x{p['diagram_realtime_factor']:.2f})")
-        shares = system_shares(name, overrides, args.profile_s)
+        shares = system_shares(name, overrides, args.profile_s,
+                               0.0 if args.quick else PROFILE_FROM_S.get(name, 0.0))
         row["shares"] = shares
-        print(f"  where a simulated millisecond goes ({shares['profiled_s']:.0f} s profiled):")
+        print(f"  where a simulated millisecond goes ({shares['profiled_s']:.0f} s profiled "
+              f"from t = {shares['from_s']:.0f} s):")
         for key, us in list(shares["us_per_sim_ms"].items())[:14]:
             print(f"    {us:8.1f} µs {100 * shares['share'][key]:5.1f} %  {key}")
         results[name] = row

@@ -66,18 +66,17 @@ def plant_alone(name: str, overrides: list[str], at_s: float, steps: int) -> dic
     from pydrake.systems.framework import DiagramBuilder
 
     from uuv_drake.diagram import make_diagram
-    from uuv_drake.plant.scene import add_scene, set_initial_velocity
+    from uuv_drake.plant.scene import add_scene
+    from uuv_drake.run import start_simulator
     from uuv_drake.scenarios import load_scenario
 
     scenario = load_scenario(name, ["output.recording=false", *overrides])
     with tempfile.TemporaryDirectory() as mesh_dir:
         diagram = make_diagram(scenario, meshcat=None, mesh_dir=Path(mesh_dir) / "a")
-        simulator = Simulator(diagram)
+        simulator = start_simulator(diagram, scenario)
         context = simulator.get_mutable_context()
         plant = diagram.scene.plant
         plant_context = plant.GetMyMutableContextFromRoot(context)
-        set_initial_velocity(plant, plant_context, diagram.scene, scenario)
-        simulator.Initialize()
         simulator.AdvanceTo(at_s)
         _release_renderer(diagram, scenario, context)
         h = plant.time_step()
@@ -122,20 +121,14 @@ def system_shares(name: str, overrides: list[str], duration_s: float,
     """Self time per group (uuv_drake module, pydrake, numpy, C++ AdvanceTo) over a
     profiled ``duration_s`` of the scenario from ``from_s``, in µs per simulated
     millisecond."""
-    from pydrake.systems.analysis import Simulator
-
     from uuv_drake.diagram import make_diagram
-    from uuv_drake.plant.scene import set_initial_velocity
+    from uuv_drake.run import start_simulator
     from uuv_drake.scenarios import load_scenario
 
     scenario = load_scenario(name, ["output.recording=false", *overrides])
     diagram = make_diagram(scenario)
-    simulator = Simulator(diagram)
+    simulator = start_simulator(diagram, scenario)
     context = simulator.get_mutable_context()
-    plant = diagram.scene.plant
-    set_initial_velocity(plant, plant.GetMyMutableContextFromRoot(context), diagram.scene,
-                         scenario)
-    simulator.Initialize()
     simulator.AdvanceTo(from_s)
     _release_renderer(diagram, scenario, context)
     profiler = cProfile.Profile()

@@ -82,9 +82,8 @@ def _progress(total_s: float, enabled: bool):
                 bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
 
 
-def simulate(diagram, scenario, *, progress: bool = True, meshcat: Meshcat | None = None,
-             chunk_s: float = 0.25):
-    """Advance a fresh simulator of ``diagram`` to ``scenario.duration_s``; returns (simulator, wall_s)."""
+def start_simulator(diagram, scenario) -> Simulator:
+    """A fresh, initialised simulator of ``diagram`` at the scenario's initial state."""
     from uuv_drake.plant.scene import set_initial_velocity
 
     simulator = Simulator(diagram)
@@ -93,6 +92,14 @@ def simulate(diagram, scenario, *, progress: bool = True, meshcat: Meshcat | Non
     set_initial_velocity(plant, plant.GetMyMutableContextFromRoot(context), diagram.scene,
                          scenario)
     simulator.Initialize()
+    return simulator
+
+
+def simulate(diagram, scenario, *, progress: bool = True, meshcat: Meshcat | None = None,
+             chunk_s: float = 0.25):
+    """Advance a fresh simulator of ``diagram`` to ``scenario.duration_s``; returns (simulator, wall_s)."""
+    simulator = start_simulator(diagram, scenario)
+    context = simulator.get_mutable_context()
     if meshcat is not None:
         meshcat.StartRecording(frames_per_second=1.0 / scenario.output.publish_period_s)
     bar = _progress(scenario.duration_s, progress)

@@ -92,20 +92,26 @@ def drive_friction_torque(
 
 
 def drive_output_torque(
-    motor_torque_command: np.ndarray, v: np.ndarray, config: JointDrivesConfig
+    motor_torque_command: np.ndarray, v: np.ndarray, config: JointDrivesConfig,
+    clip=np.clip,
 ) -> np.ndarray:
     """Torque the drive applies to the joint: clip(command, +-limit) - friction(v) [N m].
 
-    ``limit`` is :func:`arm_torque_limits_Nm`.
+    ``limit`` is :func:`arm_torque_limits_Nm`. ``clip(x, lower, upper)``: numpy's, or
+    :func:`_symbolic_clip` where the arguments are symbolic (``JointDrives``).
     """
     limit = arm_torque_limits_Nm()
     friction = drive_friction_torque(
-        np.asarray(v, dtype=float),
-        np.asarray(config.viscous_friction_Nms, dtype=float),
+        v, np.asarray(config.viscous_friction_Nms, dtype=float),
         np.asarray(config.coulomb_friction_Nm, dtype=float),
         config.coulomb_velocity_scale_radps,
     )
-    return np.clip(motor_torque_command, -limit, limit) - friction
+    return clip(motor_torque_command, -limit, limit) - friction
+
+
+def _symbolic_clip(x, lower, upper) -> np.ndarray:
+    return np.array([symbolic.min(symbolic.max(x_i, lo), hi)
+                     for x_i, lo, hi in zip(x, lower, upper, strict=True)])
 
 
 @functools.cache
@@ -164,8 +170,8 @@ class JointDrives(Diagram):
     """Motor + gearbox of the six arm joints: torque limit and friction (stateless).
 
     Drake's C++ systems, no Python per step: a ``SymbolicVectorSystem`` of
-    clip(command) − :func:`drive_friction_torque` (the one friction law, here evaluated
-    on symbolic variables) and a ``MatrixGain`` for the shaft torque.
+    :func:`drive_output_torque` (clip(command) − the one friction law), evaluated on
+    symbolic variables, and a ``MatrixGain`` for the shaft torque.
 
     Input ports:
       motor_torque_command (6,)  commanded torque at the output shaft [N m]
@@ -183,17 +189,11 @@ class JointDrives(Diagram):
         super().__init__()
         self._config = config
         n = len(ARM_JOINT_NAMES)
-        limit = arm_torque_limits_Nm()
         command = symbolic.MakeVectorVariable(n, "u")
         q = symbolic.MakeVectorVariable(n, "q")
         v = symbolic.MakeVectorVariable(n, "v")
         with np.errstate(invalid="ignore"):  # numpy's float checks on symbolic objects
-            friction = drive_friction_torque(
-                v, np.asarray(config.viscous_friction_Nms, dtype=float),
-                np.asarray(config.coulomb_friction_Nm, dtype=float),
-                config.coulomb_velocity_scale_radps)
-        actuation = [symbolic.min(symbolic.max(command[i], -limit[i]), limit[i]) - friction[i]
-                     for i in range(n)]
+            actuation = drive_output_torque(command, v, config, clip=_symbolic_clip)
         builder = DiagramBuilder()
         inputs = builder.AddNamedSystem("inputs", Multiplexer([n, 2 * n]))
         law = builder.AddNamedSystem("drive_law", SymbolicVectorSystem(

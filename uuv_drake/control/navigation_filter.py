@@ -62,7 +62,8 @@ class NavigationFilterConfig:
     enabled: bool = param(False)
     feed_arm_controller_axial: bool = param(True)
     """The double correction along the tool axis only uses the filtered pose (the arm
-    controller's ``p_WV_axial`` / ``R_WV_axial``); across it, the raw navigation's. Along a, where the contact is stiff (~75 N/mm), the
+    controller's ``p_WV_axial`` / ``R_WV_axial``); across it, the raw navigation's.
+    Along a, where the contact is stiff (~75 N/mm), the
     filter's timeliness is what the force needs; across it the tool is held by static
     friction while the force builds, and the inertial filter's slow (seconds) error
     of a few tenths of a mm loads it sideways until it slips, where the raw samples'

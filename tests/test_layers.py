@@ -15,6 +15,7 @@ LAYER = {
     "preflight": 4, "diagram": 4, "metrics": 4, "outputs": 4,
     "plots": 4.5,
     "analysis": 5, "run": 5,
+    "sweeps": 5.5,
     "cli": 6, "__init__": 6,
 }
 """Layer of each top-level module or subpackage: a module may import from its own layer's

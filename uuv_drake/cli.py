@@ -1,4 +1,4 @@
-"""Command line: ``uuv-drake run | identify | analyze | list``.
+"""Command line: ``uuv-drake run | identify | sweep | analyze | list``.
 
 Every user error (bad scenario, bad value, bad file, unreachable path, an ``--out``
 that may not be written, ...) is a ``UuvDrakeError``: one line on stderr,
@@ -93,6 +93,12 @@ def _identify(argv: list[str]) -> int:
     return identify_main(argv)
 
 
+def _sweep(argv: list[str]) -> int:
+    from uuv_drake.sweeps import sweep_main
+
+    return sweep_main(argv)
+
+
 def _analyze(args: argparse.Namespace) -> int:
     from uuv_drake.analysis.linearize import analyze_main
 
@@ -131,6 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
                            add_help=False)
     ident.set_defaults(func=None)
 
+    sweep = sub.add_parser("sweep", help="a scenario's variants (x seeds) as runs on Dask; "
+                           "sweep.csv and a plot", add_help=False)
+    sweep.set_defaults(func=None)
+
     analyze = sub.add_parser("analyze", help="linearise a scenario's closed loop; stability report")
     analyze.add_argument("scenario", nargs="?", default="hover")
     analyze.add_argument("--set", action="append", metavar="KEY=VALUE")
@@ -148,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             if argv and argv[0] == "identify":
                 return _identify(argv[1:])
+            if argv and argv[0] == "sweep":
+                return _sweep(argv[1:])
             args = build_parser().parse_args(argv)
             args.argv = argv
             return args.func(args)

@@ -167,7 +167,7 @@ def test_usage_errors_are_one_line_and_json_when_asked(capfd, args, needle):
 def _noisy_identify(fail: bool):
     """Stands in for identify: writes like Open3D's C++ side (straight to the descriptors)."""
 
-    def fake(model, scene, *, seed=0):
+    def fake(model, scene, *, seed=0, camera_position=None):
         os.write(1, b"[Open3D WARNING] noise on stdout\n")
         os.write(2, b"[Open3D WARNING] noise on stderr\n")
         print("python noise")

@@ -18,12 +18,17 @@ import time
 
 import numpy as np
 
-from uuv_drake.errors import IdentificationError, UuvDrakeError
+from uuv_drake.errors import IdentificationError, InputDataError, UuvDrakeError
 from uuv_drake.geometry import TriangleSurface
 from uuv_drake.perception.clouds import principal_extents
 from uuv_drake.perception.io import ModelParams, SceneCloud, check_cloud, load_model, load_scene
-from uuv_drake.perception.registration import RegistrationParams, prepare_model, register
-from uuv_drake.perception.segmentation import segment_object
+from uuv_drake.perception.registration import (
+    RegistrationParams,
+    prepare_model,
+    register,
+    scaled_lengths,
+)
+from uuv_drake.perception.segmentation import on_planes, segment_object
 from uuv_drake.perception.symmetry import NO_SYMMETRY, Symmetry
 from uuv_drake.perception.verification import (
     StereoDepthModel,
@@ -50,6 +55,12 @@ class IdentificationParams:
     max_scan_grid_cells: int = 40000
     """The cropped scan grid is strided down to about this many cells before triangulation:
     check rays need the surface, not every pixel of it."""
+    ambiguity_fitness_margin: float = 0.05
+    """Distinct poses (not equal modulo the declared symmetry) whose registration fitness is
+    within this of the best one are compared by the verification …"""
+    ambiguity_q_margin_fraction: float = 0.1
+    """… and when two of them verify, the better one wins only when its Q is lower by more
+    than this fraction of the threshold; otherwise the result is ``ambiguous``."""
 
 
 @dataclasses.dataclass
@@ -70,6 +81,15 @@ class IdentificationResult:
     n_object_points: int = 0
     scan_surface: TriangleSurface | None = None
     model_surface_aligned: TriangleSurface | None = None
+    ambiguous: bool = False
+    """Two or more distinct poses fit and verify almost equally (a symmetric object without
+    a declared symmetry): ``pose`` is one of ``candidates``, not the only answer."""
+    candidates: list = dataclasses.field(default_factory=list)
+    """The poses compared: dicts of pose, fitness, inlier_rmse_m, Q_m, accepted, reason."""
+    camera_position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    """S, the camera position in scene coordinates that visibility and the check rays used."""
+    camera_source: str = "origin"
+    """Where S came from: "given", "PCD VIEWPOINT" or "origin" (assumed)."""
 
     def to_json_dict(self) -> dict:
         """JSON-ready dict; the first keys are pose, fitness, inlier_rmse_m, Q_m, accepted, time_ms."""
@@ -89,6 +109,13 @@ class IdentificationResult:
             "range_m": num(self.range_m),
             "reason": self.reason,
             "n_object_points": int(self.n_object_points),
+            "ambiguous": bool(self.ambiguous),
+            "candidates": [
+                {k: (num(v) if isinstance(v, float) else v) for k, v in c.items()}
+                for c in self.candidates
+            ],
+            "camera_position": np.asarray(self.camera_position, float).tolist(),
+            "camera_source": self.camera_source,
         }
 
 
@@ -102,8 +129,14 @@ def _scene(scene, units) -> SceneCloud:
     return SceneCloud(check_cloud(A, "scene cloud", units), grid, "array")
 
 
-def _scan_surface(scene: SceneCloud, camera, center, radius, object_points, params):
-    """Triangulated scan around the object: grid triangulation when organised."""
+def _scan_surface(scene: SceneCloud, camera, center, radius, segment, params):
+    """Triangulated scan around the object: grid triangulation when organised.
+
+    The points of the planes that segmentation removed (the table under a mug) are left
+    out, as ``identifier`` does: the model ends where it stands on the table, and the table
+    around it is no object matter the model should explain.
+    """
+    plane_distance = scaled_lengths(params.registration, 2.0 * radius).plane_distance_m
     S = np.asarray(camera, float)
     o = (center - S) / np.linalg.norm(center - S)
     limit = (1.0 + params.scan_crop_margin_fraction) * radius
@@ -119,11 +152,13 @@ def _scan_surface(scene: SceneCloud, camera, center, radius, object_points, para
         r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
         k = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / params.max_scan_grid_cells))))
         sub = G[r0:r1:k, c0:c1:k].copy()
-        sub[~keep[r0:r1:k, c0:c1:k]] = np.nan
+        sub[~keep[r0:r1:k, c0:c1:k] | on_planes(sub, segment.planes, plane_distance)] = np.nan
         return grid_triangulate(sub, params.verification)
     rel = scene.points - center
     off = np.linalg.norm(rel - np.outer(rel @ o, o), axis=1)
-    return triangulate_unorganised(scene.points[off <= limit], S, params.verification)
+    near = scene.points[off <= limit]
+    near = near[~on_planes(near, segment.planes, plane_distance)]
+    return triangulate_unorganised(near, S, params.verification)
 
 
 def identify(
@@ -147,7 +182,7 @@ def identify(
     params.registration.seed = seed
     model_cloud = load_model(model, params=params.model)
     scene_cloud = _scene(scene, params.model.units)
-    camera = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
+    camera, camera_source = _camera(camera_position, scene_cloud)
     t0 = time.perf_counter()
     prepared = prepare_model(
         model_cloud.points, model_cloud.normals, symmetry=symmetry or NO_SYMMETRY,
@@ -157,54 +192,116 @@ def identify(
     def not_found(reason: str) -> IdentificationResult:
         return IdentificationResult(
             np.eye(4), 0.0, float("nan"), float("nan"), False,
-            1e3 * (time.perf_counter() - t0), reason=reason,
+            1e3 * (time.perf_counter() - t0), reason=reason, camera_position=camera,
+            camera_source=camera_source,
         )  # fmt: skip
 
     try:
         segment = segment_object(
             scene_cloud.points, principal_extents(model_cloud.points), params.registration
         )
-        reg = register(prepared, segment.points, camera, params=params.registration)
     except IdentificationError as exc:
         return not_found(str(exc))
+    first = None
+    for points in segment.candidates:
+        try:
+            registration = register(prepared, points, camera, params=params.registration)
+        except IdentificationError as exc:
+            first = first or not_found(str(exc))
+            continue
+        result = _best_pose(registration, model_cloud, prepared, scene_cloud, segment, camera,
+                            params)
+        result.n_object_points = len(points)
+        first = first or result
+        if result.accepted:
+            break
+    else:
+        result = first
+        if len(segment.candidates) > 1:
+            result.reason += (f" (the best of {len(segment.candidates)} clusters of the model's "
+                              "size; none verified)")  # fmt: skip
+    result.camera_position, result.camera_source = camera, camera_source
+    result.time_ms = 1e3 * (time.perf_counter() - t0)
+    return result
+
+
+def _camera(camera_position, scene: SceneCloud) -> tuple[np.ndarray, str]:
+    """S and where it came from: given, the PCD's VIEWPOINT, or assumed at the origin."""
+    if camera_position is not None:
+        S = np.asarray(camera_position, dtype=float).reshape(-1)
+        if S.shape != (3,) or not np.isfinite(S).all():
+            raise InputDataError(f"camera position {camera_position!r} is not 3 finite numbers "
+                                 "(x, y, z in the scene's frame, metres)")  # fmt: skip
+        return S, "given"
+    if scene.viewpoint is not None:
+        return np.asarray(scene.viewpoint[:3], dtype=float), "PCD VIEWPOINT"
+    return np.zeros(3), "origin"
+
+
+def _best_pose(registration, model_cloud, prepared, scene_cloud, segment, camera, params):
+    """Verify the registered pose and its near-equal alternatives; the best, or ambiguous.
+
+    Poses within ``ambiguity_fitness_margin`` of the best fitness are each verified (eq. 2);
+    one that verifies beats those that do not, and of two that verify the one with the lower
+    Q wins when lower by more than ``ambiguity_q_margin_fraction`` of the threshold, else
+    the answer is ambiguous (both are listed).  Truly symmetric twins never get here when
+    the symmetry is declared: registration treats them as one pose.
+    """
+    poses = [registration] + [
+        r for r in registration.alternatives
+        if r.fitness >= registration.fitness - params.ambiguity_fitness_margin
+    ]  # fmt: skip
+    results = [_verified(r, model_cloud, prepared, scene_cloud, segment, camera, params)
+               for r in poses]  # fmt: skip
+    order = sorted(range(len(results)), key=lambda k: (
+        not results[k].accepted, results[k].Q_m if np.isfinite(results[k].Q_m) else np.inf,
+    ))  # fmt: skip
+    best = results[order[0]]
+    if len(results) > 1:
+        best.candidates = [_summary(results[k]) for k in order]
+        runner_up = results[order[1]]
+        if best.accepted and runner_up.accepted:
+            gap = runner_up.Q_m - best.Q_m
+            best.ambiguous = bool(gap <= params.ambiguity_q_margin_fraction * best.threshold_m)
+    if best.ambiguous:
+        best.reason += (f"; ambiguous: {sum(r.accepted for r in results)} distinct poses "
+                        "verify almost equally (declare the object's symmetry if it has one)")
+    return best
+
+
+def _summary(result: IdentificationResult) -> dict:
+    return {"pose": np.asarray(result.pose).tolist(), "fitness": float(result.fitness),
+            "inlier_rmse_m": float(result.inlier_rmse_m), "Q_m": float(result.Q_m),
+            "accepted": bool(result.accepted), "reason": result.reason}  # fmt: skip
+
+
+def _verified(reg, model_cloud, prepared, scene_cloud, segment, camera, params
+              ) -> IdentificationResult:
+    """One registered pose checked by eq. (2) against the triangulated scan around it."""
     X = reg.X_SM
     center = reg.aligned_model_points.mean(axis=0)  # H_D of eq. (2)
     if model_cloud.surface is not None:
         model_surface = model_cloud.surface.transformed(X, "C")
     else:
-        model_surface = triangulate_unorganised(
-            reg.aligned_model_points[_facing(reg.aligned_model_points, camera)], camera,
-            params.verification,
-        )  # fmt: skip
+        # A cloud model: its points as the camera would see them, z-buffered and triangulated.
+        model_surface = triangulate_unorganised(reg.aligned_model_points, camera,
+                                                params.verification)
     radius = 0.5 * prepared.diameter_m
-    scan_surface = _scan_surface(scene_cloud, camera, center, radius, segment.points, params)
+    scan_surface = _scan_surface(scene_cloud, camera, center, radius, segment, params)
+    range_m = float(np.linalg.norm(center - camera))
+    result = IdentificationResult(
+        pose=X, fitness=reg.fitness, inlier_rmse_m=reg.inlier_rmse_m, Q_m=float("nan"),
+        accepted=False, time_ms=0.0, range_m=range_m, scan_surface=scan_surface,
+        model_surface_aligned=model_surface,
+    )  # fmt: skip
     if scan_surface is None or len(scan_surface.triangles) == 0:
-        result = not_found("no scan surface around the identified pose; object out of view")
-        result.pose = X
+        result.reason = "no scan surface around the identified pose; object out of view"
         return result
     v = verify(scan_surface, model_surface, camera, center=center, params=params.verification,
                camera=params.camera)
-    return IdentificationResult(
-        pose=X,
-        fitness=reg.fitness,
-        inlier_rmse_m=reg.inlier_rmse_m,
-        Q_m=v.Q_m,
-        accepted=v.accepted,
-        time_ms=1e3 * (time.perf_counter() - t0),
-        threshold_m=v.threshold_m,
-        hit_fraction=v.hit_fraction,
-        range_m=float(np.linalg.norm(center - camera)),
-        reason=v.reason,
-        n_object_points=len(segment.points),
-        scan_surface=scan_surface,
-        model_surface_aligned=model_surface,
-    )
-
-
-def _facing(points: np.ndarray, camera: np.ndarray) -> np.ndarray:
-    from uuv_drake.perception.registration import remove_hidden_points
-
-    return remove_hidden_points(points, camera)
+    result.Q_m, result.accepted, result.reason = v.Q_m, v.accepted, v.reason
+    result.threshold_m, result.hit_fraction = v.threshold_m, v.hit_fraction
+    return result
 
 
 EXIT_ACCEPTED = 0
@@ -283,8 +380,19 @@ def _output_captured(captured: _Captured):
             captured.text = native + python_text.getvalue()
 
 
+def _xyz(text: str) -> np.ndarray:
+    """argparse type of --camera: three comma-separated finite numbers."""
+    try:
+        S = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        S = np.zeros(0)
+    if S.shape != (3,) or not np.isfinite(S).all():
+        raise argparse.ArgumentTypeError(f"'{text}' is not X,Y,Z (three numbers in metres)")
+    return S
+
+
 def identify_main(argv: list[str] | None = None) -> int:
-    """Body of ``uuv-drake identify --model FILE --scene FILE [--json]``.
+    """Body of ``uuv-drake identify --model FILE --scene FILE [--camera X,Y,Z] [--json]``.
 
     Returns the exit status, 0 accepted or 1 not accepted; bad input raises the
     UuvDrakeError that ``uuv_drake.cli.main`` prints as its one error line (exit 2), after
@@ -304,6 +412,11 @@ def identify_main(argv: list[str] | None = None) -> int:
         help="print exactly one JSON document on stdout (the result, or {\"error\": ...})",
     )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="random seed of the registration")
+    parser.add_argument(
+        "--camera", type=_xyz, default=None, metavar="X,Y,Z",
+        help="camera position in the scene's frame [m] (default: the PCD's VIEWPOINT, else the "
+             "origin); hidden-point removal and the check rays' direction depend on it",
+    )  # fmt: skip
     captured = _Captured()
     try:
         args = parser.parse_args(argv)
@@ -311,7 +424,8 @@ def identify_main(argv: list[str] | None = None) -> int:
             import open3d as o3d
 
             with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-                result = identify(args.model, args.scene, seed=args.seed)
+                result = identify(args.model, args.scene, seed=args.seed,
+                                  camera_position=args.camera)
     except UuvDrakeError as exc:
         # The error line is the whole of stderr: what the libraries said before it is dropped.
         if _wants_json(argv):
@@ -329,6 +443,10 @@ def identify_main(argv: list[str] | None = None) -> int:
         print(f"{status}: {result.reason}")
         print(f"  position [m]   {p[0]:+.4f} {p[1]:+.4f} {p[2]:+.4f}")
         print(f"  fitness {result.fitness:.3f}  inlier RMSE {result.inlier_rmse_m * 1e3:.2f} mm")
-        print(f"  Q {result.Q_m * 1e3:.2f} mm (threshold {result.threshold_m * 1e3:.2f} mm)"
-              f"  time {result.time_ms:.0f} ms")  # fmt: skip
+        print(f"  Q {result.Q_m * 1e3:.2f} mm (threshold {result.threshold_m * 1e3:.2f} mm at "
+              f"range {result.range_m:.2f} m)  time {result.time_ms:.0f} ms")  # fmt: skip
+        S = result.camera_position
+        print(f"  camera [m]     {S[0]:+.4f} {S[1]:+.4f} {S[2]:+.4f} ({result.camera_source})")
+        if result.ambiguous:
+            print(f"  ambiguous: {len(result.candidates)} poses compared, more than one verifies")
     return EXIT_ACCEPTED if result.accepted else EXIT_NOT_ACCEPTED

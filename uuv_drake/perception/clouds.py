@@ -10,19 +10,24 @@ import numpy as np
 from uuv_drake.errors import InputDataError
 
 __all__ = [
+    "CameraPixels",
     "axis_angle_matrix",
+    "batch_icp",
+    "camera_pixels",
     "finite_points",
     "first_per_voxel",
     "homogeneous",
     "invert_homogeneous",
     "model_diameter",
     "open3d_cloud",
+    "pca_normals",
     "principal_extents",
     "quaternions_to_matrices",
     "stride_subsample",
     "thin_per_voxel",
     "unit",
     "voxel_down",
+    "zbuffer_front",
 ]
 
 
@@ -110,6 +115,25 @@ def thin_per_voxel(points: np.ndarray, voxel_m: float) -> np.ndarray:
     return points[first_per_voxel(points, voxel_m)]
 
 
+def pca_normals(points: np.ndarray, queries, k: int) -> list[np.ndarray]:
+    """Unit normals at each array of ``queries`` by PCA over its k nearest ``points``, signed
+    away from the points' centroid (the sign is a guess for an open scan)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points)
+    center = points.mean(axis=0)
+    out = []
+    for Q in queries:
+        _, idx = tree.query(Q, k=min(k, len(points)))
+        nbrs = points[idx.reshape(len(Q), -1)]
+        d = nbrs - nbrs.mean(axis=1, keepdims=True)
+        _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+        N = vecs[:, :, 0]
+        N[np.einsum("ij,ij->i", N, Q - center) < 0] *= -1
+        out.append(N)
+    return out
+
+
 def model_diameter(model_points: np.ndarray) -> float:
     """Bounding-box diagonal of the model [m]."""
     P = np.asarray(model_points)
@@ -124,3 +148,118 @@ def principal_extents(points: np.ndarray) -> np.ndarray:
     return np.sort(Q.max(axis=0) - Q.min(axis=0))[::-1]
 
 
+
+
+class CameraPixels:
+    """A cloud binned into the pixels of a virtual camera at S looking at its centroid.
+
+    ``flat`` (N,) pixel index of each point, ``shape`` (rows, cols), ``range_m`` (N,) the
+    distance from S, ``pixel_rad`` the pixels' angular size, ``front`` the mask of the
+    input points in front of the camera (the others are not binned).
+    """
+
+    def __init__(self, points: np.ndarray, camera_position: np.ndarray, pixel_rad: float | None,
+                 pixel_factor: float):
+        from scipy.spatial import cKDTree
+
+        P = np.asarray(points, dtype=np.float64)
+        S = np.asarray(camera_position, dtype=float).reshape(3)
+        z_axis = unit(P.mean(axis=0) - S)
+        x_axis = unit(np.cross([0.0, 1.0, 0.0] if abs(z_axis[1]) < 0.9 else [1.0, 0.0, 0.0],
+                               z_axis))  # fmt: skip
+        L = (P - S) @ np.stack([x_axis, np.cross(z_axis, x_axis), z_axis], 1)
+        self.front = L[:, 2] > 0
+        L = L[self.front]
+        if pixel_rad is None:
+            d, _ = cKDTree(L).query(L, k=2)
+            pixel_rad = pixel_factor * float(np.median(d[:, 1] / L[:, 2]))
+        u = np.floor(L[:, 0] / L[:, 2] / pixel_rad).astype(np.int64)
+        v = np.floor(L[:, 1] / L[:, 2] / pixel_rad).astype(np.int64)
+        u -= u.min()
+        v -= v.min()
+        self.shape = (int(v.max()) + 1, int(u.max()) + 1)
+        self.flat = v * self.shape[1] + u
+        self.range_m = np.linalg.norm(L, axis=1)
+        self.pixel_rad = float(pixel_rad)
+
+
+def camera_pixels(points, camera_position, pixel_rad=None, pixel_factor: float = 1.5):
+    """``CameraPixels`` of a cloud: pixel_rad default pixel_factor × the median
+    nearest-neighbour spacing over range."""
+    return CameraPixels(points, camera_position, pixel_rad, pixel_factor)
+
+
+def zbuffer_front(pixels: CameraPixels, depth_pixels: float) -> np.ndarray:
+    """Mask (over the binned points) of those within depth_pixels pixel footprints behind
+    their pixel's nearest point: what the camera sees of a cloud (a z-buffer)."""
+    nearest = np.full(pixels.shape[0] * pixels.shape[1], np.inf)
+    np.minimum.at(nearest, pixels.flat, pixels.range_m)
+    slack = depth_pixels * pixels.pixel_rad * pixels.range_m
+    return pixels.range_m <= nearest[pixels.flat] + slack
+
+
+def batch_icp(
+    source: np.ndarray,
+    target: np.ndarray,
+    target_normals: np.ndarray,
+    X_init: np.ndarray,
+    max_correspondence_m: float,
+    *,
+    iterations: int,
+    tree=None,
+    keep_after: int | None = None,
+    keep: int | None = None,
+):
+    """Point-to-plane ICP from many initial poses at once (NumPy, one KD-tree).
+
+    source (N, 3), target (M, 3) with unit normals; X_init (S, 4, 4) maps source into
+    target coordinates.  Each iteration pairs every moved source point with its nearest
+    target point within max_correspondence_m and solves the linearised point-to-plane
+    least squares (Open3D's ``TransformationEstimationPointToPlane``) for each start.
+    With keep_after and keep only the ``keep`` fittest starts go on after ``keep_after``
+    iterations (the others keep their pose: early rejection of hopeless starts).
+    Returns (X (S, 4, 4), fitness (S,), inlier RMSE (S,)), scored at max_correspondence_m.
+    """
+    from scipy.spatial import cKDTree
+
+    tree = tree if tree is not None else cKDTree(target)
+    X = np.array(X_init, dtype=np.float64, copy=True)
+    # The rotation is linearised about the target's centroid, not its frame's origin: a
+    # model frame far from the object would turn each step's rotation into a large shift.
+    c = target.mean(axis=0)
+    active = np.arange(len(X))
+    for it in range(iterations + 1):
+        Y = np.einsum("sij,nj->sni", X[active, :3, :3], source) + X[active, None, :3, 3]
+        d, idx = tree.query(Y.reshape(-1, 3), distance_upper_bound=max_correspondence_m)
+        d, idx = d.reshape(len(active), -1), idx.reshape(len(active), -1)
+        ok = np.isfinite(d)
+        fitness = ok.mean(axis=1)
+        if it == iterations:
+            break
+        if keep_after is not None and keep is not None and it == keep_after and len(active) > keep:
+            best = np.argsort(-fitness, kind="stable")[:keep]
+            active, Y, idx, ok = active[best], Y[best], idx[best], ok[best]
+        idx = np.where(ok, idx, 0)
+        n = target_normals[idx]
+        r = np.einsum("sni,sni->sn", Y - target[idx], n) * ok
+        A = np.concatenate([np.cross(Y - c, n), n], axis=-1) * ok[..., None]
+        H = np.einsum("sni,snj->sij", A, A) + 1e-12 * np.eye(6)
+        xi = np.linalg.solve(H, -np.einsum("sni,sn->si", A, r)[..., None])[..., 0]
+        X[active] = np.einsum("sij,sjk->sik", _twist_to_transform(xi, c), X[active])
+    final = np.zeros(len(X))
+    rmse = np.full(len(X), np.inf)
+    final[active] = fitness
+    with np.errstate(invalid="ignore"):
+        rmse[active] = np.sqrt(np.nanmean(np.where(ok, d, np.nan) ** 2, axis=1))
+    return X, final, rmse
+
+
+def _twist_to_transform(xi: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """(S, 6) [ω, v] → (S, 4, 4): rotation exp(ω×) about center, then translation v."""
+    T = np.tile(np.eye(4), (len(xi), 1, 1))
+    for k, (w, v) in enumerate(zip(xi[:, :3], xi[:, 3:], strict=True)):
+        angle = float(np.linalg.norm(w))
+        if angle > 0:
+            T[k, :3, :3] = axis_angle_matrix(w / angle, angle)
+        T[k, :3, 3] = center + v - T[k, :3, :3] @ center
+    return T

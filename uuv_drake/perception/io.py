@@ -70,6 +70,9 @@ class SceneCloud:
     grid: np.ndarray | None
     """(H, W, 3) organised points with NaN where there is no depth, or None."""
     source: str = ""
+    viewpoint: np.ndarray | None = None
+    """A PCD file's VIEWPOINT (tx ty tz qw qx qy qz): the sensor's pose in the cloud's
+    frame, its position the camera position S; None for other formats."""
 
 
 @dataclasses.dataclass
@@ -228,6 +231,7 @@ class _PcdLayout:
     points: int
     width: int
     height: int
+    viewpoint: np.ndarray | None = None
 
 
 def _pcd_layout(path: Path, what: str) -> _PcdLayout:
@@ -292,7 +296,16 @@ def _pcd_layout(path: Path, what: str) -> _PcdLayout:
                 )  # fmt: skip
     else:
         raise _unreadable(path, what, f"unknown PCD DATA type '{header['DATA']}'")
-    return _PcdLayout(points, width, height)
+    viewpoint = None
+    if "VIEWPOINT" in header:
+        try:
+            viewpoint = np.array([float(x) for x in header["VIEWPOINT"].split()])
+        except ValueError:
+            viewpoint = np.zeros(0)
+        if viewpoint.shape != (7,) or not np.isfinite(viewpoint).all():
+            raise _unreadable(path, what, f"its PCD VIEWPOINT '{header['VIEWPOINT']}' is not "
+                              "7 numbers (tx ty tz qw qx qy qz)")  # fmt: skip
+    return _PcdLayout(points, width, height, viewpoint)
 
 
 def _read_open3d_points(path: Path) -> np.ndarray:
@@ -306,8 +319,9 @@ def _read_open3d_points(path: Path) -> np.ndarray:
     return np.asarray(pcd.points)
 
 
-def _read_cloud_file(path: Path, what: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """(points as read, NaNs and all; the organised grid or None) of a cloud file."""
+def _read_cloud_file(path: Path, what: str):
+    """(points as read, NaNs and all; the organised grid or None; a PCD's VIEWPOINT or None)
+    of a cloud file."""
     ext = path.suffix.lower()
     if ext in (".xyz", ".pts", ".txt"):
         try:
@@ -317,7 +331,7 @@ def _read_cloud_file(path: Path, what: str) -> tuple[np.ndarray, np.ndarray | No
         except (ValueError, IndexError) as exc:
             why = " ".join(str(exc).split())
             raise _unreadable(path, what, f"not x y z text ({why})") from exc
-        return P, None
+        return P, None, None
     if ext == ".ply":
         counts = _ply_element_counts(path, what)
         P = _read_open3d_points(path)
@@ -326,7 +340,7 @@ def _read_cloud_file(path: Path, what: str) -> tuple[np.ndarray, np.ndarray | No
                 path, what,
                 f"Open3D read {len(P)} of the {counts.get('vertex', 0)} vertices its header declares",
             )  # fmt: skip
-        return P, None
+        return P, None, None
     if ext == ".pcd":
         layout = _pcd_layout(path, what)
         P = _read_open3d_points(path)
@@ -339,12 +353,12 @@ def _read_cloud_file(path: Path, what: str) -> tuple[np.ndarray, np.ndarray | No
         grid = None
         if layout.height > 1 and layout.width * layout.height == len(P):
             grid = P.reshape(layout.height, layout.width, 3).copy()
-        return P, grid
+        return P, grid, layout.viewpoint
     if ext == ".xyzn":
         P = _read_open3d_points(path)
         if len(P) == 0 and path.read_bytes().strip():
             raise _unreadable(path, what, "no 'x y z nx ny nz' lines Open3D could read")
-        return P, None
+        return P, None, None
     raise InputDataError(f"unknown {what} extension '{path.suffix}' of {path}; use PLY, PCD or XYZ")
 
 
@@ -352,9 +366,9 @@ def load_scene(path, *, units: UnitCheckParams | None = None) -> SceneCloud:
     """Read a scene cloud file (PLY, PCD, XYZ) in metres; keeps an organised PCD's grid."""
     path = Path(path)
     _require_file(path, "scene cloud")
-    P, grid = _read_cloud_file(path, "scene cloud")
+    P, grid, viewpoint = _read_cloud_file(path, "scene cloud")
     points = check_cloud(P, f"scene cloud {path.name}", units)
-    return SceneCloud(points, grid, str(path))
+    return SceneCloud(points, grid, str(path), viewpoint)
 
 
 def sample_surface(
@@ -474,6 +488,6 @@ def load_model(model, *, params: ModelParams | None = None) -> ModelCloud:
         _check_mesh(surface, f"model mesh {path.name}", params.units)
         P, N = sample_surface(surface, params)
         return ModelCloud(P, N, surface, str(path))
-    P, _ = _read_cloud_file(path, "model")  # a PLY without faces is a cloud
+    P, _, _ = _read_cloud_file(path, "model")  # a PLY without faces is a cloud
     points = _check_model_cloud(P, f"model cloud {path.name}", params.units)
     return ModelCloud(points, None, None, str(path))

@@ -41,17 +41,24 @@ import time
 import numpy as np
 
 from uuv_drake.perception.clouds import (
+    batch_icp,
     finite_points,
     homogeneous,
     invert_homogeneous,
     model_diameter,
     open3d_cloud,
+    pca_normals,
     stride_subsample,
     thin_per_voxel,
     unit,
     voxel_down,
 )
-from uuv_drake.perception.symmetry import NO_SYMMETRY, Symmetry, start_rotations
+from uuv_drake.perception.symmetry import (
+    NO_SYMMETRY,
+    Symmetry,
+    rotation_error_deg,
+    start_rotations,
+)
 from uuv_drake.schema import param
 
 __all__ = [
@@ -80,13 +87,18 @@ class RegistrationParams:
     """Voxel of the fine scene cloud [m]; one point per 8 mm voxel keeps ~10⁴ points on a barrel at 1 m."""
     model_fine_voxel_m: float = param(0.015, "m", gt=0)
     """Voxel of the fine model cloud [m]; with exact normals point-to-plane needs no more."""
+    small_object_fraction: float = param(0.02, "", gt=0)
+    """For an object smaller than the reference diameter fine_voxel_m / this (0.4 m) the
+    absolute lengths above and below (voxels, correspondence and plane distances) shrink in
+    proportion to its diameter: a 0.21 m mug gets 4.2 mm fine voxels; the barrel (1.2 m)
+    and the starfish (0.4 m) the values as given."""
     coarse_voxel_fraction: float = param(0.03, "", gt=0)
     """Voxel of the coarse clouds (segmentation, multi-start) as a fraction of the model diameter."""
     n_candidate_rotations: int = param(72, "", ge=1)
     """Size of the super-Fibonacci rotation set before pruning by symmetry."""
     min_start_spacing_deg: float = param(40.0, "deg", ge=0, le=180)
     """Starts closer than this (modulo symmetry) are dropped; ≈ the ICP basin of convergence."""
-    n_refine_best: int = param(2, "", ge=1)
+    n_refine_best: int = param(3, "", ge=1)
     """At most this many of the best coarse starts are refined at the fine resolution …"""
     refine_fitness_margin: float = param(0.05, "", ge=0)
     """… namely those whose coarse fitness is within this of the best one."""
@@ -95,6 +107,12 @@ class RegistrationParams:
     coarse_inlier_fraction: float = param(0.03, "", gt=0)
     """Inlier distance used to score starts, fraction of model diameter."""
     coarse_iterations: int = param(12, "", ge=1)
+    coarse_max_scene_points: int = param(250, "", ge=1)
+    """The coarse scene cloud is strided down to this many points: the multi-start needs
+    the object's shape, not its detail."""
+    coarse_prune_after_iterations: int = param(2, "", ge=0)
+    """After this many coarse iterations only the ``coarse_keep_starts`` fittest starts go on."""
+    coarse_keep_starts: int = param(12, "", ge=1)
     fine_max_correspondence_m: float = param(0.03, "m", gt=0)
     """First fine ICP correspondence distance [m]."""
     final_max_correspondence_m: float = param(0.01, "m", gt=0)
@@ -103,10 +121,24 @@ class RegistrationParams:
     icp_relative_tolerance: float = param(1e-5, "", ge=0)
     hpr_radius_factor: float = param(100.0, "", gt=0)
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
+    normal_neighbours: int = param(30, "", ge=3)
+    """A cloud model's normals: PCA over this many nearest points of the cloud."""
+    zbuffer_pixel_factor: float = param(2.0, "", gt=0)
+    """Visibility of a cloud model (unsigned normals): z-buffer pixels of this many median
+    point spacings …"""
+    zbuffer_depth_pixels: float = param(3.0, "", ge=0)
+    """… a point seen when within this many pixel footprints behind its pixel's nearest."""
     # Segmentation.
     plane_distance_m: float = param(0.015, "m", gt=0)
     """RANSAC inlier distance of the seabed/table plane [m]."""
     plane_ransac_iterations: int = param(300, "", ge=1)
+    max_planes: int = param(3, "", ge=0)
+    """At most this many large planes are removed (a table, the floor and a wall behind)."""
+    min_plane_inlier_fraction: float = param(0.1, "", ge=0, le=1)
+    """A plane is removed only when it holds this fraction of the points still left."""
+    n_candidate_clusters: int = param(3, "", ge=1)
+    """Clusters of the model's size tried, best size match first (a real scene holds
+    several objects of about the same size)."""
     min_plane_extent_factor: float = param(1.2, "", ge=0)
     """The dominant plane is removed only when its inliers span more than this × model diameter
     (a seabed or table is larger than the object; a barrel's flat end cap is not)."""
@@ -125,6 +157,32 @@ class RegistrationParams:
     """Larger scene clouds are first thinned by a stride (a camera cloud is in scan order, so
     a stride is an even subsample of the image); keeps a 1280×720 frame within budget."""
     seed: int = param(0, "", ge=0, le=2**31 - 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScaledLengths:
+    """The lengths of ``RegistrationParams`` for one model diameter (``scaled_lengths``)."""
+
+    coarse_voxel_m: float
+    fine_voxel_m: float
+    model_fine_voxel_m: float
+    fine_max_correspondence_m: float
+    final_max_correspondence_m: float
+    plane_distance_m: float
+
+
+def scaled_lengths(params: RegistrationParams, diameter_m: float) -> ScaledLengths:
+    """The absolute lengths of ``params`` shrunk for an object smaller than the reference
+    diameter ``fine_voxel_m / small_object_fraction`` (unchanged above it)."""
+    scale = min(1.0, diameter_m * params.small_object_fraction / params.fine_voxel_m)
+    return ScaledLengths(
+        coarse_voxel_m=params.coarse_voxel_fraction * diameter_m,
+        fine_voxel_m=scale * params.fine_voxel_m,
+        model_fine_voxel_m=scale * params.model_fine_voxel_m,
+        fine_max_correspondence_m=scale * params.fine_max_correspondence_m,
+        final_max_correspondence_m=scale * params.final_max_correspondence_m,
+        plane_distance_m=scale * params.plane_distance_m,
+    )
 
 
 @dataclasses.dataclass
@@ -146,6 +204,9 @@ class RegistrationResult:
     """Which points of the fine model cloud (``PreparedModel.fine_points``) the camera sees."""
     n_starts: int
     time_ms: float
+    alternatives: list = dataclasses.field(default_factory=list)
+    """Other distinct poses (not equal modulo the symmetry) that came within
+    ``refine_fitness_margin`` of the best coarse fitness, refined the same way; best first."""
 
     @property
     def M_k(self) -> np.ndarray:
@@ -164,6 +225,7 @@ def prealign_centroid(
     *,
     model_normals: np.ndarray | None = None,
     camera_position: np.ndarray | None = None,
+    unsigned_normals: bool = False,
 ) -> np.ndarray:
     """X_SM (4×4) rotating the model by R and putting its centroid on the scene's (the
     paper's step 1).
@@ -182,7 +244,8 @@ def prealign_centroid(
         # point by cos(normal, view), zero for back faces (exact visibility for convex shapes).
         toward = np.asarray(camera_position) - scene_centroid
         toward /= np.linalg.norm(toward)
-        w = np.clip((np.asarray(model_normals) @ R.T) @ toward, 0.0, None)
+        w = (np.asarray(model_normals) @ R.T) @ toward
+        w = np.abs(w) if unsigned_normals else np.clip(w, 0.0, None)
         if w.sum() > 0:
             model_centroid = (w @ M) / w.sum()
     return homogeneous(R, scene_centroid - model_centroid)
@@ -259,7 +322,6 @@ class PreparedModel:
 
     points: np.ndarray
     """K_q (M, 3) as given [m, model frame]."""
-    normals: np.ndarray
     fine_points: np.ndarray
     fine_normals: np.ndarray
     coarse_points: np.ndarray
@@ -270,6 +332,20 @@ class PreparedModel:
     symmetry: Symmetry
     coarse_pcd: object = None
     fine_pcd: object = None
+    normals_oriented: bool = True
+    _coarse_tree: object = None
+
+    def coarse_tree(self):
+        """A KD-tree of the coarse model points, built once."""
+        if self._coarse_tree is None:
+            from scipy.spatial import cKDTree
+
+            self._coarse_tree = cKDTree(self.coarse_points)
+        return self._coarse_tree
+
+    """False for a model given as a cloud: its normals are estimated, their sign unknown
+    (a scan's inner wall seen through a cup's opening faces the camera, not away from the
+    centroid), so visibility is a z-buffer, not back-face culling and HPR."""
 
 
 def prepare_model(
@@ -283,16 +359,24 @@ def prepare_model(
     params = params or RegistrationParams()
     symmetry = symmetry or NO_SYMMETRY
     K = finite_points(model_points, "model cloud")
-    if model_normals is None:
-        model_normals = _estimate_outward_normals(K)
-    N = unit(np.asarray(model_normals, dtype=float).reshape(-1, 3))
     diameter = model_diameter(K)
-    K_f, N_f = voxel_down(K, N, params.model_fine_voxel_m)
-    K_c, N_c = voxel_down(K, N, params.coarse_voxel_fraction * diameter)
+    lengths = scaled_lengths(params, diameter)
+    oriented = model_normals is not None
+    if oriented:
+        N = unit(np.asarray(model_normals, dtype=float).reshape(-1, 3))
+        K_f, N_f = voxel_down(K, N, lengths.model_fine_voxel_m)
+        K_c, N_c = voxel_down(K, N, params.coarse_voxel_fraction * diameter)
+    else:
+        # A cloud: measured points (voxel centroids would round off its rims and edges)
+        # with normals by PCA over their nearest raw neighbours, signed away from the centroid.
+        K_f = thin_per_voxel(K, lengths.model_fine_voxel_m)
+        K_c = thin_per_voxel(K, params.coarse_voxel_fraction * diameter)
+        N_f, N_c = pca_normals(K, (K_f, K_c), params.normal_neighbours)
     starts = start_rotations(params.n_candidate_rotations, params.min_start_spacing_deg, symmetry)
     return PreparedModel(
-        K, N, K_f, N_f, K_c, N_c, diameter, starts, symmetry, open3d_cloud(K_c, N_c), open3d_cloud(K_f, N_f)
-    )
+        K, K_f, N_f, K_c, N_c, diameter, starts, symmetry, open3d_cloud(K_c, N_c),
+        open3d_cloud(K_f, N_f), oriented,
+    )  # fmt: skip
 
 
 def register(
@@ -324,72 +408,111 @@ def register(
     S = stride_subsample(finite_points(scene_points, "scene object cloud"), params.max_scene_points)
     diameter = model.diameter_m
     coarse_voxel = params.coarse_voxel_fraction * diameter
-    S_c, _ = voxel_down(S, None, coarse_voxel)
-    S_f = thin_per_voxel(S, params.fine_voxel_m)
+    S_c = stride_subsample(voxel_down(S, None, coarse_voxel)[0], params.coarse_max_scene_points)
+    lengths = scaled_lengths(params, diameter)
+    S_f = thin_per_voxel(S, lengths.fine_voxel_m)
     K_c, N_c = model.coarse_points, model.coarse_normals
 
-    scored = []
-    inlier_m = params.coarse_inlier_fraction * diameter
-    for R in model.starts:
-        X_SM0 = prealign_centroid(K_c, S_c, R, model_normals=N_c, camera_position=camera)
-        X_MS, _, _ = icp(
-            S_c, K_c, N_c, invert_homogeneous(X_SM0),
-            params.coarse_max_correspondence_fraction * diameter,
-            iterations=params.coarse_iterations, target_pcd=model.coarse_pcd,
-        )  # fmt: skip
-        _, fitness, rmse = icp(
-            S_c, K_c, N_c, X_MS, inlier_m, iterations=0, target_pcd=model.coarse_pcd
-        )
-        scored.append((fitness, -rmse, X_MS))
-    scored.sort(key=lambda s: (s[0], s[1]), reverse=True)
-
-    K_f, N_f = model.fine_points, model.fine_normals
-    best = None
-    for coarse_fitness, _, X_MS in scored[: params.n_refine_best]:
-        if coarse_fitness < scored[0][0] - params.refine_fitness_margin:
+    # Step 1 and a coarse ICP from every start at once, the weakest starts dropped early.
+    X0 = np.stack([
+        invert_homogeneous(prealign_centroid(
+            K_c, S_c, R, model_normals=N_c, camera_position=camera,
+            unsigned_normals=not model.normals_oriented,
+        ))
+        for R in model.starts
+    ])  # fmt: skip
+    tree = model.coarse_tree()
+    X_MS_all, fitness_all, rmse_all = batch_icp(
+        S_c, K_c, N_c, X0, params.coarse_max_correspondence_fraction * diameter,
+        iterations=params.coarse_iterations, tree=tree,
+        keep_after=params.coarse_prune_after_iterations, keep=params.coarse_keep_starts,
+    )  # fmt: skip
+    _, fitness_all, rmse_all = batch_icp(
+        S_c, K_c, N_c, X_MS_all, params.coarse_inlier_fraction * diameter, iterations=0,
+        tree=tree,
+    )  # fmt: skip
+    order = np.lexsort((rmse_all, -fitness_all))
+    chosen: list[np.ndarray] = []
+    for k in order:
+        if fitness_all[k] < fitness_all[order[0]] - params.refine_fitness_margin:
             break
-        X_MS, fitness, rmse = icp(
-            S_f, K_f, N_f, X_MS, params.fine_max_correspondence_m,
+        if len(chosen) == params.n_refine_best:
+            break
+        if any(_same_pose(X_MS_all[k], X, model, coarse_voxel) for X in chosen):
+            continue
+        chosen.append(X_MS_all[k])
+
+    # Step 2 at the fine voxel, step 3 (the model points the camera cannot see dropped) and
+    # step 4 (ICP again against the visible model), for each distinct coarse pose.
+    K_f, N_f = model.fine_points, model.fine_normals
+    results = []
+    for X_MS in chosen:
+        X_MS, _, _ = icp(
+            S_f, K_f, N_f, X_MS, lengths.fine_max_correspondence_m,
             iterations=params.fine_iterations,
             relative_tolerance=params.icp_relative_tolerance, target_pcd=model.fine_pcd,
         )  # fmt: skip
-        if best is None or (fitness, -rmse) > (best[1], -best[2]):
-            best = (X_MS, fitness, rmse)
-    X_MS = best[0]
+        X_SM = invert_homogeneous(X_MS)
+        D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]
+        visible = _visible(D_f, N_f @ X_SM[:3, :3].T, camera, model.normals_oriented, params)
+        X_MS, fitness, rmse = icp(
+            S_f, K_f[visible], N_f[visible], X_MS, lengths.final_max_correspondence_m,
+            iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,
+        )  # fmt: skip
+        X_SM = invert_homogeneous(X_MS)
+        if any(_same_pose(X_MS, invert_homogeneous(r.X_SM), model, coarse_voxel)
+               for r in results):  # fmt: skip
+            continue  # two coarse poses that the fine ICP brought together
+        results.append(RegistrationResult(
+            X_SM=X_SM,
+            fitness=fitness,
+            inlier_rmse_m=rmse,
+            aligned_model_points=model.points @ X_SM[:3, :3].T + X_SM[:3, 3],
+            visible_mask=visible,
+            n_starts=len(model.starts),
+            time_ms=0.0,
+        ))  # fmt: skip
+    results.sort(key=lambda r: (r.fitness, -r.inlier_rmse_m), reverse=True)
+    best = results[0]
+    best.alternatives = results[1:]
+    best.time_ms = 1e3 * (time.perf_counter() - t0)
+    return best
 
-    # The paper's step 3: drop the model points the camera cannot see, then ICP again (step 4).
-    # Back faces are culled first (cheap and exact), HPR then removes self-occluded fronts.
-    X_SM = invert_homogeneous(X_MS)
-    D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]
-    facing = np.einsum("ij,ij->i", N_f @ X_SM[:3, :3].T, camera - D_f) > 0.0
-    visible = np.zeros(len(K_f), bool)
+
+def _same_pose(X_a: np.ndarray, X_b: np.ndarray, model: "PreparedModel", distance_m: float
+               ) -> bool:
+    """Whether two scene-to-model poses X_MS are one (modulo the model's symmetry): they put
+    the model's centroid within distance_m and its rotations within SAME_POSE_DEG."""
+    X_a, X_b = invert_homogeneous(X_a), invert_homogeneous(X_b)
+    c = model.points.mean(axis=0)
+    if np.linalg.norm((X_a[:3, :3] - X_b[:3, :3]) @ c + X_a[:3, 3] - X_b[:3, 3]) > distance_m:
+        return False
+    return float(rotation_error_deg(X_a[:3, :3], X_b[:3, :3], model.symmetry)) < SAME_POSE_DEG
+
+
+SAME_POSE_DEG = 5.0
+"""Two registrations closer than this (modulo symmetry) are the same pose."""
+
+
+def _visible(D, N, camera, normals_oriented, params) -> np.ndarray:
+    """Mask of the aligned model points D (normals N) that the camera sees.
+
+    Oriented normals (a mesh): back faces are culled first (cheap and exact), HPR then
+    removes self-occluded fronts.  Unsigned normals (a cloud): a z-buffer from the camera.
+    """
+    if not normals_oriented:
+        from uuv_drake.perception.clouds import camera_pixels, zbuffer_front
+
+        pixels = camera_pixels(D, camera, pixel_factor=params.zbuffer_pixel_factor)
+        visible = np.zeros(len(D), bool)
+        visible[np.flatnonzero(pixels.front)[zbuffer_front(pixels, params.zbuffer_depth_pixels)]] = True
+        return visible
+    facing = np.einsum("ij,ij->i", N, camera - D) > 0.0
+    visible = np.zeros(len(D), bool)
     visible[np.flatnonzero(facing)[
-        remove_hidden_points(D_f[facing], camera, radius_factor=params.hpr_radius_factor)
+        remove_hidden_points(D[facing], camera, radius_factor=params.hpr_radius_factor)
     ]] = True  # fmt: skip
-    X_MS, fitness, rmse = icp(
-        S_f, K_f[visible], N_f[visible], X_MS, params.final_max_correspondence_m,
-        iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,
-    )  # fmt: skip
-    X_SM = invert_homogeneous(X_MS)
-    return RegistrationResult(
-        X_SM=X_SM,
-        fitness=fitness,
-        inlier_rmse_m=rmse,
-        aligned_model_points=model.points @ X_SM[:3, :3].T + X_SM[:3, 3],
-        visible_mask=visible,
-        n_starts=len(model.starts),
-        time_ms=1e3 * (time.perf_counter() - t0),
-    )
-
-
-def _estimate_outward_normals(points: np.ndarray) -> np.ndarray:
-    """Normals of a model cloud without a mesh, oriented away from its centroid."""
-    pcd = open3d_cloud(points)
-    pcd.estimate_normals()
-    N = np.asarray(pcd.normals)
-    flip = np.einsum("ij,ij->i", N, points - points.mean(axis=0)) < 0
-    N[flip] *= -1
-    return N
+    return visible
 
 
 def open3d_baseline_register(

@@ -1,9 +1,10 @@
 """Segmentation: the known object cut out of a scene cloud (the paper's first step).
 
-The dominant plane (seabed, table) is removed when it is larger than the object, the
-rest is clustered (DBSCAN on a coarse voxel grid), and the cluster whose principal
-extents match the model's is taken, with the fine points around it. Parameters are
-those of ``RegistrationParams`` (its segmentation block). No Drake.
+The large planes (seabed, table, a wall behind) are removed, the rest is clustered (DBSCAN
+on a coarse voxel grid), and the clusters whose principal extents match the model's are
+the candidates, best match first, each with the scene's points around it at the fine
+resolution. Parameters are those of ``RegistrationParams`` (its segmentation block). No
+Drake.
 """
 
 import dataclasses
@@ -16,11 +17,12 @@ from uuv_drake.perception.clouds import (
     open3d_cloud,
     principal_extents,
     stride_subsample,
+    thin_per_voxel,
     voxel_down,
 )
-from uuv_drake.perception.registration import RegistrationParams
+from uuv_drake.perception.registration import RegistrationParams, scaled_lengths
 
-__all__ = ["SegmentationResult", "segment_object"]
+__all__ = ["SegmentationResult", "on_planes", "segment_object"]
 
 
 @dataclasses.dataclass
@@ -28,12 +30,54 @@ class SegmentationResult:
     """The object's points cut out of a scene cloud."""
 
     points: np.ndarray
-    """(K, 3) object points at the fine voxel resolution [m]."""
+    """(K, 3) points of the best-matching cluster at the fine voxel resolution [m]."""
     plane: np.ndarray | None
-    """Removed plane (a, b, c, d), ax + by + cz + d = 0, or None when no dominant plane."""
+    """The first (largest) removed plane (a, b, c, d), ax + by + cz + d = 0, or None."""
     n_clusters: int
     size_ratio: np.ndarray
     """The chosen cluster's two largest extents over the model's."""
+    planes: list = dataclasses.field(default_factory=list)
+    """Every removed plane, largest first."""
+    candidates: list = dataclasses.field(default_factory=list)
+    """(K_i, 3) points of each cluster of the model's size, best size match first
+    (``candidates[0]`` is ``points``); at most ``n_candidate_clusters``."""
+
+
+def on_planes(points: np.ndarray, planes, distance_m: float) -> np.ndarray:
+    """Boolean mask of the points within distance_m of any of the planes (NaN: False)."""
+    P = np.asarray(points)
+    mask = np.zeros(P.shape[:-1], bool)
+    with np.errstate(invalid="ignore"):
+        for plane in planes:
+            mask |= np.abs(P @ plane[:3] + plane[3]) <= distance_m
+    return mask
+
+
+def _remove_planes(coarse, C, diameter, params, distance_m):
+    """Indices kept and planes removed: RANSAC planes, largest first, while they span more
+    than ``min_plane_extent_factor`` × the model's diameter (a barrel's end cap, a carton's
+    face do not) and hold ``min_plane_inlier_fraction`` of the remaining points."""
+    import open3d as o3d
+
+    keep = np.ones(len(C), bool)
+    planes = []
+    for _ in range(params.max_planes):
+        rest = np.flatnonzero(keep)
+        if len(rest) < 3:
+            break
+        o3d.utility.random.seed(params.seed)
+        plane_model, inliers = coarse.select_by_index(rest).segment_plane(
+            distance_threshold=distance_m, ransac_n=3,
+            num_iterations=params.plane_ransac_iterations,
+        )  # fmt: skip
+        inliers = rest[np.asarray(inliers, dtype=int)]
+        if len(inliers) < max(3, params.min_plane_inlier_fraction * len(rest)):
+            break
+        if np.linalg.norm(np.ptp(C[inliers], axis=0)) <= params.min_plane_extent_factor * diameter:
+            break
+        planes.append(np.asarray(plane_model))
+        keep[inliers] = False
+    return keep, planes
 
 
 def segment_object(
@@ -41,41 +85,24 @@ def segment_object(
     model_extent: np.ndarray,
     params: RegistrationParams | None = None,
 ) -> SegmentationResult:
-    """Cut the object out of a scene: drop the dominant plane, cluster, pick by size.
+    """Cut the object out of a scene: drop the large planes, cluster, rank by size.
 
     model_extent: the model's principal extents (``principal_extents(model)``), largest first.
     Raises IdentificationError when no cluster is the model's size.
     """
-    import open3d as o3d
-
     params = params or RegistrationParams()
     P = stride_subsample(finite_points(scene_points, "scene cloud"), params.segmentation_max_points)
     model_extent = np.sort(np.asarray(model_extent, dtype=float))[::-1]
     diameter = float(np.linalg.norm(model_extent))
-    coarse_voxel = params.coarse_voxel_fraction * diameter
-    fine, _ = voxel_down(P, None, params.fine_voxel_m)
-    coarse = open3d_cloud(fine).voxel_down_sample(coarse_voxel)
-    C = np.asarray(coarse.points)
+    lengths = scaled_lengths(params, diameter)
+    coarse_voxel = lengths.coarse_voxel_m
+    C, _ = voxel_down(P, None, coarse_voxel)
     if len(C) < params.dbscan_min_points:
         raise IdentificationError(
             "scene cloud too sparse to hold the object; scan closer or denser"
         )
-
-    plane = None
-    keep = np.ones(len(C), bool)
-    if len(C) >= 3:
-        o3d.utility.random.seed(params.seed)
-        plane_model, inliers = coarse.segment_plane(
-            distance_threshold=max(params.plane_distance_m, coarse_voxel / 2.0),
-            ransac_n=3,
-            num_iterations=params.plane_ransac_iterations,
-        )
-        inliers = np.asarray(inliers)
-        if len(inliers) >= 3 and np.linalg.norm(np.ptp(C[inliers], axis=0)) > (
-            params.min_plane_extent_factor * diameter
-        ):
-            plane = np.asarray(plane_model)
-            keep[inliers] = False
+    plane_distance = max(lengths.plane_distance_m, coarse_voxel / 2.0)
+    keep, planes = _remove_planes(open3d_cloud(C), C, diameter, params, plane_distance)
     C_obj = C[keep]
     if len(C_obj) < params.dbscan_min_points:
         raise IdentificationError("no object above the dominant plane; check the scene and model")
@@ -85,7 +112,7 @@ def segment_object(
         )
     )
     n_clusters = int(labels.max()) + 1 if len(labels) else 0
-    best, best_score, best_ratio = None, np.inf, None
+    ranked = []
     for k in range(n_clusters):
         members = C_obj[labels == k]
         if len(members) < params.dbscan_min_points:
@@ -93,22 +120,23 @@ def segment_object(
         ratio = principal_extents(members)[:2] / model_extent[:2]
         if np.any(ratio < params.min_size_ratio) or np.any(ratio > params.max_size_ratio):
             continue
-        score = float(np.sum(np.abs(np.log(ratio))))
-        if score < best_score:
-            best, best_score, best_ratio = members, score, ratio
-    if best is None:
+        ranked.append((float(np.sum(np.abs(np.log(ratio)))), k, members, ratio))
+    if not ranked:
         raise IdentificationError(
             f"no cluster of the model's size among {n_clusters}; check the model or scan range"
         )
-    # Fine points near the chosen coarse cluster (and off the plane) are the object.
+    ranked.sort(key=lambda r: r[0])
+    # The scene's own points near each chosen coarse cluster (and off the planes) are the
+    # object, one measured point per fine voxel.
     from scipy.spatial import cKDTree
 
-    dist, _ = cKDTree(best).query(
-        fine, distance_upper_bound=params.crop_margin_voxels * coarse_voxel
-    )
-    mask = np.isfinite(dist)
-    if plane is not None:
-        mask &= np.abs(fine @ plane[:3] + plane[3]) > max(params.plane_distance_m, coarse_voxel / 2)
-    return SegmentationResult(fine[mask], plane, n_clusters, best_ratio)
-
-
+    margin = params.crop_margin_voxels * coarse_voxel
+    candidates = []
+    for _, _, members, _ in ranked[: params.n_candidate_clusters]:
+        lo, hi = members.min(axis=0) - margin, members.max(axis=0) + margin
+        box = P[np.all((P >= lo) & (P <= hi), axis=1)]
+        dist, _ = cKDTree(members).query(box, distance_upper_bound=margin)
+        near = box[np.isfinite(dist) & ~on_planes(box, planes, plane_distance)]
+        candidates.append(thin_per_voxel(near, lengths.fine_voxel_m))
+    plane = planes[0] if planes else None
+    return SegmentationResult(candidates[0], plane, n_clusters, ranked[0][3], planes, candidates)

@@ -63,6 +63,13 @@ class VerificationParams:
     max_edge_pixels: float = param(8.0, "", gt=0)
     """A grid triangle is kept when its edges are shorter than this many pixel footprints
     (depth discontinuities — object edges, flying pixels — are longer)."""
+    # Re-gridding of unorganised clouds (a model given as a cloud, a scan without its grid).
+    regrid_pixel_factor: float = param(1.5, "", gt=0)
+    """Pixel of the re-gridded image, in median nearest-neighbour spacings: wide enough
+    that the cloud's irregular spacing leaves few empty pixels."""
+    zbuffer_depth_pixels: float = param(3.0, "", ge=0)
+    """A point counts for its pixel when within this many pixel footprints behind the
+    pixel's nearest point; the rest is hidden behind it."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,40 +200,34 @@ def triangulate_unorganised(
     params: VerificationParams | None = None,
     *,
     pixel_rad: float | None = None,
+    frame: str = "C",
 ) -> TriangleSurface:
-    """Triangulate an unorganised scan by re-gridding it as the camera saw it.
+    """Triangulate an unorganised cloud by re-gridding it as the camera sees it.
 
     Points are projected onto an image plane of the camera at ``camera_position`` looking at
-    the cloud's centroid, binned into pixels of angular size ``pixel_rad`` (default: the
-    median nearest-neighbour spacing over depth), averaged per pixel, then grid-triangulated.
+    the cloud's centroid and binned into pixels of angular size ``pixel_rad`` (default:
+    ``regrid_pixel_factor`` × the median nearest-neighbour spacing over depth).  Each pixel
+    keeps the points within ``zbuffer_depth_pixels`` pixel footprints of its nearest one (a
+    z-buffer: what lies behind, the far wall of a cup seen through its rim, is hidden) and
+    their mean is the pixel's point; the grid is then triangulated (``grid_triangulate``).
+    This is the surface eq. (2) casts onto for a model given as a cloud, and for a scan
+    without its grid.
     """
-    from scipy.spatial import cKDTree
+    from uuv_drake.perception.clouds import camera_pixels, zbuffer_front
 
+    params = params or VerificationParams()
     P = np.asarray(points, dtype=np.float64)
     S = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
-    z_axis = P.mean(axis=0) - S
-    z_axis /= np.linalg.norm(z_axis)
-    x_axis = np.cross([0.0, 1.0, 0.0] if abs(z_axis[1]) < 0.9 else [1.0, 0.0, 0.0], z_axis)
-    x_axis /= np.linalg.norm(x_axis)
-    y_axis = np.cross(z_axis, x_axis)
-    L = (P - S) @ np.stack([x_axis, y_axis, z_axis], 1)
-    front = L[:, 2] > 0
-    L = L[front]
-    if pixel_rad is None:
-        d, _ = cKDTree(L).query(L, k=2)
-        pixel_rad = float(np.median(d[:, 1] / L[:, 2]))
-    u = np.floor(L[:, 0] / L[:, 2] / pixel_rad).astype(np.int64)
-    v = np.floor(L[:, 1] / L[:, 2] / pixel_rad).astype(np.int64)
-    u -= u.min()
-    v -= v.min()
-    Wd, Hd = int(u.max()) + 1, int(v.max()) + 1
-    flat = v * Wd + u
-    sums = np.zeros((Hd * Wd, 3))
-    np.add.at(sums, flat, P[front])
-    counts = np.bincount(flat, minlength=Hd * Wd)
+    pixels = camera_pixels(P, S, pixel_rad, params.regrid_pixel_factor)
+    seen = zbuffer_front(pixels, params.zbuffer_depth_pixels)
+    flat, P = pixels.flat[seen], P[pixels.front][seen]
+    n_pixels = pixels.shape[0] * pixels.shape[1]
+    sums = np.zeros((n_pixels, 3))
+    np.add.at(sums, flat, P)
+    counts = np.bincount(flat, minlength=n_pixels)
     with np.errstate(invalid="ignore", divide="ignore"):
-        grid = (sums / counts[:, None]).reshape(Hd, Wd, 3)
-    return grid_triangulate(grid, params)
+        grid = (sums / counts[:, None]).reshape(*pixels.shape, 3)
+    return grid_triangulate(grid, params, frame=frame)
 
 
 def check_path(
@@ -320,20 +321,30 @@ def verify(
     Q = float(np.sqrt(np.mean(error[counted] ** 2))) if n_counted else np.inf
     C = origins[counted] + t_scan[counted, None] * o
     C_prime = origins[counted] + t_model[counted, None] * o
+    with np.errstate(invalid="ignore"):
+        n_behind = int((counted & (error > threshold)).sum())
+        n_front = int((counted & (error < -threshold)).sum())
+    disagreed = (
+        f"of {n_visible} rays {n_behind} meet the scan behind the model surface, {n_front} "
+        f"in front of it, {n_unexplained} meet scanned surface where the model has none"
+    )
     if n_counted < params.min_hits or hit_fraction < params.min_hit_fraction:
         reason = (
-            f"only {n_counted} of {n_model} check rays hit both surfaces; "
+            f"only {n_counted} of {n_model} check rays hit both surfaces "
+            f"({int(occluded.sum())} occluded, {n_model - int(both.sum())} miss the scan); "
             "object not in view or occluded"
         )
         accepted = False
     elif support < params.min_support_fraction:
         reason = (
-            f"only {support:.0%} of the model's check rays agree with the scan; "
-            "wrong object or pose"
+            f"only {support:.0%} of the model's check rays agree with the scan within the "
+            f"{threshold * 1e3:.1f} mm threshold ({disagreed}); wrong object or pose"
         )
         accepted = False
     elif Q > threshold:
-        reason = f"Q = {Q * 1e3:.1f} mm over the {threshold * 1e3:.1f} mm threshold"
+        reason = (
+            f"Q = {Q * 1e3:.1f} mm over the {threshold * 1e3:.1f} mm threshold ({disagreed})"
+        )
         accepted = False
     else:
         reason = "verified"

@@ -129,6 +129,10 @@ def _scene(scene, units) -> SceneCloud:
     return SceneCloud(check_cloud(A, "scene cloud", units), grid, "array")
 
 
+_BOX_STRIDE_PX = 4
+"""Pixel stride of the first look for the object's pixel box (a 4-pixel margin added)."""
+
+
 def _scan_surface(scene: SceneCloud, camera, center, radius, segment, params):
     """Triangulated scan around the object: grid triangulation when organised.
 
@@ -140,23 +144,24 @@ def _scan_surface(scene: SceneCloud, camera, center, radius, segment, params):
     S = np.asarray(camera, float)
     o = (center - S) / np.linalg.norm(center - S)
     limit = (1.0 + params.scan_crop_margin_fraction) * radius
-    if scene.grid is not None:
-        G = scene.grid
+    def near_axis(G):
         rel = G - center
         with np.errstate(invalid="ignore"):
-            off = np.linalg.norm(rel - (rel @ o)[..., None] * o, axis=-1)
-            keep = off <= limit
-        rows, cols = np.where(keep)
+            return np.linalg.norm(rel - (rel @ o)[..., None] * o, axis=-1) <= limit
+
+    if scene.grid is not None:
+        # The pixel box first on every BOX_STRIDE_PX-th pixel, then the pixels inside it.
+        G, b = scene.grid, _BOX_STRIDE_PX
+        rows, cols = np.where(near_axis(G[::b, ::b]))
         if len(rows) == 0:
             return None
-        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        r0, r1 = max(0, (rows.min() - 1) * b), min(len(G), (rows.max() + 2) * b)
+        c0, c1 = max(0, (cols.min() - 1) * b), min(G.shape[1], (cols.max() + 2) * b)
         k = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / params.max_scan_grid_cells))))
         sub = G[r0:r1:k, c0:c1:k].copy()
-        sub[~keep[r0:r1:k, c0:c1:k] | on_planes(sub, segment.planes, plane_distance)] = np.nan
+        sub[~near_axis(sub) | on_planes(sub, segment.planes, plane_distance)] = np.nan
         return grid_triangulate(sub, params.verification)
-    rel = scene.points - center
-    off = np.linalg.norm(rel - np.outer(rel @ o, o), axis=1)
-    near = scene.points[off <= limit]
+    near = scene.points[near_axis(scene.points)]
     near = near[~on_planes(near, segment.planes, plane_distance)]
     return triangulate_unorganised(near, S, params.verification)
 

@@ -127,7 +127,7 @@ def pca_normals(points: np.ndarray, queries, k: int) -> list[np.ndarray]:
         _, idx = tree.query(Q, k=min(k, len(points)))
         nbrs = points[idx.reshape(len(Q), -1)]
         d = nbrs - nbrs.mean(axis=1, keepdims=True)
-        _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+        _, vecs = np.linalg.eigh(d.transpose(0, 2, 1) @ d)
         N = vecs[:, :, 0]
         N[np.einsum("ij,ij->i", N, Q - center) < 0] *= -1
         out.append(N)
@@ -171,8 +171,9 @@ class CameraPixels:
         self.front = L[:, 2] > 0
         L = L[self.front]
         if pixel_rad is None:
-            d, _ = cKDTree(L).query(L, k=2)
-            pixel_rad = pixel_factor * float(np.median(d[:, 1] / L[:, 2]))
+            sample = L[:: max(1, len(L) // _SPACING_SAMPLE)]  # the median needs no more
+            d, _ = cKDTree(L).query(sample, k=2)
+            pixel_rad = pixel_factor * float(np.median(d[:, 1] / sample[:, 2]))
         u = np.floor(L[:, 0] / L[:, 2] / pixel_rad).astype(np.int64)
         v = np.floor(L[:, 1] / L[:, 2] / pixel_rad).astype(np.int64)
         u -= u.min()
@@ -181,6 +182,10 @@ class CameraPixels:
         self.flat = v * self.shape[1] + u
         self.range_m = np.linalg.norm(L, axis=1)
         self.pixel_rad = float(pixel_rad)
+
+
+_SPACING_SAMPLE = 2000
+"""Points whose nearest-neighbour spacing gives a cloud's median spacing."""
 
 
 def camera_pixels(points, camera_position, pixel_rad=None, pixel_factor: float = 1.5):
@@ -218,7 +223,8 @@ def batch_icp(
     least squares (Open3D's ``TransformationEstimationPointToPlane``) for each start.
     With keep_after and keep only the ``keep`` fittest starts go on after ``keep_after``
     iterations (the others keep their pose: early rejection of hopeless starts).
-    Returns (X (S, 4, 4), fitness (S,), inlier RMSE (S,)), scored at max_correspondence_m.
+    Returns (X (S, 4, 4), fitness (S,), inlier RMSE (S,)), scored at max_correspondence_m;
+    NaN fitness and RMSE for the starts dropped.
     """
     from scipy.spatial import cKDTree
 
@@ -246,8 +252,8 @@ def batch_icp(
         H = np.einsum("sni,snj->sij", A, A) + 1e-12 * np.eye(6)
         xi = np.linalg.solve(H, -np.einsum("sni,sn->si", A, r)[..., None])[..., 0]
         X[active] = np.einsum("sij,sjk->sik", _twist_to_transform(xi, c), X[active])
-    final = np.zeros(len(X))
-    rmse = np.full(len(X), np.inf)
+    final = np.full(len(X), np.nan)
+    rmse = np.full(len(X), np.nan)
     final[active] = fitness
     with np.errstate(invalid="ignore"):
         rmse[active] = np.sqrt(np.nanmean(np.where(ok, d, np.nan) ** 2, axis=1))
@@ -255,11 +261,16 @@ def batch_icp(
 
 
 def _twist_to_transform(xi: np.ndarray, center: np.ndarray) -> np.ndarray:
-    """(S, 6) [ω, v] → (S, 4, 4): rotation exp(ω×) about center, then translation v."""
+    """(S, 6) [ω, v] → (S, 4, 4): rotation exp(ω×) about center (Rodrigues), then shift v."""
+    w, v = xi[:, :3], xi[:, 3:]
+    angle = np.linalg.norm(w, axis=1)
+    axis = w / np.where(angle > 0, angle, 1.0)[:, None]
+    K = np.zeros((len(xi), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    K -= K.transpose(0, 2, 1)
+    R = (np.eye(3) + np.sin(angle)[:, None, None] * K
+         + (1.0 - np.cos(angle))[:, None, None] * (K @ K))  # fmt: skip
     T = np.tile(np.eye(4), (len(xi), 1, 1))
-    for k, (w, v) in enumerate(zip(xi[:, :3], xi[:, 3:], strict=True)):
-        angle = float(np.linalg.norm(w))
-        if angle > 0:
-            T[k, :3, :3] = axis_angle_matrix(w / angle, angle)
-        T[k, :3, 3] = center + v - T[k, :3, :3] @ center
+    T[:, :3, :3] = R
+    T[:, :3, 3] = center + v - R @ center
     return T

@@ -30,8 +30,9 @@ from uuv_drake.perception.registration import (
     RegistrationParams,
     prepare_model,
     register,
+    scaled_lengths,
 )
-from uuv_drake.perception.segmentation import segment_object
+from uuv_drake.perception.segmentation import on_planes, segment_object
 from uuv_drake.perception.symmetry import BARREL_SYMMETRY, NO_SYMMETRY, STARFISH_SYMMETRY, Symmetry
 from uuv_drake.perception.verification import (
     StereoDepthModel,
@@ -178,7 +179,11 @@ def identify_cloud(
         raise InputDataError(f"camera cloud must be organised (H, W, 3), got {grid.shape}")
     params = params or IdentifierParams()
     camera = camera or StereoDepthModel()
-    stride = segmentation_stride(grid, params, camera.focal_length_px)
+    # The voxel grid's spacing, or the segmentation's point budget, whichever strides more:
+    # a 1280×720 frame is ~10⁶ points, and every pass over all of them costs milliseconds.
+    budget = int(np.ceil(np.sqrt(grid.shape[0] * grid.shape[1]
+                                 / params.registration.segmentation_max_points)))  # fmt: skip
+    stride = max(segmentation_stride(grid, params, camera.focal_length_px), budget)
     sub = grid[::stride, ::stride]
     finite = np.isfinite(sub).all(axis=-1)
     if not finite.any():
@@ -200,7 +205,7 @@ def identify_cloud(
     X_CO = registration.X_SM
     center_C = registration.aligned_model_points.mean(axis=0)
     scan = _triangulate_around(grid, sub, finite, stride, center_C, model, params,
-                               segment.plane)
+                               segment.planes)
     model_C = model.surface.transformed(X_CO, "C")
     check = verify(scan, model_C, np.zeros(3), center=center_C, params=params.verification,
                    camera=camera)
@@ -268,7 +273,7 @@ _DEPTH_SAMPLE_STRIDE_PX = 8
 """Sparse sample of the depth image for its median: ~10⁴ pixels of a 1280×720 image."""
 
 
-def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, params, plane=None):
+def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, params, planes=()):
     """Grid-triangulate the pixel box of the scan points near the identified centre.
 
     The box is found on the subsampled grid ``sub`` (every ``stride``-th pixel), then cut
@@ -288,10 +293,8 @@ def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, params, 
     c0, c1 = cols.min() * stride, cols.max() * stride + 1
     step = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / params.triangulation_max_points))))
     window = np.array(grid[r0:r1:step, c0:c1:step], dtype=np.float64)
-    if plane is not None:
-        with np.errstate(invalid="ignore"):
-            on_plane = np.abs(window @ plane[:3] + plane[3]) <= params.registration.plane_distance_m
-        window[on_plane] = np.nan
+    plane_distance = scaled_lengths(params.registration, model.prepared.diameter_m).plane_distance_m
+    window[on_planes(window, planes, plane_distance)] = np.nan
     return grid_triangulate(window, params.verification, frame="C")
 
 

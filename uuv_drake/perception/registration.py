@@ -89,9 +89,10 @@ class RegistrationParams:
     """Voxel of the fine model cloud [m]; with exact normals point-to-plane needs no more."""
     small_object_fraction: float = param(0.02, "", gt=0)
     """For an object smaller than the reference diameter fine_voxel_m / this (0.4 m) the
-    absolute lengths above and below (voxels, correspondence and plane distances) shrink in
-    proportion to its diameter: a 0.21 m mug gets 4.2 mm fine voxels; the barrel (1.2 m)
-    and the starfish (0.4 m) the values as given."""
+    absolute lengths above and below (the model voxel, correspondence and plane distances)
+    shrink in proportion to its diameter, the scene's fine voxel with its square: a 0.21 m
+    mug gets a 2.2 mm fine voxel, 7.9 mm model voxel; the barrel (1.2 m) and the starfish
+    (0.4 m) the values as given."""
     coarse_voxel_fraction: float = param(0.03, "", gt=0)
     """Voxel of the coarse clouds (segmentation, multi-start) as a fraction of the model diameter."""
     n_candidate_rotations: int = param(72, "", ge=1)
@@ -102,17 +103,24 @@ class RegistrationParams:
     """At most this many of the best coarse starts are refined at the fine resolution …"""
     refine_fitness_margin: float = param(0.05, "", ge=0)
     """… namely those whose coarse fitness is within this of the best one."""
+    refine_max_scene_points: int = param(3000, "", ge=1)
+    """The fine refinement runs on an even subsample of this many scene points …"""
+    final_max_scene_points: int = param(6000, "", ge=1)
+    """… the final ICP (after the hidden-point step) on this many."""
+    alternative_fitness_margin: float = param(0.05, "", ge=0)
+    """Refined poses whose fine fitness is within this of the best go on to the hidden-point
+    step and final ICP as alternatives (``RegistrationResult.alternatives``); worse ones stop."""
     coarse_max_correspondence_fraction: float = param(0.15, "", gt=0)
     """Coarse ICP correspondence distance, fraction of model diameter."""
     coarse_inlier_fraction: float = param(0.03, "", gt=0)
     """Inlier distance used to score starts, fraction of model diameter."""
     coarse_iterations: int = param(12, "", ge=1)
-    coarse_max_scene_points: int = param(250, "", ge=1)
+    coarse_max_scene_points: int = param(150, "", ge=1)
     """The coarse scene cloud is strided down to this many points: the multi-start needs
     the object's shape, not its detail."""
-    coarse_prune_after_iterations: int = param(2, "", ge=0)
+    coarse_prune_after_iterations: int = param(1, "", ge=0)
     """After this many coarse iterations only the ``coarse_keep_starts`` fittest starts go on."""
-    coarse_keep_starts: int = param(12, "", ge=1)
+    coarse_keep_starts: int = param(10, "", ge=1)
     fine_max_correspondence_m: float = param(0.03, "m", gt=0)
     """First fine ICP correspondence distance [m]."""
     final_max_correspondence_m: float = param(0.01, "m", gt=0)
@@ -121,7 +129,7 @@ class RegistrationParams:
     icp_relative_tolerance: float = param(1e-5, "", ge=0)
     hpr_radius_factor: float = param(100.0, "", gt=0)
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
-    normal_neighbours: int = param(30, "", ge=3)
+    normal_neighbours: int = param(20, "", ge=3)
     """A cloud model's normals: PCA over this many nearest points of the cloud."""
     zbuffer_pixel_factor: float = param(2.0, "", gt=0)
     """Visibility of a cloud model (unsigned normals): z-buffer pixels of this many median
@@ -132,10 +140,12 @@ class RegistrationParams:
     plane_distance_m: float = param(0.015, "m", gt=0)
     """RANSAC inlier distance of the seabed/table plane [m]."""
     plane_ransac_iterations: int = param(300, "", ge=1)
+    plane_ransac_max_points: int = param(3000, "", ge=3)
+    """RANSAC runs on an even subsample of this many coarse points (inliers on all)."""
     max_planes: int = param(3, "", ge=0)
     """At most this many large planes are removed (a table, the floor and a wall behind)."""
     min_plane_inlier_fraction: float = param(0.1, "", ge=0, le=1)
-    """A plane is removed only when it holds this fraction of the points still left."""
+    """A plane is removed only when it holds this fraction of the scene's (coarse) points."""
     n_candidate_clusters: int = param(3, "", ge=1)
     """Clusters of the model's size tried, best size match first (a real scene holds
     several objects of about the same size)."""
@@ -177,7 +187,9 @@ def scaled_lengths(params: RegistrationParams, diameter_m: float) -> ScaledLengt
     scale = min(1.0, diameter_m * params.small_object_fraction / params.fine_voxel_m)
     return ScaledLengths(
         coarse_voxel_m=params.coarse_voxel_fraction * diameter_m,
-        fine_voxel_m=scale * params.fine_voxel_m,
+        # The fine voxel with the square: the accuracy asked of a small object is the same
+        # millimetres, so it needs more points on it, not as many as a large one.
+        fine_voxel_m=scale * scale * params.fine_voxel_m,
         model_fine_voxel_m=scale * params.model_fine_voxel_m,
         fine_max_correspondence_m=scale * params.fine_max_correspondence_m,
         final_max_correspondence_m=scale * params.final_max_correspondence_m,
@@ -367,9 +379,11 @@ def prepare_model(
         K_f, N_f = voxel_down(K, N, lengths.model_fine_voxel_m)
         K_c, N_c = voxel_down(K, N, params.coarse_voxel_fraction * diameter)
     else:
-        # A cloud: measured points (voxel centroids would round off its rims and edges)
-        # with normals by PCA over their nearest raw neighbours, signed away from the centroid.
-        K_f = thin_per_voxel(K, lengths.model_fine_voxel_m)
+        # A cloud: measured points (voxel centroids would round off its rims and edges) at
+        # the scene's fine voxel (a scanned model is as noisy as the scene: its noise
+        # averages out only over as many points), with normals by PCA over their nearest
+        # raw neighbours, signed away from the centroid.
+        K_f = thin_per_voxel(K, lengths.fine_voxel_m)  # as dense as the scene: noise on both
         K_c = thin_per_voxel(K, params.coarse_voxel_fraction * diameter)
         N_f, N_c = pca_normals(K, (K_f, K_c), params.normal_neighbours)
     starts = start_rotations(params.n_candidate_rotations, params.min_start_spacing_deg, symmetry)
@@ -427,6 +441,8 @@ def register(
         iterations=params.coarse_iterations, tree=tree,
         keep_after=params.coarse_prune_after_iterations, keep=params.coarse_keep_starts,
     )  # fmt: skip
+    kept = np.flatnonzero(np.isfinite(fitness_all))
+    X_MS_all = X_MS_all[kept]
     _, fitness_all, rmse_all = batch_icp(
         S_c, K_c, N_c, X_MS_all, params.coarse_inlier_fraction * diameter, iterations=0,
         tree=tree,
@@ -445,24 +461,32 @@ def register(
     # Step 2 at the fine voxel, step 3 (the model points the camera cannot see dropped) and
     # step 4 (ICP again against the visible model), for each distinct coarse pose.
     K_f, N_f = model.fine_points, model.fine_normals
-    results = []
+    S_r = stride_subsample(S_f, params.refine_max_scene_points)
+    S_final = stride_subsample(S_f, params.final_max_scene_points)
+    refined = []
     for X_MS in chosen:
-        X_MS, _, _ = icp(
-            S_f, K_f, N_f, X_MS, lengths.fine_max_correspondence_m,
+        X_MS, fitness, rmse = icp(
+            S_r, K_f, N_f, X_MS, lengths.fine_max_correspondence_m,
             iterations=params.fine_iterations,
             relative_tolerance=params.icp_relative_tolerance, target_pcd=model.fine_pcd,
         )  # fmt: skip
+        refined.append((fitness, -rmse, X_MS))
+    refined.sort(key=lambda r: (r[0], r[1]), reverse=True)
+    results = []
+    for fitness, _, X_MS in refined:
+        if fitness < refined[0][0] - params.alternative_fitness_margin:
+            break  # early rejection: a pose this much worse is no alternative
+        if any(_same_pose(X_MS, invert_homogeneous(r.X_SM), model, coarse_voxel)
+               for r in results):  # fmt: skip
+            continue  # two coarse poses that the fine ICP brought together
         X_SM = invert_homogeneous(X_MS)
         D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]
         visible = _visible(D_f, N_f @ X_SM[:3, :3].T, camera, model.normals_oriented, params)
         X_MS, fitness, rmse = icp(
-            S_f, K_f[visible], N_f[visible], X_MS, lengths.final_max_correspondence_m,
+            S_final, K_f[visible], N_f[visible], X_MS, lengths.final_max_correspondence_m,
             iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,
         )  # fmt: skip
         X_SM = invert_homogeneous(X_MS)
-        if any(_same_pose(X_MS, invert_homogeneous(r.X_SM), model, coarse_voxel)
-               for r in results):  # fmt: skip
-            continue  # two coarse poses that the fine ICP brought together
         results.append(RegistrationResult(
             X_SM=X_SM,
             fitness=fitness,

@@ -56,7 +56,8 @@ def on_planes(points: np.ndarray, planes, distance_m: float) -> np.ndarray:
 def _remove_planes(coarse, C, diameter, params, distance_m):
     """Indices kept and planes removed: RANSAC planes, largest first, while they span more
     than ``min_plane_extent_factor`` × the model's diameter (a barrel's end cap, a carton's
-    face do not) and hold ``min_plane_inlier_fraction`` of the remaining points."""
+    face do not) and hold ``min_plane_inlier_fraction`` of all the points (the tops of the
+    rocks and a starfish among them, level with each other, are no such plane)."""
     import open3d as o3d
 
     keep = np.ones(len(C), bool)
@@ -65,17 +66,21 @@ def _remove_planes(coarse, C, diameter, params, distance_m):
         rest = np.flatnonzero(keep)
         if len(rest) < 3:
             break
+        # RANSAC on an even subsample finds the same large plane many times faster; its
+        # inliers are then counted on every point left.
+        sample = stride_subsample(rest, params.plane_ransac_max_points)
         o3d.utility.random.seed(params.seed)
-        plane_model, inliers = coarse.select_by_index(rest).segment_plane(
+        plane_model, _ = coarse.select_by_index(sample).segment_plane(
             distance_threshold=distance_m, ransac_n=3,
             num_iterations=params.plane_ransac_iterations,
         )  # fmt: skip
-        inliers = rest[np.asarray(inliers, dtype=int)]
-        if len(inliers) < max(3, params.min_plane_inlier_fraction * len(rest)):
+        plane = np.asarray(plane_model)
+        inliers = rest[np.abs(C[rest] @ plane[:3] + plane[3]) <= distance_m]
+        if len(inliers) < max(3, params.min_plane_inlier_fraction * len(C)):
             break
         if np.linalg.norm(np.ptp(C[inliers], axis=0)) <= params.min_plane_extent_factor * diameter:
             break
-        planes.append(np.asarray(plane_model))
+        planes.append(plane)
         keep[inliers] = False
     return keep, planes
 
@@ -135,8 +140,8 @@ def segment_object(
     for _, _, members, _ in ranked[: params.n_candidate_clusters]:
         lo, hi = members.min(axis=0) - margin, members.max(axis=0) + margin
         box = P[np.all((P >= lo) & (P <= hi), axis=1)]
+        box = thin_per_voxel(box, lengths.fine_voxel_m)
         dist, _ = cKDTree(members).query(box, distance_upper_bound=margin)
-        near = box[np.isfinite(dist) & ~on_planes(box, planes, plane_distance)]
-        candidates.append(thin_per_voxel(near, lengths.fine_voxel_m))
+        candidates.append(box[np.isfinite(dist) & ~on_planes(box, planes, plane_distance)])
     plane = planes[0] if planes else None
     return SegmentationResult(candidates[0], plane, n_clusters, ranked[0][3], planes, candidates)

@@ -6,6 +6,7 @@ by turns of 2π/5. Registration and its scoring must not tell such poses apart.
 """
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -81,6 +82,14 @@ def rotation_error_deg(
 
 
 def start_rotations(
+    n_candidates: int, min_spacing_deg: float, symmetry: Symmetry | None = None
+) -> np.ndarray:
+    """``_start_rotations`` (below), computed once per arguments."""
+    return _start_rotations(int(n_candidates), float(min_spacing_deg), symmetry).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _start_rotations(
     n_candidates: int, min_spacing_deg: float, symmetry: Symmetry | None = None
 ) -> np.ndarray:
     """A fixed, well-spread set of rotations (N, 3, 3), pruned so no two are symmetric twins.

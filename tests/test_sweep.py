@@ -8,7 +8,7 @@ import pytest
 
 from uuv_drake import sweeps
 from uuv_drake.cli import main
-from uuv_drake.errors import OutputFolderError, ScenarioError, ScenarioWarning
+from uuv_drake.errors import OutputFolderError, ScenarioError
 
 CURRENTS = [[0.1, 0.0, 0.0], [0.3, 0.0, 0.0], [1.0e6, 0.0, 0.0]]
 """Hover currents; the last passes validation (a warning) and drives the run non-finite
@@ -91,37 +91,43 @@ def test_every_invalid_variant_is_reported_before_any_run(monkeypatch, tmp_path)
         sweeps.sweep("hover", {"current.no_such_key": [1, 2]}, duration_s=1.0)
 
 
-def test_one_and_two_workers_give_the_same_numbers_and_a_failed_run_is_a_row(scheduler):
-    vary = {KEY: CURRENTS}
-    with pytest.warns(ScenarioWarning, match="unusually large"):
-        one = sweeps.sweep("hover", vary, seeds=2, duration_s=1.0, workers=1, progress=False)
-    with pytest.warns(ScenarioWarning, match="unusually large"):
-        two = sweeps.sweep("hover", vary, seeds=2, duration_s=1.0, scheduler=scheduler,
-                           progress=False)
-    assert list(one["run"]) == list(range(6))
-    assert list(one["seed"]) == [0, 1] * 3
-    assert list(one["status"]) == ["ok"] * 4 + ["failed"] * 2
-    assert one["error"].iloc[4].startswith("the simulation failed")
+def test_one_and_two_workers_give_the_same_numbers(scheduler):
+    vary = {KEY: CURRENTS[:2]}
+    one = sweeps.sweep("hover", vary, seeds=2, duration_s=1.0, workers=1, progress=False)
+    two = sweeps.sweep("hover", vary, seeds=2, duration_s=1.0, scheduler=scheduler,
+                       progress=False)
+    assert (one.attrs["workers"], two.attrs["workers"]) == (1, 2)
+    assert list(one["run"]) == [0, 1, 2, 3]
+    assert list(one["seed"]) == [0, 1, 0, 1]
+    assert list(one["status"]) == ["ok"] * 4
     pd.testing.assert_frame_equal(_reproducible(one), _reproducible(two))
     deviation = one["vehicle.max_position_deviation_mm"]
     # The overrides reached the runs: a stronger current, a larger deviation; seeds differ.
     assert deviation[2:4].min() > deviation[0:2].max()
     assert deviation[0] != deviation[1]
-    assert one["sim.sim_s"][:4].tolist() == [1.0] * 4
+    assert one["sim.sim_s"].tolist() == [1.0] * 4
 
 
-def test_cli_writes_the_table_the_runs_and_the_plot(scheduler, tmp_path, capsys):
+def test_cli_writes_the_table_the_runs_and_the_plot_and_keeps_a_failed_run(
+        scheduler, tmp_path, capsys):
     out = tmp_path / "sweep"
-    argv = ["sweep", "hover", "--vary", f"{KEY}=[[0.1,0,0],[0.3,0,0]]", "--duration", "1",
+    argv = ["sweep", "hover", "--vary", f"{KEY}={CURRENTS}", "--duration", "1",
             "--scheduler", scheduler, "--out", str(out), "--plot", "vehicle.*_deg", "--quiet"]
-    assert main(argv) == 0
-    assert "2 runs (2 ok, 0 failed, 0 error)" in capsys.readouterr().out
+    assert main(argv) == 3  # a run failed; the sweep went on and wrote its outputs
+    printed = capsys.readouterr()
+    assert "3 runs (2 ok, 1 failed, 0 error)" in printed.out
+    assert printed.err.count("uuv-drake: warning: current.velocity_W_mps.0 = 1000000") == 1
     table = pd.read_csv(out / "sweep.csv")
     assert list(table.columns[:5]) == ["run", KEY, "seed", "status", "error"]
-    assert list(table[KEY]) == ["[0.1, 0, 0]", "[0.3, 0, 0]"]
-    assert list(table["seed"]) == [1, 1]  # hover.yaml's seed
+    assert list(table[KEY]) == ["[0.1, 0.0, 0.0]", "[0.3, 0.0, 0.0]", "[1000000.0, 0.0, 0.0]"]
+    assert list(table["seed"]) == [1, 1, 1]  # hover.yaml's seed
+    assert list(table["status"]) == ["ok", "ok", "failed"]
+    assert table["error"][2].startswith("the simulation failed at t = ")
+    assert table["vehicle.max_position_deviation_mm"].isna().tolist() == [False, False, True]
+    assert table["error"][2] in (out / "runs" / "2" / "error.txt").read_text()
+    assert not (out / "runs" / "2" / "metrics.json").exists()
     document = json.loads((out / "sweep.json").read_text())
-    assert document["vary"] == {KEY: [[0.1, 0, 0], [0.3, 0, 0]]}
+    assert document["vary"] == {KEY: CURRENTS}
     for run in (0, 1):
         metrics = json.loads((out / "runs" / str(run) / "metrics.json").read_text())
         assert document["runs"][run]["metrics"] == metrics
@@ -134,3 +140,24 @@ def test_cli_writes_the_table_the_runs_and_the_plot(scheduler, tmp_path, capsys)
     assert main(bad) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "1 of 2 variants are invalid" in err
+
+
+def test_a_worker_run_returns_its_files_only_when_asked():
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from uuv_drake.scenarios import load_scenario
+
+    # The plots cost seconds: the diagram's picture stands for the run's other files.
+    scenario = load_scenario("hover", ["duration_s=0.2", "output.recording=false",
+                                       "output.plots=false"])
+    text = yaml_dump_typed(scenario)
+    with_files = sweeps.run_one(text, run_outputs=True)
+    assert with_files["status"] == "ok", with_files["error"]
+    assert sorted(with_files["files"]) == ["diagram.svg", "metrics.json"]
+    assert with_files["files"]["diagram.svg"].lstrip().startswith(b"<")
+    assert ".uuv-drake" not in with_files["files"]
+    assert json.loads(with_files["files"]["metrics.json"]) == with_files["metrics"]
+    bare = sweeps.run_one(text)
+    assert bare["files"] == {}
+    assert _reproducible(pd.DataFrame([sweeps.flatten_metrics(bare["metrics"])])).equals(
+        _reproducible(pd.DataFrame([sweeps.flatten_metrics(with_files["metrics"])])))

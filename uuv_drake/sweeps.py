@@ -161,7 +161,11 @@ def plan_runs(base: Scenario, vary: dict[str, list], seeds: list[int],
                 label = " ".join(assignments) or "the scenario"
                 invalid.setdefault((label, " ".join(str(e).split())), []).append(seed)
                 continue
-            cautions += [str(w.message) for w in caught if str(w.message) not in cautions]
+            for w in caught:
+                if not issubclass(w.category, ScenarioWarning):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+                elif str(w.message) not in cautions:
+                    cautions.append(str(w.message))
             if not run_outputs:
                 for name, value in _RUN_OUTPUT_OFF.items():
                     setattr(scenario.output, name, value)
@@ -230,14 +234,16 @@ def _dask_client(workers: int | None, scheduler: str | None, n_runs: int):
 
 
 def execute(runs: list[PlannedRun], *, workers: int | None = None, scheduler: str | None = None,
-            progress: bool = True, run_outputs: bool = False) -> list[dict]:
-    """The results of ``runs`` (as :func:`run_one` returns them), in the runs' order."""
+            progress: bool = True, run_outputs: bool = False) -> tuple[list[dict], int]:
+    """The results of ``runs`` (as :func:`run_one` returns them), in the runs' order, and
+    the number of workers that the cluster had at the start."""
     from distributed import as_completed
     from tqdm import tqdm
 
     results: list[dict | None] = [None] * len(runs)
     token = uuid.uuid4().hex[:8]
     with _dask_client(workers, scheduler, len(runs)) as client:
+        n_workers = len(client.scheduler_info().get("workers", {}))
         futures = {client.submit(run_one, run.scenario_yaml, run_outputs, pure=False,
                                  key=f"uuv-drake-run-{token}-{run.index}"): run.index
                    for run in runs}
@@ -255,7 +261,7 @@ def execute(runs: list[PlannedRun], *, workers: int | None = None, scheduler: st
                 future.release()
                 bar.set_postfix(failed=failed, refresh=False)
                 bar.update(1)
-    return typing.cast(list[dict], results)
+    return typing.cast(list[dict], results), n_workers
 
 
 def flatten_metrics(metrics: dict, prefix: str = "") -> dict:
@@ -306,8 +312,9 @@ def default_plot_metrics(columns: typing.Iterable[str]) -> list[str]:
 
 def plot_sweep(frame: pd.DataFrame, vary_keys: typing.Sequence[str],
                metrics: typing.Sequence[str], path: Path) -> None:
-    """One panel per metric against the first varied key (the seed if none is varied): a
-    line of the seeds' mean per value of the other varied keys, each seed a dot."""
+    """One panel per metric against the first varied key: a line of the seeds' mean per
+    value of the other varied keys, each seed a dot (only the dots, against the seed, when
+    nothing is varied)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -319,7 +326,8 @@ def plot_sweep(frame: pd.DataFrame, vary_keys: typing.Sequence[str],
     others = list(vary_keys[1:])
     done = frame[frame["status"] == OK]
     x_values = list(dict.fromkeys(frame[x_key]))
-    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in x_values)
+    numeric = bool(vary_keys) and pd.api.types.is_numeric_dtype(frame[x_key]) and not \
+        pd.api.types.is_bool_dtype(frame[x_key])
     position = {v: (v if numeric else i) for i, v in enumerate(x_values)}
     fig, axes = plt.subplots(len(metrics), 1, figsize=(7, 2.6 * len(metrics)), squeeze=False,
                              sharex=True)
@@ -331,10 +339,11 @@ def plot_sweep(frame: pd.DataFrame, vary_keys: typing.Sequence[str],
             color = f"C{n % 10}"
             x = np.array([position[v] for v in group[x_key]], dtype=float)
             y = pd.to_numeric(group[metric], errors="coerce").to_numpy(dtype=float)
-            ax.scatter(x, y, s=12, alpha=0.5, color=color)
+            ax.scatter(x, y, s=12, alpha=0.5, color=color,
+                       label=None if vary_keys else "each seed")
             means = [(position[v], np.nanmean(y[x == position[v]]))
                      for v in x_values if np.any(x == position[v])]
-            if means:
+            if means and vary_keys:
                 mx, my = zip(*means, strict=True)
                 ax.plot(mx, my, "o-", color=color, label=label or "mean of the seeds")
         ax.set_ylabel(metric, fontsize=8)
@@ -406,7 +415,8 @@ def sweep(scenario: str | Scenario, vary: dict[str, list] | None = None, *,
       plot: metrics (shell-style patterns of sweep.csv's columns) for sweep.png.
       run_outputs: each run also writes its plots etc. as the scenario says, in runs/<i>/.
 
-    Returns a DataFrame, a row per run (columns as sweep.csv's). Raises ScenarioError
+    Returns a DataFrame, a row per run (columns as sweep.csv's; ``attrs``: ``wall_s`` of
+    the runs, the cluster's ``workers``). Raises ScenarioError
     (all invalid variants at once) or OutputFolderError before anything runs."""
     import pandas as pd
 
@@ -435,13 +445,13 @@ def sweep(scenario: str | Scenario, vary: dict[str, list] | None = None, *,
     if out is not None:
         check_out_folder(Path(out))
     start = time.perf_counter()
-    results = execute(runs, workers=workers, scheduler=scheduler, progress=progress,
-                      run_outputs=run_outputs)
+    results, n_workers = execute(runs, workers=workers, scheduler=scheduler,
+                                 progress=progress, run_outputs=run_outputs)
     frame = pd.DataFrame(_rows(runs, results))
-    frame.attrs["wall_s"] = time.perf_counter() - start
+    frame.attrs.update(wall_s=time.perf_counter() - start, workers=n_workers)
     if out is not None:
         setup = {"scenario": base.name, "command": command, "vary": vary, "seeds": seed_list,
-                 "overrides": overrides, "workers": workers, "scheduler": scheduler,
+                 "overrides": overrides, "workers": n_workers, "scheduler": scheduler,
                  "wall_s": frame.attrs["wall_s"]}
         with staged_out_folder(Path(out), command) as staging:
             _write_outputs(staging, setup, runs, results, frame, plot)
@@ -462,13 +472,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "'[4,5,6]' (default: the scenario's seed)")
     parser.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                         help="override a scenario field in every run")
-    parser.add_argument("--duration", type=float, help="simulated time of each run [s]")
+    parser.add_argument("--duration", type=float, metavar="S",
+                        help="simulated time of each run [s]")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int,
+    where.add_argument("--workers", type=int, metavar="N",
                        help="processes of a local Dask cluster (default: the CPUs)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="an existing Dask scheduler, e.g. tcp://host:8786")
-    parser.add_argument("--out", help="output folder (default out/<scenario>_sweep/)")
+    parser.add_argument("--out", metavar="DIR", help="output folder (default out/<scenario>_sweep/)")
     parser.add_argument("--plot", action="extend", nargs="+", metavar="METRIC",
                         help="metrics to plot against the first varied key (columns of "
                         "sweep.csv; shell patterns such as 'paths.*.rms_path_deviation_mm')")
@@ -508,7 +519,8 @@ def sweep_main(argv: list[str]) -> int:
                   out=out, plot=args.plot, run_outputs=args.run_outputs,
                   progress=not args.quiet, command=shlex.join(["uuv-drake", "sweep", *argv]))
     counts = frame["status"].value_counts()
-    where = f"scheduler {args.scheduler}" if args.scheduler else "a local cluster"
+    where = (f"{frame.attrs['workers']} workers of "
+             + (f"scheduler {args.scheduler}" if args.scheduler else "a local cluster"))
     print(f"sweep of {name}: {len(frame)} runs ({counts.get(OK, 0)} ok, "
           f"{counts.get(FAILED, 0)} failed, {counts.get(ERROR, 0)} error) in "
           f"{frame.attrs['wall_s']:.1f} s on {where}; outputs in {out}/")

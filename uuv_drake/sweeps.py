@@ -240,9 +240,12 @@ def execute(runs: list[PlannedRun], *, workers: int | None = None, scheduler: st
     from distributed import as_completed
     from tqdm import tqdm
 
+    from uuv_drake.outputs import _terminate_as_interrupt
+
     results: list[dict | None] = [None] * len(runs)
     token = uuid.uuid4().hex[:8]
-    with _dask_client(workers, scheduler, len(runs)) as client:
+    # SIGTERM as Ctrl-C: leaving the block ends the local cluster's worker processes.
+    with _terminate_as_interrupt(), _dask_client(workers, scheduler, len(runs)) as client:
         n_workers = len(client.scheduler_info().get("workers", {}))
         futures = {client.submit(run_one, run.scenario_yaml, run_outputs, pure=False,
                                  key=f"uuv-drake-run-{token}-{run.index}"): run.index

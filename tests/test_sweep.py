@@ -8,7 +8,7 @@ import pytest
 
 from uuv_drake import sweeps
 from uuv_drake.cli import main
-from uuv_drake.errors import OutputFolderError, ScenarioError
+from uuv_drake.errors import OutputFolderError, ScenarioError, ScenarioWarning
 
 CURRENTS = [[0.1, 0.0, 0.0], [0.3, 0.0, 0.0], [1.0e6, 0.0, 0.0]]
 """Hover currents; the last passes validation (a warning) and drives the run non-finite
@@ -89,49 +89,57 @@ def test_every_invalid_variant_is_reported_before_any_run(monkeypatch, tmp_path)
         sweeps.sweep("hover", {KEY: CURRENTS[:1]}, duration_s=1.0, out=tmp_path / "file")
     with pytest.raises(ScenarioError, match="unknown key"):
         sweeps.sweep("hover", {"current.no_such_key": [1, 2]}, duration_s=1.0)
+    with pytest.raises(ScenarioError, match="both give"):
+        sweeps.sweep("hover", {KEY: CURRENTS[:1]}, overrides=[f"{KEY}=[0, 0, 0]"])
+    with pytest.raises(ScenarioError, match="--seeds"):
+        sweeps.sweep("hover", {"seed": [1, 2]})
 
 
-def test_one_and_two_workers_give_the_same_numbers(scheduler):
-    vary = {KEY: CURRENTS[:2]}
-    one = sweeps.sweep("hover", vary, seeds=2, duration_s=1.0, workers=1, progress=False)
-    two = sweeps.sweep("hover", vary, seeds=2, duration_s=1.0, scheduler=scheduler,
-                       progress=False)
-    assert (one.attrs["workers"], two.attrs["workers"]) == (1, 2)
-    assert list(one["run"]) == [0, 1, 2, 3]
-    assert list(one["seed"]) == [0, 1, 0, 1]
-    assert list(one["status"]) == ["ok"] * 4
-    pd.testing.assert_frame_equal(_reproducible(one), _reproducible(two))
+def test_cli_on_one_worker_and_api_on_two_give_the_same_table_and_keep_a_failed_run(
+        scheduler, tmp_path, capsys):
+    """End to end: the CLI on its own local cluster of 1 worker, the API on an existing
+    scheduler's 2 workers; 3 currents (the last fails) x 2 seeds."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "hover", "--vary", f"{KEY}={CURRENTS}", "--seeds", "2", "--duration", "1",
+            "--workers", "1", "--set", "navigation.delay_s=0.2", "--out", str(out),
+            "--plot", "vehicle.*_deg", "--quiet"]
+    assert main(argv) == 3  # a run failed; the sweep went on and wrote its outputs
+    printed = capsys.readouterr()
+    assert "6 runs (4 ok, 2 failed, 0 error) in" in printed.out
+    assert "on 1 workers of a local cluster" in printed.out
+    assert printed.err.count("uuv-drake: warning: current.velocity_W_mps.0 = 1000000") == 1
+    with pytest.warns(ScenarioWarning, match="unusually large"):
+        two = sweeps.sweep("hover", {KEY: CURRENTS}, seeds=2, overrides=["navigation.delay_s=0.2"],
+                           duration_s=1.0, scheduler=scheduler, progress=False)
+    assert two.attrs["workers"] == 2
+    two.to_csv(tmp_path / "two.csv", index=False)
+    one = pd.read_csv(out / "sweep.csv")
+    pd.testing.assert_frame_equal(_reproducible(one),
+                                  _reproducible(pd.read_csv(tmp_path / "two.csv")))
+
+    assert list(one.columns[:5]) == ["run", KEY, "seed", "status", "error"]
+    assert list(one["run"]) == list(range(6))
+    assert list(one[KEY])[::2] == ["[0.1, 0.0, 0.0]", "[0.3, 0.0, 0.0]", "[1000000.0, 0.0, 0.0]"]
+    assert list(one["seed"]) == [0, 1] * 3
+    assert list(one["status"]) == ["ok"] * 4 + ["failed"] * 2
+    assert one["error"][4].startswith("the simulation failed at t = ")
+    assert one["error"][4] in (out / "runs" / "4" / "error.txt").read_text()
+    assert not (out / "runs" / "4" / "metrics.json").exists()
     deviation = one["vehicle.max_position_deviation_mm"]
+    assert deviation.isna().tolist() == [False] * 4 + [True] * 2
     # The overrides reached the runs: a stronger current, a larger deviation; seeds differ.
     assert deviation[2:4].min() > deviation[0:2].max()
     assert deviation[0] != deviation[1]
-    assert one["sim.sim_s"].tolist() == [1.0] * 4
+    assert one["sim.sim_s"][:4].tolist() == [1.0] * 4
 
-
-def test_cli_writes_the_table_the_runs_and_the_plot_and_keeps_a_failed_run(
-        scheduler, tmp_path, capsys):
-    out = tmp_path / "sweep"
-    argv = ["sweep", "hover", "--vary", f"{KEY}={CURRENTS}", "--duration", "1",
-            "--scheduler", scheduler, "--out", str(out), "--plot", "vehicle.*_deg", "--quiet"]
-    assert main(argv) == 3  # a run failed; the sweep went on and wrote its outputs
-    printed = capsys.readouterr()
-    assert "3 runs (2 ok, 1 failed, 0 error)" in printed.out
-    assert printed.err.count("uuv-drake: warning: current.velocity_W_mps.0 = 1000000") == 1
-    table = pd.read_csv(out / "sweep.csv")
-    assert list(table.columns[:5]) == ["run", KEY, "seed", "status", "error"]
-    assert list(table[KEY]) == ["[0.1, 0.0, 0.0]", "[0.3, 0.0, 0.0]", "[1000000.0, 0.0, 0.0]"]
-    assert list(table["seed"]) == [1, 1, 1]  # hover.yaml's seed
-    assert list(table["status"]) == ["ok", "ok", "failed"]
-    assert table["error"][2].startswith("the simulation failed at t = ")
-    assert table["vehicle.max_position_deviation_mm"].isna().tolist() == [False, False, True]
-    assert table["error"][2] in (out / "runs" / "2" / "error.txt").read_text()
-    assert not (out / "runs" / "2" / "metrics.json").exists()
     document = json.loads((out / "sweep.json").read_text())
     assert document["vary"] == {KEY: CURRENTS}
-    for run in (0, 1):
+    assert document["seeds"] == [0, 1]
+    assert document["overrides"] == ["navigation.delay_s=0.2", "duration_s=1.0"]
+    for run in range(4):
         metrics = json.loads((out / "runs" / str(run) / "metrics.json").read_text())
         assert document["runs"][run]["metrics"] == metrics
-        assert table["vehicle.max_attitude_deviation_deg"][run] == pytest.approx(
+        assert one["vehicle.max_attitude_deviation_deg"][run] == pytest.approx(
             metrics["vehicle"]["max_attitude_deviation_deg"], rel=1e-12)
     assert (out / "sweep.png").stat().st_size > 0
     assert (out / ".uuv-drake").is_file()

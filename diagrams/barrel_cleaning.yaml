@@ -40,6 +40,22 @@ navigation_filter:
   enabled: true
 force_estimator:
   vehicle_acceleration_source: imu
+# What the controllers believe, as a real vehicle knows itself (docs/controller_model.md):
+# masses weighed, volumes from CAD, hydrodynamic coefficients from a towing tank or
+# strip theory, friction from a bench test, thrust curves from a bollard test.
+controller_model:
+  link_mass: 0.02
+  link_center_of_mass: 0.02
+  buoyancy_volume: 0.01
+  added_mass: 0.10
+  linear_drag: 0.10
+  quadratic_drag: 0.10
+  joint_viscous_friction: 0.20
+  joint_coulomb_friction: 0.20
+  rotor_inertia: 0.05
+  vehicle_mass: 0.02
+  vehicle_inertia: 0.05
+  thruster_gain: 0.05
 camera:
   rate_hz: 2.0
   stop_after_s: 0.0

@@ -279,3 +279,43 @@ def test_closed_form_smallest_eigenvalue_matches_numpy_near_singular_and_diagona
             np.linalg.eigvalsh(S)[0], abs=1e-13 * np.linalg.norm(S))
     for S in (np.diag([3.0, 1.0, 2.0]), np.eye(3), np.zeros((3, 3))):
         assert _smallest_eigenvalue_3x3(S) == np.linalg.eigvalsh(S)[0]
+
+
+def test_free_water_learning_tares_a_model_error_before_the_press():
+    """A constant error in the load torques (the controller's model wrong by delta): while
+    the phase input is a free-water phase the estimate learns it; once the phase changes
+    (the press) the learned error is subtracted and the estimate of a free tool is ~zero;
+    with no free-water phase it stays in the estimate."""
+    from uuv_drake.control.free_water_learning import FreeWaterLearning
+    from uuv_drake.plant.drives import JointDrivesConfig
+
+    _diagram, plant, _vehicle, arm, _tool, _weld, hydro, _drives = _underwater_rig()
+    link_hydro = link_hydrodynamics_from(hydro, plant, ["puma560", "tool"])
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, arm, np.array([0.2, -0.6, 0.5, 0.4, 0.9, 0.1]))
+    state = plant.GetPositionsAndVelocities(plant_context)
+    delta = np.array([1.5, -2.0, 0.8, 0.1, -0.05, 0.02])
+    drives = JointDrivesConfig()
+    results = {}
+    for free_phases in ((1,), ()):
+        learning = FreeWaterLearning(drives.coulomb_friction_Nm, drives.viscous_friction_Nms,
+                                     drives.coulomb_velocity_scale_radps, 0.2, 0.1)
+        estimator = ForceEstimator(plant, ForceEstimatorConfig(), link_hydro,
+                                   learning=learning, free_phases=free_phases)
+        free_load = -estimator.estimate(state, np.zeros(6), np.zeros(6)).M_ez
+        context = estimator.CreateDefaultContext()
+        estimator.GetInputPort("state").FixValue(context, state)
+        estimator.GetInputPort("tau_load_observed").FixValue(context, free_load + delta)
+        estimator.GetInputPort("phase").FixValue(context, [1.0])
+        simulator = Simulator(estimator, context)
+        simulator.AdvanceTo(0.5)
+        first = estimator.GetOutputPort("F_W_estimated").Eval(context).copy()
+        simulator.AdvanceTo(1.0)
+        estimator.GetInputPort("phase").FixValue(context, [2.0])
+        simulator.AdvanceTo(1.1)
+        results[free_phases] = first, estimator.GetOutputPort("F_W_estimated").Eval(context)
+    _, after = results[(1,)]
+    untouched_first, untouched_after = results[()]
+    np.testing.assert_allclose(untouched_after, untouched_first, rtol=1e-9)
+    assert np.linalg.norm(untouched_after) > 1.0  # the error, not learned
+    assert np.linalg.norm(after) < 0.01 * np.linalg.norm(untouched_after)

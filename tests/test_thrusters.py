@@ -132,3 +132,27 @@ def test_thrust_curve_system_equals_numpy_curve():
         np.testing.assert_array_equal(thrusters.GetOutputPort("rotor_speed").Eval(context), chunk)
         np.testing.assert_allclose(thrusters.GetOutputPort("thrust_N").Eval(context),
                                    thrust_from_rotor_speed(chunk, config), rtol=1e-15, atol=0)
+
+
+def test_a_failed_thruster_spins_down_and_gives_no_thrust_the_others_unchanged():
+    config = ThrusterConfig(time_constant_s=0.1, failed_thruster="thruster_2",
+                            failure_time_s=0.2)
+    _, _, thrusters, diagram, simulator = _make(config)
+    _, _, healthy, healthy_diagram, healthy_simulator = _make(ThrusterConfig(time_constant_s=0.1))
+    command = np.full(6, 20.0)
+    results = []
+    for d, sim, system in ((diagram, simulator, thrusters),
+                           (healthy_diagram, healthy_simulator, healthy)):
+        context = sim.get_mutable_context()
+        d.GetInputPort("commands").FixValue(context, command)
+        sim.AdvanceTo(0.2 - H)
+        before = system.GetOutputPort("thrust_N").Eval(system.GetMyContextFromRoot(context))
+        sim.AdvanceTo(1.0)
+        sub = system.GetMyContextFromRoot(context)
+        results.append((before.copy(), system.GetOutputPort("thrust_N").Eval(sub).copy(),
+                        system.GetOutputPort("rotor_speed").Eval(sub).copy()))
+    (failed_before, failed_after, failed_speed), (healthy_before, healthy_after, _) = results
+    np.testing.assert_allclose(failed_before, healthy_before)  # nothing before the failure
+    assert failed_after[1] == 0.0 and abs(failed_speed[1]) < 20.0 * np.exp(-7.0)
+    np.testing.assert_allclose(np.delete(failed_after, 1), np.delete(healthy_after, 1))
+    assert healthy_after[1] > 0.0

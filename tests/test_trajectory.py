@@ -258,7 +258,7 @@ def test_friction_feedforward_adds_the_sliding_friction_along_the_motion():
     assert start.s_dot_mps == 0.0 and start.F_W is None
     assert plain.evaluate(k, cruising).F_W is None
     context = with_friction.CreateDefaultContext()
-    context.SetDiscreteState([float(k), cruising])
+    context.SetDiscreteState([float(k), cruising, 0.0, 0.0])
     with_friction.GetInputPort("force_reached").FixValue(context, [1.0])
     np.testing.assert_allclose(with_friction.GetOutputPort("F_expected_W").Eval(context), F,
                                atol=1e-12)
@@ -323,3 +323,32 @@ def test_run_time_plan_is_made_once_per_set_of_paths_and_follows_new_ones(monkey
     hold(both[:1])
     assert sum(seg.phase == Phase.RUN for seg in source.plan_in(context)) == 1
     assert len(made) == 2
+
+
+def test_abort_backs_the_tool_off_along_the_normal_from_where_it_was_and_holds():
+    """The safety monitor's abort mid-path: from that pose the tool goes back along −a by
+    retract_distance_m with no force, and then holds there (DONE) for good."""
+    system = ToolTrajectorySource(short_paths(), CONFIG)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("force_reached").FixValue(context, [1.0])
+    abort = system.GetInputPort("abort").FixValue(context, [0.0])
+    simulator = Simulator(system, context)
+    t_run = press_start_s(system) + CONFIG.press_ramp_s + 0.6
+    simulator.AdvanceTo(t_run)
+    at_abort = outputs(system, context)
+    assert at_abort["phase"][0] == Phase.RUN and at_abort["force_setpoint_N"][0] > 0
+    abort.GetMutableData().set_value([1.0])
+    simulator.AdvanceTo(t_run + 0.01)
+    abort.GetMutableData().set_value([0.0])  # latched in the trajectory: one pulse is enough
+    start = outputs(system, context)
+    assert start["phase"][0] == Phase.RETRACT and start["force_setpoint_N"][0] == 0.0
+    simulator.AdvanceTo(t_run + system.abort_retract_duration_s() + 0.1)
+    end = outputs(system, context)
+    a = at_abort["R_WG_desired"].reshape(3, 3)[:, 2]
+    np.testing.assert_allclose(end["p_WG_desired"],
+                               at_abort["p_WG_desired"] - CONFIG.retract_distance_m * a,
+                               atol=2e-4)  # the pose moved one update before the abort
+    assert end["phase"][0] == Phase.DONE
+    np.testing.assert_allclose(end["V_WG_desired"], 0.0)
+    simulator.AdvanceTo(t_run + system.abort_retract_duration_s() + 2.0)
+    np.testing.assert_allclose(outputs(system, context)["p_WG_desired"], end["p_WG_desired"])

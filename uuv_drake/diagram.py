@@ -19,6 +19,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForceMultiplexer
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
+from uuv_drake.control.controller_model import Belief
 from uuv_drake.plant.scene import ARM_JOINTS, Scene, add_scene
 from uuv_drake.plant.statics import (
     effective_vehicle_inertia_V,
@@ -49,6 +50,7 @@ class Systems:
     arm_controller: LeafSystem | None = None
     tool_contact_truth: LeafSystem | None = None
     arm_base_wrench_truth: LeafSystem | None = None
+    safety_monitor: LeafSystem | None = None
     logs: dict[str, VectorLogSink] = dataclasses.field(default_factory=dict)
     """The ``log_<signal>`` loggers by signal name."""
 
@@ -151,11 +153,12 @@ def make_diagram(
     builder.Connect(force_mux.get_output_port(), plant.get_applied_spatial_force_input_port())
 
     systems = Systems(hydrodynamics=hydro, thrusters=thrusters, disturbance=disturbance)
+    belief = Belief.of(scene, scenario)
 
     # Add the vehicle's navigation and stabiliser, or a constant trim.
     vehicle_control = None
     if "stabiliser" in scenario.stages:
-        vehicle_control = add_vehicle_control(builder, scene, scenario, hydro, thrusters)
+        vehicle_control = add_vehicle_control(builder, scene, scenario, belief, thrusters)
         systems.navigation = vehicle_control.navigation
         systems.navigation_filter = vehicle_control.navigation_filter
         systems.stabiliser = stabiliser = vehicle_control.stabiliser
@@ -166,11 +169,11 @@ def make_diagram(
         from uuv_drake.plant.thrusters import rotor_speed_for_thrust
 
         B = thruster_allocation_matrix(plant, scene.vehicle, thruster_frames)
-        trim_wrench = -restoring_wrench_V(scene, hydro, scenario.vehicle.X_WV_station())
+        trim_wrench = -restoring_wrench_V(scene, belief.hydro, scenario.vehicle.X_WV_station(),
+                                          context=belief.plant_context())
         thrust = np.linalg.pinv(B) @ trim_wrench
-        trim = builder.AddSystem(
-            ConstantVectorSource(rotor_speed_for_thrust(thrust, scenario.thrusters))
-        )
+        trim = builder.AddSystem(ConstantVectorSource(
+            rotor_speed_for_thrust(thrust / belief.thruster_gains, scenario.thrusters)))
         trim.set_name("thrust_trim")
         builder.Connect(trim.get_output_port(), thrusters.GetInputPort("rotor_speed_commands"))
 
@@ -183,10 +186,11 @@ def make_diagram(
         systems.camera = perception.get("camera")
         systems.identifier = perception.get("identifier")
     if "arm_control" in scenario.stages:
-        arm_control = add_arm_control(builder, scene, scenario, hydro, vehicle_control,
+        arm_control = add_arm_control(builder, scene, scenario, belief, vehicle_control,
                                       perception)
         for field in dataclasses.fields(arm_control):
             setattr(systems, field.name, getattr(arm_control, field.name))
+        systems.safety_monitor = add_safety_monitor(builder, scenario, systems)
     else:
         # The arm is held still by the plant's joint PD.
         q_hold = np.asarray(scenario.arm.initial_q_rad, dtype=float)
@@ -215,14 +219,16 @@ def make_diagram(
 
     systems.logs = {system.get_name()[len("log_"):]: system for system in builder.GetSystems()
                     if system.get_name().startswith("log_")}
-    return UuvDiagram(builder, f"uuv_drake_{scenario.name}", scene, systems)
+    diagram = UuvDiagram(builder, f"uuv_drake_{scenario.name}", scene, systems)
+    diagram.controller_model = belief.model
+    return diagram
 
 
-def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
+def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Belief,
                         thrusters) -> VehicleControl:
     """Navigation (delayed, noisy pose), optionally its NavigationFilter, and the
     VehicleStabiliser (pose PID, feed-forward, saturation-aware allocation) driving the
-    thrusters."""
+    thrusters; its inertia, trim and thrust curve are what ``belief`` holds."""
     from uuv_drake.control.allocation import (
         ThrustAllocator,
         allocation_matrix_from_plant,
@@ -269,11 +275,14 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
     # With the arm controlled and its wrench fed forward, that wrench carries the arm's
     # weight and buoyancy; the trim then covers the hull alone.
     arm_fed_forward = "arm_control" in scenario.stages and config.feedforward
+    gains = belief.thruster_gains
     stabiliser = builder.AddSystem(VehicleStabiliser(
-        config, allocator, effective_vehicle_inertia_V(scene),
-        trim_wrench_V=-restoring_wrench_V(scene, hydro, scenario.vehicle.X_WV_station(),
-                                          with_arm=not arm_fed_forward),
-        rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T, scenario.thrusters),
+        config, allocator,
+        effective_vehicle_inertia_V(scene, belief.plant_context(), belief.hydro.model),
+        trim_wrench_V=-restoring_wrench_V(scene, belief.hydro, scenario.vehicle.X_WV_station(),
+                                          with_arm=not arm_fed_forward,
+                                          context=belief.plant_context()),
+        rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T / gains, scenario.thrusters),
         rotor_time_constant_s=scenario.thrusters.time_constant_s))
     stabiliser.set_name("stabiliser")
     builder.Connect(navigation_for["stabiliser"].GetOutputPort("pose_error_V"),
@@ -296,17 +305,20 @@ after the estimator, the arm controller after the PID (each reads what the stage
 computed in the same cycle), all before the plant's next step."""
 
 
-def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
+def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Belief,
                     vehicle_control: VehicleControl | None, perception: dict) -> ArmControl:
     """The paper's position-force control: path → force PID → double correction + IK +
     servo → drives → plant; torque observer → underwater inverse dynamics → force estimate
     and the arm's wrench on the vehicle (fed forward to the stabiliser); the ground truth
-    the metrics are taken against."""
+    the metrics are taken against. The observer, the estimator and the controller are
+    built from ``belief``'s parameters."""
     from uuv_drake.control.arm_controller import ArmController
     from uuv_drake.control.force_estimator import ForceEstimator, link_hydrodynamics_from
     from uuv_drake.control.force_pid import ForcePid
+    from uuv_drake.control.free_water_learning import FreeWaterLearning
     from uuv_drake.control.torque_observer import TorqueObserver
     from uuv_drake.errors import ScenarioError
+    from uuv_drake.planning.phases import Phase
     from uuv_drake.planning.planner import PathPlanner
     from uuv_drake.planning.trajectory import ToolTrajectorySource
     from uuv_drake.plant.arm_model import make_arm_model, tool_contact_point_G
@@ -356,7 +368,8 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
 
     drives = builder.AddSystem(JointDrives(scenario.drives))
     drives.set_name("joint_drives")
-    observer = builder.AddSystem(TorqueObserver(scenario.observer, scenario.drives,
+    believed_drives = belief.model.drives(scenario.drives)
+    observer = builder.AddSystem(TorqueObserver(scenario.observer, believed_drives,
                                                   seed=scenario.seed))
     observer.set_name("torque_observer")
     # The model torques get the observer's own lag (none for a shaft sensor).
@@ -364,21 +377,29 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
     cycle_s = scenario.arm_controller.period_s
     estimator = builder.AddSystem(ForceEstimator(
         plant, scenario.force_estimator,
-        link_hydrodynamics_from(hydro, plant, scenario.hydrodynamics.link_model_names),
+        link_hydrodynamics_from(belief.hydro, plant, scenario.hydrodynamics.link_model_names),
         model_filter_bandwidth_radps=observer.lag_bandwidth_radps, p_GP_contact_m=p_GP,
-        period_s=cycle_s, offset_s=_STAGE_OFFSET_s))
+        period_s=cycle_s, offset_s=_STAGE_OFFSET_s,
+        set_parameters=lambda context: belief.model.set_believed_inertias(plant, context),
+        learning=FreeWaterLearning(
+            believed_drives.coulomb_friction_Nm, believed_drives.viscous_friction_Nms,
+            believed_drives.coulomb_velocity_scale_radps,
+            scenario.force_estimator.model_uncertainty_fraction,
+            scenario.force_estimator.residual_noise_fraction),
+        free_phases=(int(Phase.WAIT), int(Phase.TRANSIT), int(Phase.APPROACH))))
     estimator.set_name("force_estimator")
     force_pid = builder.AddSystem(ForcePid(scenario.force_pid, period_s=cycle_s,
                                            offset_s=2 * _STAGE_OFFSET_s))
     force_pid.set_name("force_pid")
     controller = builder.AddSystem(ArmController(
         scenario.arm_controller, scenario.vehicle.X_WV_station(),
-        viscous_friction_Nms_per_rad=np.asarray(scenario.drives.viscous_friction_Nms),
-        coulomb_friction_Nm=np.asarray(scenario.drives.coulomb_friction_Nm),
-        reflected_inertia_kgm2=scenario.drives.reflected_inertia_kgm2(),
-        coulomb_velocity_scale_radps=scenario.drives.coulomb_velocity_scale_radps,
+        viscous_friction_Nms_per_rad=np.asarray(believed_drives.viscous_friction_Nms),
+        coulomb_friction_Nm=np.asarray(believed_drives.coulomb_friction_Nm),
+        reflected_inertia_kgm2=believed_drives.reflected_inertia_kgm2(),
+        coulomb_velocity_scale_radps=believed_drives.coulomb_velocity_scale_radps,
         generalized_gravity=make_net_weight_gravity(
-            arm_model, scene.hydro_model, plant.gravity_field().gravity_vector()),
+            arm_model, belief.hydro.model, plant.gravity_field().gravity_vector(),
+            set_parameters=belief.model.set_believed_inertias),
         arm_model=arm_model,
         p_GP_contact_m=p_GP, offset_s=3 * _STAGE_OFFSET_s))
     controller.set_name("arm_controller")
@@ -431,6 +452,7 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
         builder.Connect(vehicle_control.navigation_filter.GetOutputPort(
             "imu_acceleration_W"), estimator.GetInputPort("vehicle_acceleration"))
     # Force estimate → force PID → controller; force reached → path.
+    builder.Connect(trajectory.GetOutputPort("phase"), estimator.GetInputPort("phase"))
     builder.Connect(trajectory.GetOutputPort("force_setpoint_N"), force_pid.GetInputPort("force_setpoint_N"))
     builder.Connect(trajectory.GetOutputPort("approach_W"), force_pid.GetInputPort("approach_W"))
     builder.Connect(trajectory.GetOutputPort("path_speed_mps"),
@@ -486,6 +508,32 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, hydro,
                       torque_observer=observer, force_estimator=estimator, force_pid=force_pid,
                       arm_controller=controller, tool_contact_truth=truth,
                       arm_base_wrench_truth=base_truth)
+
+
+def add_safety_monitor(builder: DiagramBuilder, scenario, systems: Systems) -> LeafSystem:
+    """The fail-safe (:mod:`uuv_drake.control.safety`): it watches the force estimate and
+    the thrusters and aborts the trajectory to a retract."""
+    from uuv_drake.control.safety import SafetyMonitor
+
+    monitor = builder.AddSystem(SafetyMonitor(
+        scenario.safety, len(scenario.thrusters.frame_names),
+        period_s=scenario.arm_controller.period_s, offset_s=2 * _STAGE_OFFSET_s,
+        dead_band_rps=scenario.thrusters.dead_band_rps))
+    monitor.set_name("safety_monitor")
+    trajectory = systems.trajectory
+    builder.Connect(systems.force_estimator.GetOutputPort("F_W_estimated"),
+                    monitor.GetInputPort("F_W_estimated"))
+    for name in ("approach_W", "force_setpoint_N", "phase"):
+        builder.Connect(trajectory.GetOutputPort(name), monitor.GetInputPort(name))
+    builder.Connect(systems.stabiliser.GetOutputPort("thrust_commands"),
+                    monitor.GetInputPort("rotor_speed_commands"))
+    builder.Connect(systems.thrusters.GetOutputPort("rotor_speed"),
+                    monitor.GetInputPort("rotor_speed"))
+    builder.Connect(monitor.GetOutputPort("abort"), trajectory.GetInputPort("abort"))
+    log = LogVectorOutput(monitor.GetOutputPort("events"), builder,
+                          scenario.output.log_period_s)
+    log.set_name("log_safety_events")
+    return monitor
 
 
 def _add_discrete_low_pass(builder: DiagramBuilder, port, time_constant_s: float,

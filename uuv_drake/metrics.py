@@ -98,6 +98,13 @@ def compute_metrics(diagram, scenario, logs, wall_s: float) -> dict:
         "sim": {"sim_s": sim_s, "wall_s": float(wall_s),
                 "realtime_factor": float(sim_s / wall_s) if wall_s > 0 else 0.0},
     }
+    controller_model = getattr(diagram, "controller_model", None)
+    if controller_model is not None:
+        metrics["controller_model"] = controller_model.to_metrics()
+    if "safety_events" in logs:
+        from uuv_drake.control.safety import safety_events
+
+        metrics["safety_events"] = safety_events(logs["safety_events"][1][:, -1])
     metrics["vehicle"] = vehicle_block(diagram, scenario, logs,
                                        after_s=scenario.output.transient_s)
     _, thrust = logs["thrust_N"]
@@ -271,7 +278,13 @@ def paths_block(diagram, scenario, logs, context, series: ContactSeries | None =
                                    series.p_WG[run], series.s_m[run])
         contact = run & series.in_contact
         est_error = np.linalg.norm(series.F_est_W[contact] - series.f_W[contact], axis=1)
+        pressing = (series.path_index == k) & np.isin(
+            series.phase, [int(Phase.PRESS), int(Phase.RUN), int(Phase.DWELL),
+                           int(Phase.RELEASE)])
+        peak = float(np.max(series.normal_N[pressing])) if np.any(pressing) else 0.0
         block.update(
+            peak_normal_N=peak,
+            peak_normal_ratio=peak / max(forces),
             max_path_deviation_mm=float(1e3 * deviation.max()),
             rms_path_deviation_mm=float(1e3 * np.sqrt(np.mean(deviation ** 2))),
             contact_fraction=float(np.mean(series.in_contact[run])),

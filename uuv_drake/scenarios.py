@@ -31,10 +31,12 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from uuv_drake.control.arm_controller import ArmControllerConfig
+from uuv_drake.control.controller_model import ControllerModelConfig
 from uuv_drake.control.force_estimator import ForceEstimatorConfig
 from uuv_drake.control.force_pid import ForcePidConfig
 from uuv_drake.control.navigation import NavigationConfig
 from uuv_drake.control.navigation_filter import NavigationFilterConfig
+from uuv_drake.control.safety import SafetyConfig
 from uuv_drake.control.stabiliser import StabiliserConfig
 from uuv_drake.control.torque_observer import TorqueObserverConfig
 from uuv_drake.errors import ScenarioError, ScenarioWarning
@@ -130,6 +132,11 @@ class Scenario:
     force_estimator: ForceEstimatorConfig = section(ForceEstimatorConfig)
     force_pid: ForcePidConfig = section(ForcePidConfig)
     arm_controller: ArmControllerConfig = section(ArmControllerConfig)
+    safety: SafetyConfig = section(SafetyConfig)
+    """When the contact work is aborted to a retract (lost contact, over-force, a failed
+    thruster)."""
+    controller_model: ControllerModelConfig = section(ControllerModelConfig)
+    """The parameters the controllers believe: relative errors from the plant's."""
     disturbance: DisturbanceConfig = section(DisturbanceConfig)
     output: OutputConfig = section(OutputConfig)
     comparisons: list[Comparison] = section(list, min_length=0)
@@ -351,6 +358,9 @@ def _check_consistency(scenario: Scenario) -> None:
     _ordered(camera.min_range_m, camera.max_range_m, "camera.min_range_m",
              "camera.max_range_m")
     thrusters = scenario.thrusters
+    if thrusters.failed_thruster and thrusters.failed_thruster not in thrusters.frame_names:
+        fail("thrusters.failed_thruster", thrusters.failed_thruster,
+             f"must be one of thrusters.frame_names ({', '.join(thrusters.frame_names)})")
     _ordered(thrusters.dead_band_rps, thrusters.max_rotor_speed_rps, "thrusters.dead_band_rps",
              "thrusters.max_rotor_speed_rps")
     z_V = scenario.vehicle.initial_position_W_m[2]

@@ -57,6 +57,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, MultibodyForces, SpatialInertia
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from uuv_drake.control.free_water_learning import STATE_SIZE, FreeWaterLearning
 from uuv_drake.plant.arm_model import (
     ARM_MODEL_NAME,
     TOOL_FRAME,
@@ -81,6 +82,15 @@ class ForceEstimatorConfig:
     it): 'none' (hover: zero), 'imu' (the navigation filter's IMU, linear acceleration
     with its noise; needs ``navigation_filter.imu``), 'plant' (the true one, for
     studies)."""
+    model_uncertainty_fraction: float = param(0.2, "", ge=0, lt=1)
+    """How far the estimator trusts its model in free water, where the contact's share of
+    the load torques must be zero (:mod:`uuv_drake.control.free_water_learning`): the
+    prior standard deviation of each drive's friction error (and of the static error)
+    as a fraction of the believed friction. It learns those errors in free water and
+    tares the static one before touching. 0: no learning, no tare [-]."""
+    residual_noise_fraction: float = param(0.1, "", gt=0)
+    """The noise the learning assumes on the free-water residual, as a fraction of each
+    drive's believed Coulomb friction [-]."""
     setpoint_lag_s: float = param(0.05, "s", ge=0)
     """The force loop's lag behind its setpoint, as a first-order time constant [s]: the
     contact force predicted from ``F_setpoint_W`` (for ``wrench_contact_predicted_C``)
@@ -230,6 +240,9 @@ class ForceEstimator(LeafSystem):
         p_GP_contact_m: np.ndarray | None = None,
         period_s: float = 1e-3,
         offset_s: float = 0.0,
+        set_parameters: Callable[[Context], None] | None = None,
+        learning: FreeWaterLearning | None = None,
+        free_phases: tuple[int, ...] = (),
     ):
         """``plant`` is only read (a context of its own is made); it holds the arm and tool
         of :func:`uuv_drake.plant.arm_model.add_arm`. ``link_hydrodynamics`` adds the arm
@@ -243,7 +256,12 @@ class ForceEstimator(LeafSystem):
         (:func:`uuv_drake.plant.arm_model.tool_contact_point_G` of ``tool.sdf``), where a
         tool held normal to the surface touches it. ``period_s``: the update period (the
         diagram's control cycle, ``arm_controller.period_s``; the links' hydrodynamic
-        forces are recomputed every period) [s]; ``offset_s`` its offset [s]."""
+        forces are recomputed every period) [s]; ``offset_s`` its offset [s].
+        ``set_parameters(context)``: writes the inertial parameters the estimator believes
+        (:class:`uuv_drake.control.controller_model.ControllerModel`) into its context
+        (default: the plant's own). ``learning``: what the estimate learns in free water
+        (its friction errors and the tare), while the ``phase`` input is one of
+        ``free_phases``; None: nothing learned."""
         super().__init__()
         self._plant = plant
         self._config = config
@@ -251,6 +269,8 @@ class ForceEstimator(LeafSystem):
         self._hydro = link_hydrodynamics
         # Scratch: every call sets the context's state and these forces before use.
         self._context = plant.CreateDefaultContext()
+        if set_parameters is not None:
+            set_parameters(self._context)
         self._forces = MultibodyForces(plant)
         self._hydro_forces = MultibodyForces(plant)
         nv = plant.num_velocities()
@@ -281,6 +301,13 @@ class ForceEstimator(LeafSystem):
             name="vehicle_acceleration", size=6
         )
         self._F_setpoint = self.DeclareVectorInputPort(name="F_setpoint_W", size=3)
+        self._phase = self.DeclareVectorInputPort(name="phase", size=1)
+        self._learning = learning
+        self._free_phases = frozenset(float(p) for p in free_phases)
+        self._learned = self.DeclareDiscreteState(
+            learning.initial_state() if learning is not None else np.zeros(STATE_SIZE))
+        self._arm_q = np.array(
+            [plant.GetJointByName(name, arm).position_start() for name in ARM_JOINT_NAMES])
         self._F_G = self.DeclareDiscreteState(3)
         self._F_W = self.DeclareDiscreteState(3)
         self._wrench = self.DeclareDiscreteState(6)
@@ -333,11 +360,14 @@ class ForceEstimator(LeafSystem):
         vdot_arm: np.ndarray,
         vehicle_acceleration: np.ndarray | None = None,
         tau_id_filter: Callable[[np.ndarray], np.ndarray] | None = None,
+        correction: np.ndarray | None = None,
     ) -> ForceEstimate:
         """One estimate at the plant state ``state`` (see :class:`ForceEstimate`).
 
         ``tau_id_filter``: applied to the model torques (nv,) before the subtraction (the
         system's matched lag; None for an instantaneous estimate). See the class docstring.
+        ``correction``: (6,) the model error learned in free water, subtracted from the
+        contact's share of the load torques [N m].
         """
         plant, context, forces = self._plant, self._context, self._forces
         plant.SetPositionsAndVelocities(context, state)
@@ -357,6 +387,8 @@ class ForceEstimator(LeafSystem):
         if tau_id_filter is not None:
             tau_id = tau_id_filter(tau_id)
         M_ez = np.asarray(tau_load) - tau_id[self._arm_v]
+        if correction is not None:
+            M_ez = M_ez - correction
 
         J_P = plant.CalcJacobianTranslationalVelocity(
             context, self._wrt, self._frame_G, self._p_GP, self._world, self._world
@@ -409,8 +441,19 @@ class ForceEstimator(LeafSystem):
             # The observer starts at the drives' static balance; so does this filter.
             return previous + alpha * (tau_id - previous) if started else tau_id.copy()
 
-        estimate = self.estimate(self._state.Eval(context), self._tau_load.Eval(context),
-                                 vdot_arm, vehicle_acc, tau_id_filter=matched_lag)
+        x = self._state.Eval(context)
+        learning = self._learning
+        correction = learned = None
+        if learning is not None:
+            learned = context.get_discrete_state(self._learned).get_value()
+            v_arm = x[self._plant.num_positions() + self._arm_v]
+            correction = learning.correction(learned, v_arm)
+        estimate = self.estimate(x, self._tau_load.Eval(context), vdot_arm, vehicle_acc,
+                                 tau_id_filter=matched_lag, correction=correction)
+        if (learning is not None and self._phase.HasValue(context)
+                and self._phase.Eval(context)[0] in self._free_phases):
+            state.set_value(self._learned, learning.learn(
+                learned, estimate.M_ez + correction, x[self._arm_q], v_arm, started))
         if self._F_setpoint.HasValue(context):
             F_predicted = context.get_discrete_state(self._F_predicted).get_value()
             F_predicted = F_predicted + self._setpoint_alpha * (

@@ -44,9 +44,11 @@ __all__ = [
 ]
 
 
-TrajectoryState = namedview("TrajectoryState", ["phase_number", "tau_s"])
-"""Names of the (2,) discrete state: the number of the current phase in the plan (−1: WAIT,
-no plan yet) and the time spent in it τ [s]."""
+TrajectoryState = namedview("TrajectoryState", ["phase_number", "tau_s", "aborted",
+                                                 "abort_tau_s"])
+"""Names of the (4,) discrete state: the number of the current phase in the plan (−1: WAIT,
+no plan yet), the time spent in it τ [s], whether the plan was aborted (0/1: then the
+phase and τ stay where the abort found them) and the time since the abort [s]."""
 
 
 def _state(phase_number: int, tau_s: float) -> np.ndarray:
@@ -163,6 +165,12 @@ class ToolTrajectorySource(LeafSystem):
       joint_move (9,)         [active (0/1), λ, dλ/dt, q_end (6)]: during a joint-space
                               transit the arm goes q_start + λ (q_end − q_start), q_start
                               being where the move found it [-, -, 1/s, rad]
+    Input ports:
+      force_reached (1,)      the force loop's "set force established" (PRESS waits on it)
+      planned_paths           the paths (abstract; only without ``paths`` given)
+      abort (1,)              > 0.5: abort the plan (the safety monitor): the tool backs
+                              off along −a by ``retract_distance_m`` from where it is,
+                              with no force, and holds (optional)
     """
 
     def __init__(
@@ -203,6 +211,7 @@ class ToolTrajectorySource(LeafSystem):
         self._period = self._config.update_period_s
 
         self._force_reached = self.DeclareVectorInputPort(name="force_reached", size=1)
+        self._abort = self.DeclareVectorInputPort(name="abort", size=1)
         self._planned_paths = None
         if self._dynamic:
             self._planned_paths = self.DeclareAbstractInputPort(
@@ -300,6 +309,17 @@ class ToolTrajectorySource(LeafSystem):
         state = TrajectoryState(context.get_discrete_state(self._state_index).get_value())
         k, tau = int(state.phase_number), float(state.tau_s)
         _, plan = self._paths_and_plan(context)
+        if state.aborted > 0.5:
+            aborted = TrajectoryState(state[:].copy())
+            aborted.abort_tau_s += self._period
+            discrete_state.set_value(self._state_index, aborted[:])
+            return
+        if (k >= 0 and plan[k].phase != Phase.DONE and self._abort.HasValue(context)
+                and self._abort.Eval(context)[0] > 0.5):
+            aborted = TrajectoryState(state[:].copy())
+            aborted.aborted = 1.0
+            discrete_state.set_value(self._state_index, aborted[:])
+            return
         if k < 0:
             if plan:
                 discrete_state.set_value(self._state_index, _state(0, 0.0))
@@ -330,7 +350,30 @@ class ToolTrajectorySource(LeafSystem):
     def _evaluate_in(self, context: Context) -> _Sample:
         state = TrajectoryState(context.get_discrete_state(self._state_index).get_value())
         paths, plan = self._paths_and_plan(context)
-        return self.evaluate(int(state.phase_number), float(state.tau_s), paths, plan)
+        sample = self.evaluate(int(state.phase_number), float(state.tau_s), paths, plan)
+        if state.aborted > 0.5:
+            return self._retracting(sample, float(state.abort_tau_s))
+        return sample
+
+    def abort_retract_duration_s(self) -> float:
+        """How long the retract after an abort takes [s]."""
+        config = self._config
+        return config.retract_distance_m / config.approach_speed_mps + config.move_ramp_s
+
+    def _retracting(self, at_abort: _Sample, tau: float) -> _Sample:
+        """The safe retract after an abort: from the pose the abort found, back along −a by
+        ``retract_distance_m`` (a quintic in time), no force; then a hold (DONE)."""
+        duration = self.abort_retract_duration_s()
+        x = min(tau / duration, 1.0)
+        lam = x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+        lam_dot = 30.0 * x * x * (1.0 - x) ** 2 / duration if x < 1.0 else 0.0
+        a = at_abort.a_W
+        d = self._config.retract_distance_m
+        X0 = at_abort.X_WG
+        X = RigidTransform(X0.rotation(), X0.translation() - lam * d * a)
+        V = np.concatenate([np.zeros(3), -lam_dot * d * a])
+        phase = Phase.RETRACT if x < 1.0 else Phase.DONE
+        return _Sample(X, V, 0.0, a, at_abort.s_m, int(phase), at_abort.path_index)
 
     def evaluate(self, k: int, tau: float, paths=None, plan=None) -> _Sample:
         """Outputs in phase number k after τ seconds in it (pure; used by the ports)."""

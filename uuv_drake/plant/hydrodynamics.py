@@ -207,6 +207,11 @@ class HydrodynamicWrenches(LeafSystem):
             "vehicle_hydro_wrench_V", BasicVector(6), self._calc_vehicle_wrench,
             prerequisites_of_calc={self._step.ticket()})
 
+    @property
+    def model(self) -> HydrodynamicModel:
+        """The parameters its force law uses (vehicle first)."""
+        return self._model
+
     # -- per-step computations -----------------------------------------------------------
 
     def _calc_step(self, context, value):

@@ -51,6 +51,11 @@ class ThrusterConfig:
     """Rotor speed limit (commands are clipped to ±this) [rev/s]."""
     max_thrust_N: float = param(150.0, "N", gt=0, warn_above=5000.0)
     """Thrust magnitude limit [N]."""
+    failed_thruster: str = param("")
+    """A thruster (one of ``frame_names``) whose motor stops at ``failure_time_s``: its
+    rotor spins down with the rotor lag and gives no thrust from then on ("": none)."""
+    failure_time_s: float = param(0.0, "s", ge=0)
+    """When ``failed_thruster`` fails [s]."""
 
 
 def thrust_from_rotor_speed(n, config: ThrusterConfig) -> np.ndarray:
@@ -191,7 +196,19 @@ class Thrusters(Diagram):
             PropellerInfo(body.index(), _X_BP(frame.GetFixedPoseInBodyFrame()),
                           thrust_ratio=1.0, moment_ratio=0.0)
             for frame in frames]))
-        builder.Connect(command_limit.get_output_port(), rotor.get_input_port())
+        command = command_limit.get_output_port()
+        if config.failed_thruster:
+            # The failed motor gets no drive from failure_time_s on (C++, no Python).
+            index = list(config.frame_names).index(config.failed_thruster)
+            t = symbolic.Variable("t")
+            commands = symbolic.MakeVectorVariable(n, "u")
+            gated = [commands[i] * symbolic.if_then_else(t >= config.failure_time_s, 0.0, 1.0)
+                     if i == index else commands[i] + 0.0 for i in range(n)]
+            failure = builder.AddNamedSystem("failure", SymbolicVectorSystem(
+                time=t, input=commands, output=gated))
+            builder.Connect(command, failure.get_input_port())
+            command = failure.get_output_port()
+        builder.Connect(command, rotor.get_input_port())
         builder.Connect(rotor.get_output_port(), curve.get_input_port())
         builder.Connect(curve.get_output_port(), propellers.get_command_input_port())
         builder.ExportInput(command_limit.get_input_port(), "rotor_speed_commands")

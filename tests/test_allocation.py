@@ -83,3 +83,20 @@ def test_thrust_limits_from_the_thruster_config():
     n = config.max_rotor_speed_rps
     np.testing.assert_allclose(T_max, min(config.max_thrust_N, config.k_forward_N_per_rps2 * n**2))
     np.testing.assert_allclose(T_min, -min(config.max_thrust_N, config.k_reverse_N_per_rps2 * n**2))
+
+
+def test_without_a_failed_thruster_it_gives_nothing_and_the_rest_do_their_best(allocator):
+    failed = np.zeros(allocator.B.shape[1], dtype=bool)
+    failed[2] = True
+    reduced = allocator.without(failed)
+    wrench = allocator.B @ np.array([10.0, -5.0, 8.0, 3.0, -2.0, 6.0])
+    T = reduced.thrusts(wrench)
+    assert T[2] == 0.0
+    # The best the other five can do: least squares over them (the QP's weights aside,
+    # no worse than the plain least-squares residual by much).
+    others = np.delete(allocator.B, 2, axis=1)
+    best = np.linalg.lstsq(others, wrench, rcond=None)[0]
+    residual = np.linalg.norm(allocator.B @ T - wrench)
+    assert residual <= 1.5 * np.linalg.norm(others @ best - wrench) + 1e-6
+    assert residual < np.linalg.norm(allocator.B @ np.where(failed, 0.0, allocator.thrusts(
+        wrench)) - wrench)  # better than just dropping the failed one's share

@@ -68,7 +68,10 @@ def test_a_thruster_that_does_not_turn_is_failed_after_its_time():
     monitor, context, simulator, _ = _monitor(0, 0.0, 0.0, commands, rotor)
     simulator.AdvanceTo(0.4)
     assert _events(monitor, context)[2] == -1.0
+    assert not monitor.GetOutputPort("thruster_failed").Eval(context).any()
     simulator.AdvanceTo(0.6)
     assert _events(monitor, context)[2] == pytest.approx(0.5, abs=0.005)
+    np.testing.assert_array_equal(monitor.GetOutputPort("thruster_failed").Eval(context),
+                                  [0, 0, 0, 0, 1, 0])
     assert safety_events(_events(monitor, context)) == [
         {"time_s": _events(monitor, context)[2], "kind": "thruster_failure", "action": "retract"}]

@@ -530,6 +530,8 @@ def add_safety_monitor(builder: DiagramBuilder, scenario, systems: Systems) -> L
     builder.Connect(systems.thrusters.GetOutputPort("rotor_speed"),
                     monitor.GetInputPort("rotor_speed"))
     builder.Connect(monitor.GetOutputPort("abort"), trajectory.GetInputPort("abort"))
+    builder.Connect(monitor.GetOutputPort("thruster_failed"),
+                    systems.stabiliser.GetInputPort("thruster_failed"))
     log = LogVectorOutput(monitor.GetOutputPort("events"), builder,
                           scenario.output.log_period_s)
     log.set_name("log_safety_events")

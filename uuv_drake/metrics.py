@@ -294,8 +294,10 @@ def paths_block(diagram, scenario, logs, context, series: ContactSeries | None =
                 100 * np.sqrt(np.mean(est_error ** 2)) / np.mean(np.abs(series.normal_N[contact])))
             if len(est_error) else float("nan"),
             length_m=float(smooth.length_m),
-            completed=bool(np.any((series.path_index == k) & (series.phase > int(Phase.RUN))
-                                  & (series.phase != int(Phase.WAIT)))),
+            # The run reached the path's end (an abort's retract is not a completion).
+            completed=bool(np.any((series.path_index == k) & np.isin(
+                series.phase, [int(Phase.DWELL), int(Phase.RELEASE)]))
+                or float(np.max(series.s_m[run])) >= smooth.length_m - 1e-3),
         )
         blocks.append(block)
     return blocks

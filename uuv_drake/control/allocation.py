@@ -188,6 +188,14 @@ class ThrustAllocator:
         """Wrench B T (6,) that the thrusts put on the vehicle."""
         return self.B @ thrusts
 
+    def without(self, failed: np.ndarray, config: AllocationConfig | None = None
+                ) -> "ThrustAllocator":
+        """The allocator for the thrusters left when those flagged in ``failed`` (n,) give
+        nothing (their limits zero: the QP spreads the wrench over the others)."""
+        failed = np.asarray(failed, dtype=bool)
+        return ThrustAllocator(self.B, np.where(failed, 0.0, self.thrust_min_N),
+                               np.where(failed, 0.0, self.thrust_max_N), config)
+
 
 def thrust_limits_N(thruster_config, num_thrusters: int) -> tuple[np.ndarray, np.ndarray]:
     """(T_min, T_max) per thruster [N] from ThrusterConfig: the thrust limit or what the

@@ -13,7 +13,8 @@ thrusters report) and raises its ``abort`` output, latched, on the first of:
   of its commanded rotor speed for ``thruster_fault_time_s`` (a rotor lag is 0.1 s).
 
 The trajectory (``abort`` input) then backs the tool off along the surface normal and
-holds; the stabiliser goes on holding station. ``events`` gives the time of each kind
+holds; the stabiliser goes on holding station, with a failed thruster left out of its
+allocation (``thruster_failed``). ``events`` gives the time of each kind
 (−1: did not happen); metrics.json lists them as ``safety_events``.
 """
 
@@ -64,6 +65,8 @@ class SafetyMonitor(LeafSystem):
       rotor_speed (n,)          what the thrusters report [rev/s] (optional)
     Output ports:
       abort (1,)                1 once any event has happened
+      thruster_failed (n,)      1 for each thruster found failed (for the stabiliser's
+                                allocation, which then spreads the wrench over the rest)
       events (3,)               the time of each of ``EVENT_KINDS`` [s] (−1: none)
     """
 
@@ -90,6 +93,12 @@ class SafetyMonitor(LeafSystem):
             "abort", 1, lambda c, out: out.SetFromVector(c.get_discrete_state(self._x).value()[:1]),
             prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort(
+            "thruster_failed", num_thrusters,
+            lambda c, out: out.SetFromVector(
+                (c.get_discrete_state(self._x).value()[7:] >= config.thruster_fault_time_s)
+                .astype(float)),
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
             "events", 3, lambda c, out: out.SetFromVector(c.get_discrete_state(self._x).value()[1:4]),
             prerequisites_of_calc={self.xd_ticket()})
 
@@ -113,7 +122,9 @@ class SafetyMonitor(LeafSystem):
             rotor = self._rotor.Eval(context)
             silent = (np.abs(command) > 3.0 * self._dead_band) & (
                 np.abs(rotor) < 0.2 * np.abs(command))
-            x[7:] = np.where(silent, x[7:] + dt, 0.0)
+            # A failed thruster stays failed (its timer keeps counting).
+            failed_before = x[7:] >= config.thruster_fault_time_s
+            x[7:] = np.where(silent | failed_before, x[7:] + dt, 0.0)
             failed = bool(np.any(x[7:] >= config.thruster_fault_time_s))
         happened = (x[4] >= max(config.contact_lost_time_s, dt),
                     x[5] >= max(config.overforce_time_s, dt), failed)

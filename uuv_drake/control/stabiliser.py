@@ -164,6 +164,9 @@ class VehicleStabiliser(LeafSystem):
         self._pose_error = self.DeclareVectorInputPort("pose_error_V", WRENCH_SIZE)
         self._velocity = self.DeclareVectorInputPort("V_V_measured", WRENCH_SIZE)
         self._arm_wrench = self.DeclareVectorInputPort("wrench_arm_on_vehicle_C", WRENCH_SIZE)
+        n = allocator.B.shape[1]
+        self._failed = self.DeclareVectorInputPort("thruster_failed", n)
+        self._allocators = {(False,) * n: allocator}
 
         self._integral = self.DeclareDiscreteState(WRENCH_SIZE)
         self._wrench = self.DeclareDiscreteState(self._trim)
@@ -202,12 +205,19 @@ class VehicleStabiliser(LeafSystem):
         if self._config.feedforward and self._arm_wrench.HasValue(context):
             arm = self._arm_wrench.Eval(context)
             wrench = wrench - arm
-        thrust, saturated = self._allocator.allocate(wrench)
+        allocator = self._allocator
+        if self._failed.HasValue(context):
+            failed = tuple(bool(f > 0.5) for f in self._failed.Eval(context))
+            if failed not in self._allocators:
+                self._allocators[failed] = allocator.without(np.array(failed),
+                                                             self._config.allocation)
+            allocator = self._allocators[failed]
+        thrust, saturated = allocator.allocate(wrench)
         rotor = np.asarray(self._to_rotor(thrust), dtype=float)
         lead = self._lead_s
         change = arm - context.get_discrete_state(self._arm_previous).value()
         if lead > 0.0 and np.any(change != 0.0):
-            before = np.asarray(self._to_rotor(self._allocator.thrusts(wrench + change)))
+            before = np.asarray(self._to_rotor(allocator.thrusts(wrench + change)))
             rotor = rotor + (lead / self._period_s) * (rotor - before)
         # Anti-windup (2): no integration while the thrusters cannot deliver.
         if saturated:

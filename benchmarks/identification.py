@@ -21,12 +21,21 @@ the barrel's nearest surface along the optical axis (the stand-off); the centroi
 is printed as well. A trial succeeds when the pose is accepted by verification and lies
 within 1 % of the centroid range and 2° (modulo the barrel's symmetry).
 
-Usage: python benchmarks/identification.py [--quick] [--out DIR] [--seeds N]
+4. the real Kinect-class scene (``table_scene_mug_stereo_textured.pcd``, 640×480, NaNs):
+   the mug cut out of it (table removed, clustered) is the model, a cloud, moved by the
+   test's rigid transforms; one identification each (target ≤ 300 ms) and Open3D's FPFH +
+   RANSAC + ICP on the whole scene, in the same run, and the speed ratio (target ≥ 9×).
+
+Times are wall-clock medians; the CPU time of this process and the load average are
+printed beside them (on a shared machine the wall time includes the others' work).
+
+Usage: python benchmarks/identification.py [--quick] [--out DIR] [--seeds N] [--scene PCD]
 """
 
 import argparse
 import csv
 import dataclasses
+import os
 import time
 from pathlib import Path
 
@@ -87,6 +96,80 @@ def errors(X_CO_est: np.ndarray, X_CO_true: RigidTransform, symmetry) -> tuple[f
     return p, r
 
 
+REAL_SCENE = Path(__file__).parents[1].parent / "shared" / "data" / "table_scene_mug_stereo_textured.pcd"
+REAL_TRANSFORMS = [  # (rotation vector [rad], shift [m]): those of tests/test_identify_cli.py
+    ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]), ([0.0, 0.0, np.pi], [0.5, 0.0, 0.0]),
+    ([np.pi, 0.0, 0.0], [0.0, 0.3, -0.4]), ([0.0, np.pi / 2, 0.0], [-0.2, 0.2, 0.2]),
+    ([0.6, -0.8, 0.0], [0.1, -0.4, 0.25]), ([1.2, 1.2, 1.2], [0.3, 0.3, -0.2]),
+    ([-2.0, 0.5, 1.0], [-0.4, 0.1, 0.25]), ([0.3, -2.5, 1.5], [0.0, -0.2, -0.45]),
+    ([2.2, 1.8, -0.4], [0.25, -0.1, 0.1]),
+]  # fmt: skip
+REAL_SUCCESS_POSITION_M = 2e-3
+REAL_SUCCESS_ROTATION_DEG = 0.5
+REAL_BASELINE_VOXEL_M = 0.005
+"""Open3D's tutorial pipeline at a voxel of 1/40 of the mug's size (its 5 cm default is
+for room-sized scenes)."""
+TARGET_REAL_MS = 300.0
+TARGET_BARREL_MS = 100.0
+TARGET_RATIO = 9.0
+
+
+def timed(f):
+    """(f(), wall ms, CPU ms of this process)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = f()
+    return out, 1e3 * (time.perf_counter() - t0), 1e3 * (time.process_time() - c0)
+
+
+def real_scene(path: Path, repeats: int) -> float | None:
+    """Item 4; returns our median time [ms] (None when the scene file is missing)."""
+    from uuv_drake.perception.api import identify
+    from uuv_drake.perception.io import load_scene
+    from uuv_drake.perception.segmentation import scene_clusters
+
+    if not path.exists():
+        print(f"\n(real scene not found at {path}; skipped)")
+        return None
+    scene = load_scene(path)
+    mug = scene_clusters(scene.points)[0]
+    print(f"\n== real scene {path.name}: {scene.grid.shape[1]}x{scene.grid.shape[0]}, "
+          f"{len(scene.points)} finite points; model: the mug cut out of it ({len(mug)} points, "
+          f"a cloud), {len(REAL_TRANSFORMS)} rigid transforms ==")
+    ours, base, ok_ours, ok_base, cpu = [], [], 0, 0, []
+    for rotvec, shift in REAL_TRANSFORMS:
+        R = Rotation.from_rotvec(rotvec).as_matrix()
+        model = mug @ R.T + np.asarray(shift)
+        X_true = np.eye(4)
+        X_true[:3, :3], X_true[:3, 3] = R.T, -R.T @ np.asarray(shift)
+        for _ in range(repeats):
+            result, wall, c = timed(lambda: identify(model, scene))  # noqa: B023
+            ours.append(wall)
+            cpu.append(c)
+        p = np.linalg.norm(result.pose[:3, 3] - X_true[:3, 3])
+        r = rotation_error_deg(result.pose[:3, :3], X_true[:3, :3])
+        good = result.accepted and not result.ambiguous and p <= REAL_SUCCESS_POSITION_M and (
+            r <= REAL_SUCCESS_ROTATION_DEG)
+        ok_ours += bool(good)
+        X, _, _, ms = open3d_baseline_register(model, scene.points, voxel_m=REAL_BASELINE_VOXEL_M)
+        base.append(ms)
+        pb = np.linalg.norm(X[:3, 3] - X_true[:3, 3])
+        rb = rotation_error_deg(X[:3, :3], X_true[:3, :3])
+        ok_base += bool(pb <= REAL_SUCCESS_POSITION_M and rb <= REAL_SUCCESS_ROTATION_DEG)
+        print(f"  rotation {np.degrees(np.linalg.norm(rotvec)):5.1f} deg: ours "
+              f"{'accepted' if result.accepted else 'REJECTED'} ambiguous={result.ambiguous} "
+              f"{1e3 * p:5.2f} mm {r:5.2f} deg Q {1e3 * result.Q_m:.2f} mm (threshold "
+              f"{1e3 * result.threshold_m:.2f} mm at {result.range_m:.2f} m)  {wall:4.0f} ms | "
+              f"Open3D {1e3 * pb:8.1f} mm {rb:6.1f} deg {ms:5.0f} ms")
+    n = len(REAL_TRANSFORMS)
+    ratio = np.median(base) / np.median(ours)
+    print(f"real scene: ours {ok_ours}/{n} right and accepted, median {np.median(ours):.0f} ms "
+          f"wall ({np.median(cpu):.0f} ms CPU; target <= {TARGET_REAL_MS:.0f} ms); Open3D "
+          f"FPFH+RANSAC+ICP {ok_base}/{n} within {1e3 * REAL_SUCCESS_POSITION_M:.0f} mm / "
+          f"{REAL_SUCCESS_ROTATION_DEG} deg, median {np.median(base):.0f} ms; "
+          f"speed ratio {ratio:.1f}x (target >= {TARGET_RATIO:.0f}x)")
+    return float(np.median(ours))
+
+
 def targets(model, config, camera) -> None:
     """Items 1 and 2: time and error of one identification at 1 m."""
     symmetry = SYMMETRY_OF_KIND["barrel"]
@@ -98,17 +181,26 @@ def targets(model, config, camera) -> None:
     for label, scale in (("noise only", 0.0), ("scale error 0.3 %", camera.scale_error)):
         cam = dataclasses.replace(camera, scale_error=scale)
         cloud = stereo_cloud(depth, cam, np.random.default_rng(0))
-        times, result = [], None
+        times, cpu, result = [], [], None
         for _ in range(TIMING_REPEATS):
-            result = identify_cloud(cloud, model, config, cam)
-            times.append(result.time_ms)
+            result, wall, c = timed(lambda: identify_cloud(cloud, model, config, cam))  # noqa: B023
+            times.append(wall)
+            cpu.append(c)
         p, r = errors(result.X_CO.GetAsMatrix4(), X_CO, symmetry)
         print(f"{label:18s}: accepted={result.accepted}  position {1e3 * p:6.2f} mm "
               f"({100 * p / range_m:.3f} % of range)  rotation {r:.3f} deg  "
               f"Q {1e3 * result.Q_m:.2f} mm (threshold {1e3 * result.threshold_m:.2f})  "
-              f"time median {np.median(times):.0f} ms, min {np.min(times):.0f} ms")
-    print("targets: <= 100 ms; noise only <= 1 mm and <= 0.2 deg; with scale error "
-          "<= 0.5 % of range")
+              f"time median {np.median(times):.0f} ms, min {np.min(times):.0f} ms "
+              f"({np.median(cpu):.0f} ms CPU)")
+        if scale == 0.0:
+            points = cloud.reshape(-1, 3).astype(np.float64)
+            segment = segment_object(points[np.isfinite(points).all(axis=1)], model.extents_m,
+                                     config.registration)  # fmt: skip
+            _, _, _, base_ms = open3d_baseline_register(model.prepared.points, segment.points)
+            print(f"{'':18s}  Open3D FPFH+RANSAC+ICP on the segmented barrel: {base_ms:.0f} ms, "
+                  f"speed ratio {base_ms / np.median(times):.1f}x")
+    print(f"targets: <= {TARGET_BARREL_MS:.0f} ms; noise only <= 1 mm and <= 0.2 deg; with scale "
+          "error <= 0.5 % of range")
 
 
 def sweep(model, config, camera, ranges, n_seeds) -> list[dict]:
@@ -214,7 +306,13 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="2 ranges x 3 seeds")
     parser.add_argument("--seeds", type=int, default=None)
     parser.add_argument("--out", type=Path, default=Path("out/benchmarks/identification"))
+    parser.add_argument("--scene", type=Path, default=REAL_SCENE, help="the real table scene")
+    parser.add_argument("--real-only", action="store_true",
+                        help="items 1 and 4 only (the two timing targets), no sweep")
     args = parser.parse_args()
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} "
+          "CPUs (wall times include other processes' work)")
+    real_scene(args.scene, TIMING_REPEATS if not args.quick else 1)
     camera = StereoCameraConfig()
     config = IdentifierParams()
     t0 = time.perf_counter()
@@ -222,6 +320,8 @@ def main() -> None:
     print(f"model preparation {1e3 * (time.perf_counter() - t0):.0f} ms "
           f"({len(model.prepared.points)} points, {len(model.prepared.starts)} starts)")
     targets(model, config, camera)
+    if args.real_only:
+        return
     ranges = QUICK_RANGES_M if args.quick else RANGES_M
     n_seeds = args.seeds or (QUICK_SEEDS if args.quick else SEEDS)
     print(f"\n== {len(ranges)} ranges x {n_seeds} seeds x random orientations "

@@ -199,3 +199,150 @@ def test_help_documents_the_exit_status_and_json_contract(capsys):
     for needle in ("exit status", "0  the object was found", "1  it was not", "2  bad input",
                    "exactly one JSON document", '{"error": MESSAGE}', "uuv-drake: error:"):  # fmt: skip
         assert needle in out, needle
+
+
+# The real Kinect-class scene (issue 22): the mug cut out of it is the model, a point cloud.
+
+MUG_TRANSFORMS = [  # (rotation vector [rad], shift [m]) of the model against the scene
+    ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
+    ([0.0, 0.0, np.pi], [0.5, 0.0, 0.0]),  # 180° about the optical axis
+    ([np.pi, 0.0, 0.0], [0.0, 0.3, -0.4]),  # 180°: upside down
+    ([0.0, np.pi / 2, 0.0], [-0.2, 0.2, 0.2]),
+    ([0.6, -0.8, 0.0], [0.1, -0.4, 0.25]),  # 57°
+    ([1.2, 1.2, 1.2], [0.3, 0.3, -0.2]),  # 119°
+    ([-2.0, 0.5, 1.0], [-0.4, 0.1, 0.25]),  # 131°
+    ([0.3, -2.5, 1.5], [0.0, -0.2, -0.45]),  # 168°
+    ([2.2, 1.8, -0.4], [0.25, -0.1, 0.1]),  # 164°
+]
+MUG_MAX_POSITION_ERROR_M = 2e-3
+MUG_MAX_ROTATION_ERROR_DEG = 0.5
+real_scan = pytest.mark.skipif(not MUG_SCAN.exists(), reason=f"real scan not at {MUG_SCAN}")
+
+
+def _without(scene, points: np.ndarray):
+    """The organised scene with the pixels within 1 cm of ``points`` emptied (NaN)."""
+    from scipy.spatial import cKDTree
+
+    from uuv_drake.perception.io import SceneCloud
+
+    grid = scene.grid.copy()
+    flat = grid.reshape(-1, 3)
+    d, _ = cKDTree(points).query(np.nan_to_num(flat, nan=1e3), distance_upper_bound=0.01)
+    flat[np.isfinite(d)] = np.nan
+    return SceneCloud(flat[np.isfinite(flat).all(axis=1)], grid, "edited", scene.viewpoint)
+
+
+@pytest.fixture(scope="module")
+def table_scene():
+    from uuv_drake.perception.io import load_scene
+    from uuv_drake.perception.segmentation import scene_clusters
+
+    scene = load_scene(MUG_SCAN)
+    clusters = scene_clusters(scene.points)  # the table removed, clustered
+    mug = clusters[0]  # the nearest object, on the table 0.76 m from the camera
+    assert 0.7 < np.linalg.norm(mug.mean(axis=0)) < 0.8 and 10_000 < len(mug) < 20_000
+    return scene, mug, clusters[1:]
+
+
+def _moved(points: np.ndarray, rotvec, shift):
+    """The points moved by (R, t), and the true X_SM that maps them back into the scene."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_rotvec(rotvec).as_matrix()
+    X_SM = np.eye(4)
+    X_SM[:3, :3], X_SM[:3, 3] = R.T, -R.T @ np.asarray(shift)
+    return points @ R.T + shift, X_SM
+
+
+@real_scan
+@pytest.mark.parametrize("rotvec,shift", MUG_TRANSFORMS)
+def test_mug_cloud_model_found_in_the_real_scene(table_scene, rotvec, shift):
+    from uuv_drake.perception.symmetry import rotation_error_deg
+
+    scene, mug, _ = table_scene
+    model, X_true = _moved(mug, rotvec, shift)
+    result = api.identify(model, scene)
+    assert result.accepted, result.reason
+    assert not result.ambiguous, result.candidates
+    assert np.linalg.norm(result.pose[:3, 3] - X_true[:3, 3]) <= MUG_MAX_POSITION_ERROR_M
+    assert rotation_error_deg(result.pose[:3, :3], X_true[:3, :3]) <= MUG_MAX_ROTATION_ERROR_DEG
+    assert result.camera_source == "PCD VIEWPOINT"
+    assert 0.7 < result.range_m < 0.8 and 0 < result.Q_m <= result.threshold_m
+
+
+@real_scan
+def test_mug_model_rejected_in_the_scene_without_the_mug(table_scene):
+    scene, mug, _ = table_scene
+    result = api.identify(_moved(mug, [0.3, 0.2, 0.1], [0.1, 0, 0])[0], _without(scene, mug))
+    assert not result.accepted
+    assert result.reason
+
+
+@real_scan
+def test_other_object_as_model_rejected_on_the_mug(table_scene):
+    """Another object of the scene (13 × 13 × 6 cm, 2.4 m away) as the model, removed from
+    the scene: the mug is the cluster of about its size, and the verification says no."""
+    from uuv_drake.perception.clouds import principal_extents
+
+    scene, mug, others = table_scene
+    size = principal_extents(mug)[:2]
+    other = min(others, key=lambda c: np.abs(np.log(principal_extents(c)[:2] / size)).sum())
+    assert np.linalg.norm(other.mean(axis=0) - mug.mean(axis=0)) > 1.0
+    result = api.identify(other, _without(scene, other))
+    assert not result.accepted
+    assert "rays" in result.reason or "not verifiable" in result.reason, result.reason
+
+
+@real_scan
+def test_the_camera_position_is_used(table_scene):
+    """The same scan with the camera said to be behind the table: the check rays and the
+    hidden points come from there, and the pose no longer verifies."""
+    scene, mug, _ = table_scene
+    result = api.identify(mug, scene, camera_position=[0.0, 0.0, 3.0])
+    assert result.camera_source == "given" and result.camera_position.tolist() == [0, 0, 3]
+    assert not result.accepted
+
+
+@real_scan
+def test_cli_identifies_a_pcd_cloud_model_with_camera_option(table_scene, tmp_path, capfd):
+    _, mug, _ = table_scene
+    model, X_true = _moved(mug, [0.0, 0.0, np.pi], [0.5, 0.0, 0.0])
+    header = (
+        "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+        f"WIDTH {len(model)}\nHEIGHT 1\nPOINTS {len(model)}\nDATA binary\n"
+    )
+    (tmp_path / "mug.pcd").write_bytes(header.encode() + model.astype("<f4").tobytes())
+    args = ["identify", "--model", str(tmp_path / "mug.pcd"), "--scene", str(MUG_SCAN)]
+    assert main([*args, "--camera", "0,0,0", "--json"]) == 0
+    answer = json.loads(capfd.readouterr().out)
+    assert answer["accepted"] is True and answer["ambiguous"] is False
+    assert answer["camera_source"] == "given" and answer["camera_position"] == [0, 0, 0]
+    assert np.linalg.norm(np.asarray(answer["pose"])[:3, 3] - X_true[:3, 3]) < 2e-3
+    assert answer["threshold_m"] > 0 and 0.7 < answer["range_m"] < 0.8
+    assert main(args) == 0
+    out = capfd.readouterr().out
+    assert "(PCD VIEWPOINT)" in out and "threshold" in out and "range 0.7" in out
+
+
+@real_scan
+@pytest.mark.slow
+def test_true_accepts_on_the_real_scene_at_least_99_percent(table_scene):
+    """100 random rigid transforms (any rotation, shifts ≤ 0.5 m) of the mug model."""
+    from scipy.spatial.transform import Rotation
+
+    from uuv_drake.perception.symmetry import rotation_error_deg
+
+    scene, mug, _ = table_scene
+    rng = np.random.default_rng(22)
+    good = 0
+    for _ in range(100):
+        rotvec = Rotation.random(random_state=rng.integers(2**31)).as_rotvec()
+        model, X_true = _moved(mug, rotvec, rng.uniform(-0.5, 0.5, 3) / np.sqrt(3))
+        result = api.identify(model, scene)
+        good += bool(
+            result.accepted and not result.ambiguous
+            and np.linalg.norm(result.pose[:3, 3] - X_true[:3, 3]) <= MUG_MAX_POSITION_ERROR_M
+            and rotation_error_deg(result.pose[:3, :3], X_true[:3, :3])
+            <= MUG_MAX_ROTATION_ERROR_DEG
+        )  # fmt: skip
+    assert good >= 99

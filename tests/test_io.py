@@ -295,3 +295,19 @@ def test_degenerate_models_are_bad_input(tmp_path):
     with pytest.raises(InputDataError) as e:
         load_model(TriangleSurface(flat, np.array([[0, 1, 2]]), "O"))
     assert "zero-area" in _one_line_error(e)
+
+
+def test_pcd_viewpoint_is_the_camera_pose(tmp_path):
+    grid = _cloud(300).reshape(15, 20, 3)
+    header = _pcd_header(300, 20, 15, "ascii").replace("VIEWPOINT 0 0 0 1 0 0 0",
+                                                       "VIEWPOINT 0.1 -0.2 0.3 1 0 0 0")
+    (tmp_path / "v.pcd").write_text(header + "".join(f"{x} {y} {z}\n" for x, y, z in
+                                                     grid.reshape(-1, 3)))  # fmt: skip
+    assert load_scene(tmp_path / "v.pcd").viewpoint[:3].tolist() == [0.1, -0.2, 0.3]
+    np.savetxt(tmp_path / "s.xyz", grid.reshape(-1, 3))
+    assert load_scene(tmp_path / "s.xyz").viewpoint is None
+    bad = header.replace("VIEWPOINT 0.1 -0.2 0.3 1 0 0 0", "VIEWPOINT 0.1 nope")
+    (tmp_path / "bad.pcd").write_text(bad + "0 0 1\n" * 300)
+    with pytest.raises(InputDataError) as e:
+        load_scene(tmp_path / "bad.pcd")
+    assert "VIEWPOINT" in _one_line_error(e) and "bad.pcd is unreadable" in str(e.value)

@@ -106,3 +106,47 @@ def test_open3d_baseline_runs(barrel):
     _, grid = in_view_scan(surface, np.random.default_rng(2), width=320, height=180)
     X, fitness, _, ms = reg.open3d_baseline_register(model.points, finite(grid))
     assert X.shape == (4, 4) and 0.0 <= fitness <= 1.0 and ms > 0
+
+
+@pytest.fixture(scope="module")
+def barrel_on_seabed():
+    X = np.eye(4)
+    X[:3, 3] = [0.0, 0.1, 1.0]
+    return X, plane_mesh([0.0, 0.4, 1.0], [0.0, -1.0, -0.3])
+
+
+def test_symmetric_object_without_its_symmetry_is_ambiguous(barrel, barrel_on_seabed):
+    """The barrel without its declared symmetry: turns about its axis fit and verify alike,
+    so the answer is ambiguous with the candidates; declared, it is one pose."""
+    surface, _, _ = barrel
+    X, seabed = barrel_on_seabed
+    grid = scan(merge([surface.transformed(X, "C"), seabed]), np.random.default_rng(1),
+                width=640, height=360)  # fmt: skip
+    plain = identify(surface, grid)
+    assert plain.accepted and plain.ambiguous, plain.candidates
+    assert sum(c["accepted"] for c in plain.candidates) >= 2
+    assert "ambiguous" in plain.reason
+    declared = identify(surface, grid, symmetry=sym.BARREL_SYMMETRY)
+    assert declared.accepted and not declared.ambiguous
+
+
+def test_near_symmetric_object_resolved_by_the_verification(barrel, barrel_on_seabed):
+    """A barrel with a knob on the side facing the camera: the pose turned 180° about the
+    axis fits almost as well (the knob is a few % of the points) but does not verify."""
+    from _synthetic import box_mesh
+
+    from uuv_drake.geometry import TriangleSurface
+
+    surface, _, _ = barrel
+    X, seabed = barrel_on_seabed
+    X_knob = np.eye(4)
+    X_knob[:3, 3] = [0.2, 0.0, -0.31]  # on the barrel's −z side, toward the camera
+    both = merge([surface, box_mesh((0.12, 0.12, 0.1)).transformed(X_knob, "O")])
+    model = TriangleSurface(both.vertices, both.triangles, "O")
+    grid = scan(merge([model.transformed(X, "C"), seabed]), np.random.default_rng(1),
+                width=640, height=360)  # fmt: skip
+    result = identify(model, grid)
+    assert result.accepted and not result.ambiguous, result.candidates
+    assert len(result.candidates) >= 2 and not all(c["accepted"] for c in result.candidates)
+    assert np.linalg.norm(result.pose[:3, 3] - X[:3, 3]) < 2e-3
+    assert sym.rotation_error_deg(result.pose[:3, :3], X[:3, :3]) < 1.0

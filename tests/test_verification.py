@@ -9,9 +9,11 @@ from scipy.spatial.transform import Rotation
 
 from uuv_drake.geometry import TriangleSurface
 from uuv_drake.perception import verification as ver
+from uuv_drake.perception.io import ModelParams, sample_surface
 
 N_POSES = 34  # × 6 cases = 204 randomized trials
 SCAN_W, SCAN_H = 240, 135
+CLOUD_MODEL_SPACING_M = 0.005  # the model as a cloud at about a scan's density
 
 
 def test_ray_triangle_hand_computed():
@@ -75,10 +77,13 @@ def test_grid_triangulation_cuts_depth_jumps():
 
 @pytest.fixture(scope="module")
 def trials():
-    """204 randomized trials: correct, 3 cm off, 10° off, a box, object removed, 40 % occluded."""
+    """204 randomized trials: correct, 3 cm off, 10° off, a box, object removed, 40 % occluded;
+    and 68 with the model given as a cloud (correct, 10° off)."""
     barrel, box = barrel_mesh(), box_mesh()
     rng = np.random.default_rng(7)
-    out = {k: [] for k in ("correct", "shift", "rotation", "box", "removed", "occluded")}
+    out = {k: [] for k in ("correct", "shift", "rotation", "box", "removed", "occluded",
+                           "cloud_correct", "cloud_rotation")}  # fmt: skip
+    cloud, _ = sample_surface(barrel, ModelParams(spacing_m=CLOUD_MODEL_SPACING_M))
     for _ in range(N_POSES):
         X, _ = in_view_scan(barrel, rng, max_shift_m=0.3, width=80, height=45)
         background = plane_mesh(X[:3, 3] + [0, 0, 0.6], rng.normal(size=3) * 0.3 + [0, 0, -1])
@@ -89,6 +94,12 @@ def trials():
 
         def check(scan_surface, X_model):
             return ver.verify(scan_surface, barrel.transformed(X_model, "C"))
+
+        def check_cloud(scan_surface, X_model):
+            """The model as a cloud (no faces): its camera-side re-gridding is the surface."""
+            points = cloud @ X_model[:3, :3].T + X_model[:3, 3]
+            return ver.verify(scan_surface, ver.triangulate_unorganised(points),
+                              center=points.mean(axis=0))  # fmt: skip
 
         scene = tri([obj, background])
         out["correct"].append(check(scene, X))
@@ -103,6 +114,8 @@ def trials():
             @ X[:3, :3]
         )
         out["rotation"].append(check(scene, X_rot))
+        out["cloud_correct"].append(check_cloud(scene, X))
+        out["cloud_rotation"].append(check_cloud(scene, X_rot))
         out["box"].append(check(tri([box.transformed(X, "C"), background]), X))
         out["removed"].append(check(tri([background]), X))
         grid = scan(merge([obj, background]), rng, width=SCAN_W, height=SCAN_H)
@@ -116,12 +129,12 @@ def trials():
 
 def test_zero_false_accepts_over_200_trials(trials):
     assert sum(len(v) for v in trials.values()) >= 200
-    for case in ("shift", "rotation", "box", "removed"):
+    for case in ("shift", "rotation", "box", "removed", "cloud_rotation"):
         accepted = [r for r in trials[case] if r.accepted]
         assert not accepted, (case, [r.Q_m for r in accepted])
 
 
 def test_correct_pose_accepted_also_under_40_percent_occlusion(trials):
-    for case in ("correct", "occluded"):
+    for case in ("correct", "occluded", "cloud_correct"):
         rejected = [r.reason for r in trials[case] if not r.accepted]
         assert not rejected, (case, rejected)

@@ -55,6 +55,10 @@ class IdentificationParams:
     max_scan_grid_cells: int = 40000
     """The cropped scan grid is strided down to about this many cells before triangulation:
     check rays need the surface, not every pixel of it."""
+    max_threshold_fraction: float = 0.05
+    """A pose is verified only when the threshold is at most this fraction of the model's
+    diameter: farther away the sensor's depth noise (the threshold grows with range²) lets
+    any surface of about the object's size pass, a wall as well as a mug."""
     ambiguity_fitness_margin: float = 0.05
     """Distinct poses (not equal modulo the declared symmetry) whose registration fitness is
     within this of the best one are compared by the verification …"""
@@ -306,6 +310,15 @@ def _verified(reg, model_cloud, prepared, scene_cloud, segment, camera, params
                camera=params.camera)
     result.Q_m, result.accepted, result.reason = v.Q_m, v.accepted, v.reason
     result.threshold_m, result.hit_fraction = v.threshold_m, v.hit_fraction
+    limit = params.max_threshold_fraction * prepared.diameter_m
+    if v.threshold_m > limit:
+        result.accepted = False
+        result.reason = (
+            f"not verifiable at {range_m:.2f} m: the depth noise there sets a "
+            f"{v.threshold_m * 1e3:.1f} mm threshold, over {limit * 1e3:.1f} mm "
+            f"({params.max_threshold_fraction:.0%} of the model's {prepared.diameter_m:.2f} m); "
+            "scan closer"
+        )
     return result
 
 

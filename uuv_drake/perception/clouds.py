@@ -159,7 +159,7 @@ class CameraPixels:
     """
 
     def __init__(self, points: np.ndarray, camera_position: np.ndarray, pixel_rad: float | None,
-                 pixel_factor: float):
+                 points_per_pixel: float):
         from scipy.spatial import cKDTree
 
         P = np.asarray(points, dtype=np.float64)
@@ -170,35 +170,51 @@ class CameraPixels:
         L = (P - S) @ np.stack([x_axis, np.cross(z_axis, x_axis), z_axis], 1)
         self.front = L[:, 2] > 0
         L = L[self.front]
+        image = L[:, :2] / L[:, 2:]  # tangent-plane coordinates [rad]
         if pixel_rad is None:
-            sample = L[:: max(1, len(L) // _SPACING_SAMPLE)]  # the median needs no more
-            d, _ = cKDTree(L).query(sample, k=2)
-            pixel_rad = pixel_factor * float(np.median(d[:, 1] / sample[:, 2]))
-        u = np.floor(L[:, 0] / L[:, 2] / pixel_rad).astype(np.int64)
-        v = np.floor(L[:, 1] / L[:, 2] / pixel_rad).astype(np.int64)
-        u -= u.min()
-        v -= v.min()
-        self.shape = (int(v.max()) + 1, int(u.max()) + 1)
-        self.flat = v * self.shape[1] + u
+            # The image density from the distance to the k-th neighbour (k ≈ π r_k² ρ): right
+            # for a scan's grid-like sampling and a mesh's random one alike.
+            sample = image[:: max(1, len(image) // _SPACING_SAMPLE)]
+            k = min(_DENSITY_NEIGHBOURS, len(image) - 1)
+            r_k = cKDTree(image).query(sample, k=k + 1)[0][:, k]
+            area_per_point = np.pi * float(np.median(r_k)) ** 2 / k
+            pixel_rad = float(np.sqrt(points_per_pixel * area_per_point))
+        uv = np.floor(image / pixel_rad).astype(np.int64)
+        uv -= uv.min(axis=0)
+        self.shape = (int(uv[:, 1].max()) + 1, int(uv[:, 0].max()) + 1)
+        self.flat = uv[:, 1] * self.shape[1] + uv[:, 0]
         self.range_m = np.linalg.norm(L, axis=1)
         self.pixel_rad = float(pixel_rad)
 
 
 _SPACING_SAMPLE = 2000
-"""Points whose nearest-neighbour spacing gives a cloud's median spacing."""
+"""Points whose neighbour distances give a cloud's image density."""
+_DENSITY_NEIGHBOURS = 6
 
 
-def camera_pixels(points, camera_position, pixel_rad=None, pixel_factor: float = 1.5):
-    """``CameraPixels`` of a cloud: pixel_rad default pixel_factor × the median
-    nearest-neighbour spacing over range."""
-    return CameraPixels(points, camera_position, pixel_rad, pixel_factor)
+def camera_pixels(points, camera_position, pixel_rad=None, points_per_pixel: float = 3.0):
+    """``CameraPixels`` of a cloud: pixel_rad default the size at which a pixel holds
+    points_per_pixel of the cloud's points on average."""
+    return CameraPixels(points, camera_position, pixel_rad, points_per_pixel)
 
 
-def zbuffer_front(pixels: CameraPixels, depth_pixels: float) -> np.ndarray:
+def zbuffer_front(pixels: CameraPixels, depth_pixels: float, splat_pixels: int = 1
+                  ) -> np.ndarray:
     """Mask (over the binned points) of those within depth_pixels pixel footprints behind
-    their pixel's nearest point: what the camera sees of a cloud (a z-buffer)."""
-    nearest = np.full(pixels.shape[0] * pixels.shape[1], np.inf)
-    np.minimum.at(nearest, pixels.flat, pixels.range_m)
+    the nearest point at their pixel: what the camera sees of a cloud (a z-buffer).
+
+    Each point is splatted over the (2 splat_pixels + 1)² pixels around its own, so that a
+    front surface sampled sparser than the pixels still covers them all: a back point whose
+    pixel no front point fell into is hidden all the same.
+    """
+    rows, cols = pixels.shape
+    r, c = np.divmod(pixels.flat, cols)
+    nearest = np.full(rows * cols, np.inf)
+    for dr in range(-splat_pixels, splat_pixels + 1):
+        for dc in range(-splat_pixels, splat_pixels + 1):
+            rr, cc = r + dr, c + dc
+            inside = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+            np.minimum.at(nearest, rr[inside] * cols + cc[inside], pixels.range_m[inside])
     slack = depth_pixels * pixels.pixel_rad * pixels.range_m
     return pixels.range_m <= nearest[pixels.flat] + slack
 

@@ -118,9 +118,9 @@ class RegistrationParams:
     coarse_max_scene_points: int = param(150, "", ge=1)
     """The coarse scene cloud is strided down to this many points: the multi-start needs
     the object's shape, not its detail."""
-    coarse_prune_after_iterations: int = param(1, "", ge=0)
+    coarse_prune_after_iterations: int = param(2, "", ge=0)
     """After this many coarse iterations only the ``coarse_keep_starts`` fittest starts go on."""
-    coarse_keep_starts: int = param(10, "", ge=1)
+    coarse_keep_starts: int = param(20, "", ge=1)
     fine_max_correspondence_m: float = param(0.03, "m", gt=0)
     """First fine ICP correspondence distance [m]."""
     final_max_correspondence_m: float = param(0.01, "m", gt=0)
@@ -131,9 +131,9 @@ class RegistrationParams:
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
     normal_neighbours: int = param(20, "", ge=3)
     """A cloud model's normals: PCA over this many nearest points of the cloud."""
-    zbuffer_pixel_factor: float = param(2.0, "", gt=0)
-    """Visibility of a cloud model (unsigned normals): z-buffer pixels of this many median
-    point spacings …"""
+    zbuffer_points_per_pixel: float = param(3.0, "", gt=0)
+    """Visibility of a cloud model (unsigned normals): z-buffer pixels holding this many of
+    its points on average …"""
     zbuffer_depth_pixels: float = param(3.0, "", ge=0)
     """… a point seen when within this many pixel footprints behind its pixel's nearest."""
     # Segmentation.
@@ -527,7 +527,7 @@ def _visible(D, N, camera, normals_oriented, params) -> np.ndarray:
     if not normals_oriented:
         from uuv_drake.perception.clouds import camera_pixels, zbuffer_front
 
-        pixels = camera_pixels(D, camera, pixel_factor=params.zbuffer_pixel_factor)
+        pixels = camera_pixels(D, camera, points_per_pixel=params.zbuffer_points_per_pixel)
         visible = np.zeros(len(D), bool)
         visible[np.flatnonzero(pixels.front)[zbuffer_front(pixels, params.zbuffer_depth_pixels)]] = True
         return visible

@@ -22,7 +22,7 @@ from uuv_drake.perception.clouds import (
 )
 from uuv_drake.perception.registration import RegistrationParams, scaled_lengths
 
-__all__ = ["SegmentationResult", "on_planes", "segment_object"]
+__all__ = ["SegmentationResult", "on_planes", "scene_clusters", "segment_object"]
 
 
 @dataclasses.dataclass
@@ -145,3 +145,23 @@ def segment_object(
         candidates.append(box[np.isfinite(dist) & ~on_planes(box, planes, plane_distance)])
     plane = planes[0] if planes else None
     return SegmentationResult(candidates[0], plane, n_clusters, ranked[0][3], planes, candidates)
+
+
+def scene_clusters(scene_points: np.ndarray, *, plane_distance_m: float = 0.01,
+                   eps_m: float = 0.02, min_points: int = 10, min_cluster_points: int = 500,
+                   seed: int = 0) -> list[np.ndarray]:
+    """The objects of a scan, nearest first: what a user does to cut a reference model out
+    of a scan (the dominant plane removed by RANSAC, the rest clustered by DBSCAN at eps_m;
+    clusters of fewer than min_cluster_points dropped).  Lengths in metres."""
+    import open3d as o3d
+
+    P = finite_points(scene_points, "scene cloud")
+    o3d.utility.random.seed(seed)
+    _, table = open3d_cloud(P).segment_plane(
+        distance_threshold=plane_distance_m, ransac_n=3, num_iterations=500
+    )
+    rest = np.delete(P, np.asarray(table, dtype=int), axis=0)
+    labels = np.asarray(open3d_cloud(rest).cluster_dbscan(eps=eps_m, min_points=min_points))
+    clusters = [rest[labels == k] for k in range(labels.max() + 1)]
+    big = [c for c in clusters if len(c) >= min_cluster_points]
+    return sorted(big, key=lambda c: float(np.linalg.norm(c.mean(axis=0))))

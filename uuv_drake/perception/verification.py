@@ -64,9 +64,10 @@ class VerificationParams:
     """A grid triangle is kept when its edges are shorter than this many pixel footprints
     (depth discontinuities — object edges, flying pixels — are longer)."""
     # Re-gridding of unorganised clouds (a model given as a cloud, a scan without its grid).
-    regrid_pixel_factor: float = param(1.5, "", gt=0)
-    """Pixel of the re-gridded image, in median nearest-neighbour spacings: wide enough
-    that the cloud's irregular spacing leaves few empty pixels."""
+    regrid_points_per_pixel: float = param(5.0, "", gt=0)
+    """Pixel of the re-gridded image: it holds this many of the cloud's points on average …"""
+    regrid_fill_passes: int = param(2, "", ge=0)
+    """… and the passes that fill the pixels its irregular spacing left empty."""
     zbuffer_depth_pixels: float = param(3.0, "", ge=0)
     """A point counts for its pixel when within this many pixel footprints behind the
     pixel's nearest point; the rest is hidden behind it."""
@@ -205,11 +206,13 @@ def triangulate_unorganised(
     """Triangulate an unorganised cloud by re-gridding it as the camera sees it.
 
     Points are projected onto an image plane of the camera at ``camera_position`` looking at
-    the cloud's centroid and binned into pixels of angular size ``pixel_rad`` (default:
-    ``regrid_pixel_factor`` × the median nearest-neighbour spacing over depth).  Each pixel
-    keeps the points within ``zbuffer_depth_pixels`` pixel footprints of its nearest one (a
-    z-buffer: what lies behind, the far wall of a cup seen through its rim, is hidden) and
-    their mean is the pixel's point; the grid is then triangulated (``grid_triangulate``).
+    the cloud's centroid.  A point is seen when within ``zbuffer_depth_pixels`` pixel
+    footprints of the nearest point around its pixel (a splatted z-buffer at
+    pixels of ``regrid_points_per_pixel`` of the cloud's points: what lies
+    behind, a closed model's far side or the far wall of a cup seen through its rim, is
+    hidden).  The points seen are binned into pixels of angular size ``pixel_rad`` (default:
+    as many of the points seen), averaged per pixel, the holes of
+    irregular sampling filled, and the grid triangulated (``grid_triangulate``).
     This is the surface eq. (2) casts onto for a model given as a cloud, and for a scan
     without its grid.
     """
@@ -218,16 +221,40 @@ def triangulate_unorganised(
     params = params or VerificationParams()
     P = np.asarray(points, dtype=np.float64)
     S = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
-    pixels = camera_pixels(P, S, pixel_rad, params.regrid_pixel_factor)
-    seen = zbuffer_front(pixels, params.zbuffer_depth_pixels)
-    flat, P = pixels.flat[seen], P[pixels.front][seen]
+    # What the camera sees first (a splatted z-buffer), then the grid at the density of
+    # that: a closed model's far side doubles the cloud's density but is not the surface.
+    pixels = camera_pixels(P, S, None, params.regrid_points_per_pixel)
+    P = P[pixels.front][zbuffer_front(pixels, params.zbuffer_depth_pixels)]
+    pixels = camera_pixels(P, S, pixel_rad, params.regrid_points_per_pixel)
+    flat = pixels.flat
     n_pixels = pixels.shape[0] * pixels.shape[1]
     sums = np.zeros((n_pixels, 3))
     np.add.at(sums, flat, P)
     counts = np.bincount(flat, minlength=n_pixels)
     with np.errstate(invalid="ignore", divide="ignore"):
         grid = (sums / counts[:, None]).reshape(*pixels.shape, 3)
+    for _ in range(params.regrid_fill_passes):
+        grid = _fill_holes(grid)
     return grid_triangulate(grid, params, frame=frame)
+
+
+def _fill_holes(grid: np.ndarray) -> np.ndarray:
+    """Empty pixels with at least 3 of their 4 neighbours filled get the neighbours' mean:
+    a cloud's irregular spacing leaves such holes where the surface has none (a real gap,
+    a silhouette, leaves more empty neighbours; grid_triangulate cuts what spans a jump)."""
+    valid = np.isfinite(grid).all(axis=-1)
+    padded = np.pad(np.where(valid[..., None], grid, 0.0), ((1, 1), (1, 1), (0, 0)))
+    known = np.pad(valid, 1)
+    total = np.zeros_like(grid)
+    count = np.zeros(valid.shape)
+    for dr, dc in ((0, 1), (2, 1), (1, 0), (1, 2)):
+        window = (slice(dr, dr + valid.shape[0]), slice(dc, dc + valid.shape[1]))
+        total += padded[window]
+        count += known[window]
+    fill = ~valid & (count >= 3)
+    out = grid.copy()
+    out[fill] = total[fill] / count[fill, None]
+    return out
 
 
 def check_path(

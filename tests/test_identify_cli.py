@@ -295,12 +295,27 @@ def test_other_object_as_model_rejected_on_the_mug(table_scene):
 
 @real_scan
 def test_the_camera_position_is_used(table_scene):
-    """The same scan with the camera said to be behind the table: the check rays and the
-    hidden points come from there, and the pose no longer verifies."""
+    """The scan moved by a rigid transform T (its camera now at T's shift): with that camera
+    position given, the mug is found at T · X_SM, 0.76 m from it, and verified."""
+    from scipy.spatial.transform import Rotation
+
+    from uuv_drake.perception.io import SceneCloud
+    from uuv_drake.perception.symmetry import rotation_error_deg
+
     scene, mug, _ = table_scene
-    result = api.identify(mug, scene, camera_position=[0.0, 0.0, 3.0])
-    assert result.camera_source == "given" and result.camera_position.tolist() == [0, 0, 3]
-    assert not result.accepted
+    X_true = api.identify(mug, scene).pose
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec([0.3, -0.4, 0.2]).as_matrix()
+    T[:3, 3] = [0.4, -0.3, 1.5]
+    grid = scene.grid @ T[:3, :3].T + T[:3, 3]
+    moved = SceneCloud(grid[np.isfinite(grid).all(axis=-1)], grid, "moved")
+    result = api.identify(mug, moved, camera_position=T[:3, 3])
+    assert result.camera_source == "given" and np.allclose(result.camera_position, T[:3, 3])
+    assert result.accepted, result.reason
+    assert 0.7 < result.range_m < 0.8  # from the camera given, not from the origin
+    X = T @ X_true
+    assert np.linalg.norm(result.pose[:3, 3] - X[:3, 3]) <= MUG_MAX_POSITION_ERROR_M
+    assert rotation_error_deg(result.pose[:3, :3], X[:3, :3]) <= MUG_MAX_ROTATION_ERROR_DEG
 
 
 @real_scan

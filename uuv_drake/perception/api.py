@@ -183,9 +183,12 @@ def identify(
 
     model: a mesh or cloud file path, a TriangleSurface, or an (M, 3) array; scene: a cloud
     file path (PLY, PCD, XYZ), an (N, 3) array, or an organised (H, W, 3) grid, in metres.
-    camera_position: S in scene coordinates; default the origin (a camera's cloud is in its
-    own frame).  Raises InputDataError on bad input; a missing or unverified object is
-    answered with accepted=False and a reason.
+    camera_position: S in scene coordinates; default a PCD scene's VIEWPOINT, else the origin
+    (a camera's cloud is in its own frame).  The clusters of the model's size are tried
+    best size match first until one verifies; near-equal distinct poses are compared by the
+    verification (``ambiguous`` when it cannot tell them apart).  Raises InputDataError on
+    bad input; a missing or unverified object is answered with accepted=False and a reason.
+    See docs/identification.md.
     """
     params = params or IdentificationParams()
     params.registration.seed = seed
@@ -212,7 +215,8 @@ def identify(
     except IdentificationError as exc:
         return not_found(str(exc))
     first = None
-    for points in segment.candidates:
+    for i in range(len(segment.clusters)):
+        points = segment.object_points(i)
         try:
             registration = register(prepared, points, camera, params=params.registration)
         except IdentificationError as exc:
@@ -226,8 +230,8 @@ def identify(
             break
     else:
         result = first
-        if len(segment.candidates) > 1:
-            result.reason += (f" (the best of {len(segment.candidates)} clusters of the model's "
+        if len(segment.clusters) > 1:
+            result.reason += (f" (the best of {len(segment.clusters)} clusters of the model's "
                               "size; none verified)")  # fmt: skip
     result.camera_position, result.camera_source = camera, camera_source
     result.time_ms = 1e3 * (time.perf_counter() - t0)

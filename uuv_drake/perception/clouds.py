@@ -174,10 +174,12 @@ class CameraPixels:
         if pixel_rad is None:
             # The image density from the distance to the k-th neighbour (k ≈ π r_k² ρ): right
             # for a scan's grid-like sampling and a mesh's random one alike.
-            sample = image[:: max(1, len(image) // _SPACING_SAMPLE)]
-            k = min(_DENSITY_NEIGHBOURS, len(image) - 1)
-            r_k = cKDTree(image).query(sample, k=k + 1)[0][:, k]
-            area_per_point = np.pi * float(np.median(r_k)) ** 2 / k
+            # Both on an even subsample (its density is the cloud's × its fraction q).
+            stride = max(1, len(image) // _DENSITY_SAMPLE)
+            sample = image[::stride]
+            k = min(_DENSITY_NEIGHBOURS, len(sample) - 1)
+            r_k = cKDTree(sample).query(sample, k=k + 1)[0][:, k]
+            area_per_point = np.pi * float(np.median(r_k)) ** 2 / k * len(sample) / len(image)
             pixel_rad = float(np.sqrt(points_per_pixel * area_per_point))
         uv = np.floor(image / pixel_rad).astype(np.int64)
         uv -= uv.min(axis=0)
@@ -187,7 +189,7 @@ class CameraPixels:
         self.pixel_rad = float(pixel_rad)
 
 
-_SPACING_SAMPLE = 2000
+_DENSITY_SAMPLE = 3000
 """Points whose neighbour distances give a cloud's image density."""
 _DENSITY_NEIGHBOURS = 6
 
@@ -251,7 +253,7 @@ def batch_icp(
     c = target.mean(axis=0)
     active = np.arange(len(X))
     for it in range(iterations + 1):
-        Y = np.einsum("sij,nj->sni", X[active, :3, :3], source) + X[active, None, :3, 3]
+        Y = source @ X[active, :3, :3].transpose(0, 2, 1) + X[active, None, :3, 3]
         d, idx = tree.query(Y.reshape(-1, 3), distance_upper_bound=max_correspondence_m)
         d, idx = d.reshape(len(active), -1), idx.reshape(len(active), -1)
         ok = np.isfinite(d)
@@ -263,11 +265,12 @@ def batch_icp(
             active, Y, idx, ok = active[best], Y[best], idx[best], ok[best]
         idx = np.where(ok, idx, 0)
         n = target_normals[idx]
-        r = np.einsum("sni,sni->sn", Y - target[idx], n) * ok
+        r = ((Y - target[idx]) * n).sum(axis=-1) * ok
         A = np.concatenate([np.cross(Y - c, n), n], axis=-1) * ok[..., None]
-        H = np.einsum("sni,snj->sij", A, A) + 1e-12 * np.eye(6)
-        xi = np.linalg.solve(H, -np.einsum("sni,sn->si", A, r)[..., None])[..., 0]
-        X[active] = np.einsum("sij,sjk->sik", _twist_to_transform(xi, c), X[active])
+        At = A.transpose(0, 2, 1)
+        H = At @ A + 1e-12 * np.eye(6)
+        xi = np.linalg.solve(H, -(At @ r[..., None]))[..., 0]
+        X[active] = _twist_to_transform(xi, c) @ X[active]
     final = np.full(len(X), np.nan)
     rmse = np.full(len(X), np.nan)
     final[active] = fitness

@@ -129,7 +129,7 @@ class RegistrationParams:
     icp_relative_tolerance: float = param(1e-5, "", ge=0)
     hpr_radius_factor: float = param(100.0, "", gt=0)
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
-    normal_neighbours: int = param(20, "", ge=3)
+    normal_neighbours: int = param(12, "", ge=3)
     """A cloud model's normals: PCA over this many nearest points of the cloud."""
     zbuffer_points_per_pixel: float = param(3.0, "", gt=0)
     """Visibility of a cloud model (unsigned normals): z-buffer pixels holding this many of
@@ -140,7 +140,7 @@ class RegistrationParams:
     plane_distance_m: float = param(0.015, "m", gt=0)
     """RANSAC inlier distance of the seabed/table plane [m]."""
     plane_ransac_iterations: int = param(300, "", ge=1)
-    plane_ransac_max_points: int = param(3000, "", ge=3)
+    plane_ransac_max_points: int = param(1500, "", ge=3)
     """RANSAC runs on an even subsample of this many coarse points (inliers on all)."""
     max_planes: int = param(3, "", ge=0)
     """At most this many large planes are removed (a table, the floor and a wall behind)."""

@@ -38,9 +38,18 @@ class SegmentationResult:
     """The chosen cluster's two largest extents over the model's."""
     planes: list = dataclasses.field(default_factory=list)
     """Every removed plane, largest first."""
-    candidates: list = dataclasses.field(default_factory=list)
-    """(K_i, 3) points of each cluster of the model's size, best size match first
-    (``candidates[0]`` is ``points``); at most ``n_candidate_clusters``."""
+    clusters: list = dataclasses.field(default_factory=list)
+    """Coarse points of each cluster of the model's size, best size match first (at most
+    ``n_candidate_clusters``); ``object_points(i)`` gives the i-th at the fine resolution."""
+    _crop: object = None
+    _cropped: dict = dataclasses.field(default_factory=dict)
+
+    def object_points(self, i: int) -> np.ndarray:
+        """(K_i, 3) points of cluster i at the fine resolution, cropped when first asked
+        (the later candidates are cut only when the earlier ones did not verify)."""
+        if i not in self._cropped:
+            self._cropped[i] = self._crop(self.clusters[i])
+        return self._cropped[i]
 
 
 def on_planes(points: np.ndarray, planes, distance_m: float) -> np.ndarray:
@@ -131,20 +140,35 @@ def segment_object(
             f"no cluster of the model's size among {n_clusters}; check the model or scan range"
         )
     ranked.sort(key=lambda r: r[0])
-    # The scene's own points near each chosen coarse cluster (and off the planes) are the
-    # object, one measured point per fine voxel.
-    from scipy.spatial import cKDTree
+    clusters = [members for _, _, members, _ in ranked[: params.n_candidate_clusters]]
+    result = SegmentationResult(
+        None, planes[0] if planes else None, n_clusters, ranked[0][3], planes, clusters,
+        _Cropper(P, params.crop_margin_voxels * coarse_voxel, planes, plane_distance,
+                 lengths.fine_voxel_m),
+    )  # fmt: skip
+    result.points = result.object_points(0)
+    return result
 
-    margin = params.crop_margin_voxels * coarse_voxel
-    candidates = []
-    for _, _, members, _ in ranked[: params.n_candidate_clusters]:
-        lo, hi = members.min(axis=0) - margin, members.max(axis=0) + margin
-        box = P[np.all((P >= lo) & (P <= hi), axis=1)]
-        box = thin_per_voxel(box, lengths.fine_voxel_m)
-        dist, _ = cKDTree(members).query(box, distance_upper_bound=margin)
-        candidates.append(box[np.isfinite(dist) & ~on_planes(box, planes, plane_distance)])
-    plane = planes[0] if planes else None
-    return SegmentationResult(candidates[0], plane, n_clusters, ranked[0][3], planes, candidates)
+
+@dataclasses.dataclass
+class _Cropper:
+    """The scene's own points near a coarse cluster (and off the planes), one measured point
+    per fine voxel: the object at the fine resolution."""
+
+    P: np.ndarray
+    margin_m: float
+    planes: list
+    plane_distance_m: float
+    fine_voxel_m: float
+
+    def __call__(self, members: np.ndarray) -> np.ndarray:
+        from scipy.spatial import cKDTree
+
+        lo, hi = members.min(axis=0) - self.margin_m, members.max(axis=0) + self.margin_m
+        box = thin_per_voxel(self.P[np.all((self.P >= lo) & (self.P <= hi), axis=1)],
+                             self.fine_voxel_m)  # fmt: skip
+        dist, _ = cKDTree(members).query(box, distance_upper_bound=self.margin_m)
+        return box[np.isfinite(dist) & ~on_planes(box, self.planes, self.plane_distance_m)]
 
 
 def scene_clusters(scene_points: np.ndarray, *, plane_distance_m: float = 0.01,

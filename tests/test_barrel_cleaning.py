@@ -63,6 +63,22 @@ def test_one_segment_is_pressed_and_cleaned(short_run):
         <= whole["whole_run_max_attitude_deviation_deg"]
 
 
+def test_the_controllers_believe_drawn_errors_and_nothing_aborted(short_run):
+    """barrel_cleaning's controllers are built from a model with errors (drawn from the
+    seed, recorded); the short run met no safety event, and its peak force stayed near
+    the setpoint."""
+    result, _ = short_run
+    block = result.metrics["controller_model"]
+    joint_friction = block["errors"]["joint_coulomb_friction"]
+    assert len(joint_friction) == 6
+    assert all(abs(e) <= 0.2 for e in joint_friction.values())
+    assert any(abs(e) > 0.01 for e in joint_friction.values())
+    assert block["current_assumed_W_mps"] == [0.0, 0.0, 0.0]
+    assert result.metrics["safety_events"] == []
+    (path,) = result.metrics["paths"]
+    assert 1.0 <= path["peak_normal_ratio"] < 1.5
+
+
 def test_outputs_are_written(short_run):
     _, out = short_run
     metrics = json.loads((out / "metrics.json").read_text())  # strict JSON (no NaN)

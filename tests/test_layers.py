@@ -12,7 +12,7 @@ LAYER = {
     "control": 2, "perception": 2,
     "planning": 3,
     "scenarios": 3.5,
-    "preflight": 4, "diagram": 4, "metrics": 4, "outputs": 4,
+    "preflight": 4, "diagram": 4, "metrics": 4, "outputs": 4, "station": 4,
     "plots": 4.5,
     "analysis": 5, "run": 5,
     "sweeps": 5.5,

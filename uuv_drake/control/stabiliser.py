@@ -190,6 +190,33 @@ class VehicleStabiliser(LeafSystem):
     def period_s(self) -> float:
         return self._period_s
 
+    @property
+    def allocator(self):
+        """The ThrustAllocator of the healthy thrusters."""
+        return self._allocator
+
+    def start_holding(self, context, wrench_command_V: np.ndarray,
+                      arm_wrench_V: np.ndarray) -> np.ndarray:
+        """Set ``context``'s state to holding station with ``wrench_command_V`` (Drake
+        order, about the CB in V) asked of the thrusters, no pose error, ``arm_wrench_V``
+        fed forward: the integral that makes it so (clamped to ``integral_limit``), the
+        thrusts and the rotor commands. Returns the rotor commands [rev/s]."""
+        ki = np.maximum(self._ki, np.finfo(float).tiny)
+        feedforward = arm_wrench_V if self._config.feedforward else np.zeros(WRENCH_SIZE)
+        integral = (self._trim - feedforward - wrench_command_V) / ki
+        limit = self._integral_limit / ki
+        integral = np.clip(integral, -limit, limit)
+        wrench = self._trim - self._ki * integral - feedforward
+        thrust, _ = self._allocator.allocate(wrench)
+        rotor = np.asarray(self._to_rotor(thrust), dtype=float)
+        state = context.get_mutable_discrete_state()
+        state.get_mutable_vector(self._integral).SetFromVector(integral)
+        state.get_mutable_vector(self._wrench).SetFromVector(wrench)
+        state.get_mutable_vector(self._thrust).SetFromVector(thrust)
+        state.get_mutable_vector(self._rotor).SetFromVector(rotor)
+        state.get_mutable_vector(self._arm_previous).SetFromVector(feedforward)
+        return rotor
+
     def _update(self, context, discrete_state):
         e = self._pose_error.Eval(context)
         nu = self._velocity.Eval(context)

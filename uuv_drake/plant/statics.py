@@ -31,7 +31,7 @@ def effective_vehicle_inertia_V(scene: Scene, context=None, hydro_model=None) ->
 
 
 def restoring_wrench_V(scene: Scene, hydro, X_WV=None, with_arm: bool = True,
-                       context=None) -> np.ndarray:
+                       context=None, current_velocity_W=None) -> np.ndarray:
     """Net weight + buoyancy wrench on the whole vehicle + arm (Drake order [m; f], about
     the CB, in V) with the vehicle at ``X_WV`` (default: its station pose), the arm at
     its initial configuration, at rest in still water. ``with_arm=False``: the hull's
@@ -42,7 +42,8 @@ def restoring_wrench_V(scene: Scene, hydro, X_WV=None, with_arm: bool = True,
     included); the hydrodynamics module supplies buoyancy and cancels the fold-in weight.
     ``hydro``: anything with the force law's ``CalcHydroWrenches`` and ``model`` (the
     scene's, or a controller's believed one); ``context``: a plant context whose inertial
-    parameters to use (default: the plant's; it is changed).
+    parameters to use (default: the plant's; it is changed). ``current_velocity_W``: the
+    water's velocity [m/s] (default still water): its drag on the bodies at rest is added.
     """
     plant = scene.plant
     context = plant.CreateDefaultContext() if context is None else context
@@ -64,8 +65,9 @@ def restoring_wrench_V(scene: Scene, hydro, X_WV=None, with_arm: bool = True,
             f = body.get_mass(context) * g_W
             force_W += f
             moment_W += np.cross(p_WBcm - p_WV, f)
+    current = np.zeros(3) if current_velocity_W is None else np.asarray(current_velocity_W)
     wrenches = hydro.CalcHydroWrenches(context, np.zeros(plant.num_velocities()),
-                                       current_velocity_W=np.zeros(3))
+                                       current_velocity_W=current)
     for params, F in zip(hydro.model.bodies, wrenches):
         body = plant.GetBodyByName(params.body_name)
         if body.model_instance() not in instances:

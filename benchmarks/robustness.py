@@ -87,7 +87,9 @@ def _table(cell: str, rows: list[dict], keys: list[str]) -> list[str]:
 
     frame = pd.DataFrame(rows)
     lines = []
-    for values, group in frame.groupby(keys, sort=False, dropna=False):
+    groups = (frame.groupby(keys, sort=False, dropna=False) if keys
+              else [((), frame)])
+    for values, group in groups:
         values = values if isinstance(values, tuple) else (values,)
         label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in zip(keys, values, strict=True))
         failed = int((group["status"] != "ok").sum())

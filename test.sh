@@ -2,6 +2,7 @@
 # The test suite: sets up .venv if needed, then pytest (slow cases excluded;
 # they run with benchmarks/run_slow.sh). "No tests ran" (exit 5) fails.
 set -euo pipefail
+export UUV_DRAKE_BROWSER=1
 source "$(cd "$(dirname "$0")" && pwd)/scripts/bootstrap.sh"
 cd "$ROOT"
 set +e

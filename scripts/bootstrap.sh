@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Creates or reuses .venv, installs uuv_drake (editable, with the test extra)
 # and the one Debian library Open3D needs. Sourced by run.sh and test.sh.
+# $UUV_DRAKE_BROWSER=1 (test.sh sets it): also Debian's chromium, the browser
+# tests/test_browser_replay.py opens recording.html in (skipped without it).
 # $PYTHON: the interpreter that creates the venv (default python3);
 # $UUV_DRAKE_VENV: the venv (default .venv), e.g. .venv312 for Python 3.12
 # (scripts/smoke_other_python.sh).
@@ -35,5 +37,14 @@ if [ ${#need[@]} -gt 0 ]; then
   fi
   "$VENV/bin/python" -c "import open3d" >/dev/null 2>&1 || {
     echo "bootstrap: open3d still fails to import; run: $VENV/bin/python -c 'import open3d'" >&2; exit 2; }
+fi
+if [ "${UUV_DRAKE_BROWSER:-0}" = "1" ] && ! command -v chromium >/dev/null 2>&1; then
+  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
+    echo "bootstrap: installing Debian's chromium (the replay's browser test)" >&2
+    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+      >/dev/null 2>&1 || echo "bootstrap: chromium did not install; the browser test is skipped" >&2
+  else
+    echo "bootstrap: no chromium (sudo apt-get install -y chromium); the browser test is skipped" >&2
+  fi
 fi
 export PATH="$VENV/bin:$PATH"

@@ -11,6 +11,10 @@ it is; any other existing path is refused before anything is simulated.
 A staging folder holds ``.uuv-drake-staging`` with its process id, so a run killed by
 SIGKILL (SIGTERM and Ctrl-C clean up at once) leaves a folder that the next run in the
 same place removes once that process is gone.
+
+The replay, ``recording.html`` (:func:`write_recording`), is Meshcat's StaticHtml of the
+run with a default view of the work, the planned paths and the tool's trace drawn in
+(docs/replay.md).
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ import signal
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from uuv_drake.errors import OutputFolderError
 
 MARKER = ".uuv-drake"
@@ -31,7 +37,7 @@ STAGING_MARKER = ".uuv-drake-staging"
 """Marker file of a staging folder (its process id)."""
 STAGING_PREFIX = ".uuv_drake_run_"
 
-__all__ = ["MARKER", "check_out_folder", "staged_out_folder"]
+__all__ = ["MARKER", "check_out_folder", "staged_out_folder", "write_recording"]
 
 
 def _foreign_entries(out: Path) -> list[str]:
@@ -177,3 +183,168 @@ def _replace(out: Path, staging: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
     else:
         staging.rename(out)
+
+
+# The replay, recording.html: Meshcat's StaticHtml of the run, opened on a view of the
+# whole work, with the planned paths and the tool's trace drawn into it.
+
+REPLAY_PREFIX = "/replay"
+"""Meshcat path of what the replay adds to the visualiser's scene (``/drake/...``)."""
+REPLAY_VIEW_FROM_W = (0.6, -1.0, 0.15)
+"""Direction from the view's target to the default camera, W (not normalised): from the
+starboard side, ahead and a little above the arm. The arm hangs under the hull: a
+camera at the hull's height or above sees the hull's flank in front of the arm, which
+is what the replay used to open on."""
+REPLAY_FRAMING_MARGIN_M = 0.4
+"""Added to the radius of the framed body origins and path points [m]: the bodies
+reach beyond their origins (the barrel's half length is 0.45 m)."""
+MESHCAT_FOV_DEG = 75.0
+"""Vertical field of view of Meshcat's default perspective camera [deg]."""
+FRAMING_STATES = 20
+"""Logged plant states whose body origins the default view frames (start to end)."""
+PLANNED_PATH_SPACING_M = 0.005
+"""Spacing of the drawn planned paths [m] (that of ``paths/*.csv``)."""
+PLANNED_PATH_RADIUS_M = 0.002
+"""Radius of the tube drawn along a planned path [m] (WebGL draws lines 1 px wide)."""
+PLANNED_PATH_LIFT_M = 0.004
+"""The planned path is drawn this far out of the surface (against the approach
+direction), over the trace that follows it within millimetres [m]."""
+TUBE_SIDES = 8
+"""Sides of the drawn tube's cross-section."""
+TRACE_SPACING_M = 0.002
+"""Least spacing of the drawn contact points [m]."""
+TRACE_LIFT_M = 0.001
+"""The trace is drawn this far out along the surface normal, above the barrel's mesh [m]."""
+TRACE_POINT_SIZE_M = 0.012
+"""Size of a drawn contact point [m]: the trace is a band about as wide as the 90 N
+contact patch, the planned path a thin line along it."""
+PLANNED_PATH_RGBA = (0.1, 0.85, 0.2, 1.0)
+TRACE_RGBA = (1.0, 0.25, 0.1, 1.0)
+
+
+def write_recording(meshcat, path: Path, diagram, logs: dict, planned=None) -> None:
+    """Write ``meshcat``'s recording to ``path`` (StaticHtml) after drawing into its scene
+    the planned tool paths (``planned``: the run's PlannedPath list) and the tool's true
+    contact points (``logs["tool_contact_W"]``, see :func:`draw_replay_overlays`), and
+    a default camera that frames the arm, the tool, the objects and the paths over the
+    whole run (the vehicle's underside, where the arm hangs, in view)."""
+    paths = {}
+    for plan in planned or []:
+        _, sampled = plan.smooth.sample(PLANNED_PATH_SPACING_M)
+        paths[plan.name] = sampled.points - PLANNED_PATH_LIFT_M * sampled.approach
+    trace = (tool_trace_points(logs["tool_contact_W"][1]) if "tool_contact_W" in logs
+             else np.zeros((0, 3)))
+    draw_replay_overlays(meshcat, paths, trace)
+    set_replay_view(meshcat, np.vstack([framing_points(diagram, logs), *paths.values()]))
+    Path(path).write_text(meshcat.StaticHtml())
+
+
+def draw_replay_overlays(meshcat, paths: dict[str, np.ndarray], trace_W: np.ndarray) -> None:
+    """Draw each of ``paths`` (name -> (N, 3) points in W) as a tube at
+    ``/replay/planned/<name>`` and the contact points ``trace_W`` (M, 3) as dots at
+    ``/replay/tool_trace`` (nothing there when M = 0)."""
+    from pydrake.geometry import Rgba
+
+    for name, points in paths.items():
+        vertices, faces = tube_mesh(points, PLANNED_PATH_RADIUS_M)
+        meshcat.SetTriangleMesh(f"{REPLAY_PREFIX}/planned/{name}",
+                                np.asfortranarray(vertices.T),
+                                np.asfortranarray(faces.T, dtype=np.int32),
+                                Rgba(*PLANNED_PATH_RGBA))
+    if len(trace_W):
+        meshcat.SetObject(f"{REPLAY_PREFIX}/tool_trace", _point_cloud(trace_W),
+                          TRACE_POINT_SIZE_M, Rgba(*TRACE_RGBA))
+
+
+def set_replay_view(meshcat, framed_W: np.ndarray) -> None:
+    """Point Meshcat's default camera at ``framed_W`` (:func:`default_view`) and hide its
+    grid, which lies in the plane z = 0, through the hull: no floor under water."""
+    camera, target = default_view(framed_W)
+    meshcat.SetCameraPose(camera, target)
+    meshcat.SetProperty("/Grid", "visible", False)
+
+
+def framing_points(diagram, logs: dict) -> np.ndarray:
+    """(N, 3) origins in W of the arm's, the tool's and the objects' bodies at
+    FRAMING_STATES logged states from the run's start to its end. The hull is left out:
+    it is 2 m long, and framed whole it would leave the arm a few pixels; the arm's base
+    is under it, so its underside and flank are in view."""
+    scene = diagram.scene
+    plant = scene.plant
+    instances = [scene.arm, *scene.objects.values()]
+    if scene.tool is not None:
+        instances.append(scene.tool)
+    bodies = [plant.get_body(index) for instance in instances
+              for index in plant.GetBodyIndices(instance)]
+    context = plant.CreateDefaultContext()
+    _, x = logs["plant_state"]
+    nq = plant.num_positions()
+    points = []
+    for k in np.unique(np.linspace(0, x.shape[1] - 1, FRAMING_STATES).round().astype(int)):
+        plant.SetPositions(context, x[:nq, k])
+        points += [plant.EvalBodyPoseInWorld(context, body).translation() for body in bodies]
+    return np.array(points)
+
+
+def default_view(points_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(camera, target) in W: the camera looks from REPLAY_VIEW_FROM_W at the centre of
+    the points' bounding box, far enough that a sphere around them (REPLAY_FRAMING_MARGIN_M
+    added to its radius) fills Meshcat's field of view."""
+    points_W = np.asarray(points_W, dtype=float).reshape(-1, 3)
+    target = 0.5 * (points_W.min(axis=0) + points_W.max(axis=0))
+    radius = np.max(np.linalg.norm(points_W - target, axis=1)) + REPLAY_FRAMING_MARGIN_M
+    direction = np.asarray(REPLAY_VIEW_FROM_W, dtype=float)
+    direction /= np.linalg.norm(direction)
+    distance = radius / np.sin(np.radians(MESHCAT_FOV_DEG) / 2)
+    return target + distance * direction, target
+
+
+def tool_trace_points(tool_contact_W: np.ndarray) -> np.ndarray:
+    """(N, 3) the logged contact points of the tool (``tool_contact_W`` (10, K), see
+    ToolContactTruth) where it touched, lifted TRACE_LIFT_M out along the surface normal,
+    each at least TRACE_SPACING_M from the one kept before it."""
+    data = np.asarray(tool_contact_W, dtype=float)
+    touching = (data[6] > 0.5) & np.all(np.isfinite(data[3:10]), axis=0)
+    points = (data[3:6] + TRACE_LIFT_M * data[7:10])[:, touching].T
+    kept = []
+    for p in points:
+        if not kept or np.linalg.norm(p - kept[-1]) >= TRACE_SPACING_M:
+            kept.append(p)
+    return np.array(kept).reshape(-1, 3)
+
+
+def tube_mesh(points: np.ndarray, radius: float, sides: int = TUBE_SIDES
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """A closed-sided tube of ``radius`` along the polyline ``points`` (N, 3): vertices
+    (N * sides, 3) and triangles (2 * (N - 1) * sides, 3), rings perpendicular to the
+    polyline (parallel-transported, so the tube does not twist)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    tangents = np.gradient(points, axis=0) if len(points) > 1 else np.array([[1.0, 0, 0]])
+    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
+    seed = np.eye(3)[np.argmin(np.abs(tangents[0]))]
+    normal = np.cross(tangents[0], seed)
+    normal /= np.linalg.norm(normal)
+    angles = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    rings = []
+    for p, t in zip(points, tangents):
+        normal -= np.dot(normal, t) * t
+        normal /= np.linalg.norm(normal)
+        binormal = np.cross(t, normal)
+        rings.append(p + radius * (np.outer(np.cos(angles), normal)
+                                   + np.outer(np.sin(angles), binormal)))
+    vertices = np.vstack(rings)
+    ring = np.arange(sides)
+    faces = []
+    for k in range(len(points) - 1):
+        a, b = k * sides + ring, k * sides + (ring + 1) % sides
+        c, d = a + sides, b + sides
+        faces += [np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)]
+    return vertices, np.vstack(faces).reshape(-1, 3)
+
+
+def _point_cloud(points_W: np.ndarray):
+    from pydrake.perception import PointCloud
+
+    cloud = PointCloud(len(points_W))
+    cloud.mutable_xyzs()[:] = points_W.T
+    return cloud

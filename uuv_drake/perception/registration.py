@@ -114,7 +114,7 @@ class RegistrationParams:
     """Coarse ICP correspondence distance, fraction of model diameter."""
     coarse_inlier_fraction: float = param(0.03, "", gt=0)
     """Inlier distance used to score starts, fraction of model diameter."""
-    coarse_iterations: int = param(12, "", ge=1)
+    coarse_iterations: int = param(8, "", ge=1)
     coarse_max_scene_points: int = param(150, "", ge=1)
     """The coarse scene cloud is strided down to this many points: the multi-start needs
     the object's shape, not its detail."""

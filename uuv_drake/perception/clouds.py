@@ -67,7 +67,9 @@ def invert_homogeneous(X: np.ndarray) -> np.ndarray:
 
 def finite_points(points, name: str) -> np.ndarray:
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    P = P[np.isfinite(P).all(axis=1)]
+    finite = np.isfinite(P).all(axis=1)
+    if not finite.all():  # a loaded scene is already finite: no copy then
+        P = P[finite]
     if len(P) == 0:
         raise InputDataError(
             f"{name} has no finite points; pass a non-empty (N, 3) cloud in metres"

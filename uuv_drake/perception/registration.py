@@ -130,7 +130,7 @@ class RegistrationParams:
     hpr_radius_factor: float = param(100.0, "", gt=0)
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
     normal_neighbours: int = param(12, "", ge=3)
-    """A cloud model's normals: PCA over this many nearest points of the cloud."""
+    """A cloud model's normals: PCA over this many nearest points of its fine cloud."""
     zbuffer_points_per_pixel: float = param(3.0, "", gt=0)
     """Visibility of a cloud model (unsigned normals): z-buffer pixels holding this many of
     its points on average …"""
@@ -382,10 +382,10 @@ def prepare_model(
         # A cloud: measured points (voxel centroids would round off its rims and edges) at
         # the scene's fine voxel (a scanned model is as noisy as the scene: its noise
         # averages out only over as many points), with normals by PCA over their nearest
-        # raw neighbours, signed away from the centroid.
+        # fine neighbours, signed away from the centroid.
         K_f = thin_per_voxel(K, lengths.fine_voxel_m)  # as dense as the scene: noise on both
         K_c = thin_per_voxel(K, params.coarse_voxel_fraction * diameter)
-        N_f, N_c = pca_normals(K, (K_f, K_c), params.normal_neighbours)
+        N_f, N_c = pca_normals(K_f, (K_f, K_c), params.normal_neighbours)
     starts = start_rotations(params.n_candidate_rotations, params.min_start_spacing_deg, symmetry)
     return PreparedModel(
         K, K_f, N_f, K_c, N_c, diameter, starts, symmetry, open3d_cloud(K_c, N_c),

@@ -76,6 +76,7 @@ class DevTools:
             ["/bin/bash", "-c", f'exec "$@" 3<&{read_end} 4>&{write_end} {read_end}<&- {write_end}>&-',
              "bash", CHROMIUM, "--headless=new", "--no-sandbox", "--remote-debugging-pipe",
              f"--user-data-dir={self._profile}", "--no-first-run", "--mute-audio",
+             "--disable-dev-shm-usage",
              "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
              f"--window-size={width},{height}", "about:blank"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -195,6 +195,10 @@ def identify(
     model_cloud = load_model(model, params=params.model)
     scene_cloud = _scene(scene, params.model.units)
     camera, camera_source = _camera(camera_position, scene_cloud)
+    # SciPy's KD-tree module takes ~1 s to import in a fresh process (the CLI's): start-up,
+    # not identification; time_ms counts from here.
+    import scipy.spatial  # noqa: F401
+
     t0 = time.perf_counter()
     prepared = prepare_model(
         model_cloud.points, model_cloud.normals, symmetry=symmetry or NO_SYMMETRY,

@@ -28,7 +28,7 @@ from pydrake.systems.analysis import Simulator
 
 from uuv_drake.diagram import make_diagram
 from uuv_drake.errors import SimulationError
-from uuv_drake.outputs import staged_out_folder
+from uuv_drake.outputs import staged_out_folder, write_recording
 from uuv_drake.preflight import preflight
 from uuv_drake.scenarios import with_overrides
 
@@ -177,7 +177,8 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
             plots.write_plots(diagram, scenario, logs, staging / "plots", comparison_logs,
                               series=extras.get("series"), planned=extras.get("planned"))
         if scenario.output.recording and viewer is not None:
-            (staging / "recording.html").write_text(viewer.StaticHtml())
+            write_recording(viewer, staging / "recording.html", diagram, logs,
+                            extras.get("planned"))
         if scenario.output.diagram_svg:
             write_diagram_svg(diagram, staging / "diagram.svg")
         shutil.rmtree(staging / "meshes", ignore_errors=True)

@@ -49,6 +49,21 @@ def test_lost_contact_while_running_aborts_after_its_time():
     assert _events(monitor, context)[0] == t_lost
 
 
+def test_a_press_starting_from_zero_setpoint_is_not_an_overforce():
+    """The press ramps the setpoint up from 0 N: a few newtons of estimate then are far
+    above 1.5 x the setpoint, but under the floor."""
+    monitor, context, simulator, F = _monitor(2, 3.0, 0.0)
+    setpoint = monitor.GetInputPort("force_setpoint_N")
+    for k in range(1, 50):
+        setpoint.FixValue(context, [0.02 * k])
+        F.GetMutableData().set_value((3.0 + 0.02 * k) * A)
+        simulator.AdvanceTo(0.004 * k)
+    assert monitor.GetOutputPort("abort").Eval(context)[0] == 0.0
+    F.GetMutableData().set_value(31.0 * A)  # above 1.5 x the 20 N floor
+    simulator.AdvanceTo(0.3)
+    assert monitor.GetOutputPort("abort").Eval(context)[0] == 1.0
+
+
 def test_overforce_counts_against_the_contacts_largest_setpoint():
     # Releasing from 90 N: the setpoint falls faster than the force; no over-force.
     monitor, context, simulator, F = _monitor(5, 80.0, 90.0)

@@ -7,8 +7,8 @@ thrusters report) and raises its ``abort`` output, latched, on the first of:
 * **contact lost**: while a path runs, the estimated force along the approach axis stays
   under ``contact_lost_fraction`` of the setpoint for ``contact_lost_time_s``;
 * **over-force**: in contact (PRESS, RUN, DWELL, RELEASE) the estimated force along the
-  axis stays above ``overforce_ratio`` times the largest setpoint of this contact for
-  ``overforce_time_s``;
+  axis stays above ``overforce_ratio`` times the largest setpoint of this contact (or
+  ``overforce_floor_N``, whichever is larger) for ``overforce_time_s``;
 * **thruster failure**: a thruster commanded beyond its dead band reports under a fifth
   of its commanded rotor speed for ``thruster_fault_time_s`` (a rotor lag is 0.1 s).
 
@@ -43,6 +43,10 @@ class SafetyConfig:
     """Over-force: above this times the contact's largest setpoint [-]."""
     overforce_time_s: float = param(0.02, "s", ge=0)
     """... held this long [s]."""
+    overforce_floor_N: float = param(20.0, "N", ge=0)
+    """The over-force limit is never under ``overforce_ratio`` times this: at the start of
+    a press the setpoint ramps up from zero, and the estimate's noise alone would pass
+    1.5 times a setpoint of a few newtons [N]."""
     thruster_fault_time_s: float = param(0.5, "s", gt=0)
     """A thruster is failed when it reports under 20 % of its commanded rotor speed for
     this long [s]."""
@@ -114,7 +118,8 @@ class SafetyMonitor(LeafSystem):
         x[6] = max(x[6], setpoint) if in_contact else 0.0
         low = phase == _RUN and setpoint > 0.0 and force < config.contact_lost_fraction * setpoint
         x[4] = x[4] + dt if low else 0.0
-        over = in_contact and x[6] > 0.0 and force > config.overforce_ratio * x[6]
+        over = in_contact and force > config.overforce_ratio * max(
+            x[6], config.overforce_floor_N)
         x[5] = x[5] + dt if over else 0.0
         failed = False
         if self._commands.HasValue(context) and self._rotor.HasValue(context):

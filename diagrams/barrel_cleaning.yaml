@@ -90,3 +90,5 @@ paths:
     tool_envelope: scan
 output:
   transient_s: 0.0
+  # 20 replay frames a second: recording.html of the 150 s run stays under 10 MB.
+  publish_period_s: 0.05

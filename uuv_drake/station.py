@@ -54,18 +54,18 @@ def _station_command_V(diagram, scenario, stabiliser) -> np.ndarray:
 
 
 def _arm_feedforward_V(diagram, stabiliser, context) -> np.ndarray:
-    """What the stabiliser's feed-forward input holds once the start's first estimates are
-    in: the force estimator's arm wrench at the initial state (its output starts at zero
-    until its first update), else whatever is connected (a disturbance), else zero."""
+    """What the stabiliser's feed-forward input holds on a vehicle that has been holding
+    station: the force estimator's arm wrench with the arm at rest in free water and its
+    tare learnt (the contact's share of the load torques zero: what remains is the arm's
+    weight and buoyancy as the controllers believe them); else whatever is connected (a
+    disturbance), else zero. (At t = 0 the estimator's output and the observer's are
+    still their initial values: an estimate from them would be the wrong steady state.)"""
     systems = diagram.systems
     estimator = systems.force_estimator
     if estimator is not None:
-        estimator_context = estimator.GetMyContextFromRoot(context)
-        observer = systems.torque_observer
-        tau_load = observer.GetOutputPort("tau_load_observed").Eval(
-            observer.GetMyContextFromRoot(context))
-        state = estimator.GetInputPort("state").Eval(estimator_context)
-        return estimator.estimate(state, tau_load, np.zeros(6)).wrench_arm_on_vehicle_C
+        state = estimator.GetInputPort("state").Eval(estimator.GetMyContextFromRoot(context))
+        model_share = -estimator.estimate(state, np.zeros(6), np.zeros(6)).M_ez
+        return estimator.estimate(state, model_share, np.zeros(6)).wrench_arm_on_vehicle_C
     port = stabiliser.GetInputPort("wrench_arm_on_vehicle_C")
     stabiliser_context = stabiliser.GetMyContextFromRoot(context)
     if port.HasValue(stabiliser_context):

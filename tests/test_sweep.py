@@ -127,8 +127,10 @@ def test_cli_on_one_worker_and_api_on_two_give_the_same_table_and_keep_a_failed_
     assert not (out / "runs" / "4" / "metrics.json").exists()
     deviation = one["vehicle.max_position_deviation_mm"]
     assert deviation.isna().tolist() == [False] * 4 + [True] * 2
-    # The overrides reached the runs: a stronger current, a larger deviation; seeds differ.
-    assert deviation[2:4].min() > deviation[0:2].max()
+    # The overrides reached the runs: a stronger current, more thrust to hold station
+    # against its drag (the runs start on station, so not a larger deviation); seeds differ.
+    thrust = one["thrusters.mean_abs_thrust_N"]
+    assert thrust[2:4].min() > thrust[0:2].max()
     assert deviation[0] != deviation[1]
     assert one["sim.sim_s"][:4].tolist() == [1.0] * 4
 

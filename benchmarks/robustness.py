@@ -47,15 +47,19 @@ RIG = ["paths=[{name: longitudinal, kind: barrel_longitudinal, segment_forces_N:
        "trajectory.start_stop_ramp_s=1.0", "duration_s=32.0"]
 
 
-def _worst(row, pattern: str) -> float:
-    values = [v for k, v in row.items() if k.startswith("paths.") and k.endswith(pattern)
-              and isinstance(v, int | float) and np.isfinite(v)]
+def _paths_values(row, suffix: str) -> list[float]:
+    """The finite values of every ``paths.*<suffix>`` column of one run."""
+    return [v for k, v in row.items() if k.startswith("paths.") and k.endswith(suffix)
+            and isinstance(v, int | float) and np.isfinite(v)]
+
+
+def _worst(row, suffix: str) -> float:
+    values = _paths_values(row, suffix)
     return max(values) if values else float("nan")
 
 
-def _least(row, pattern: str) -> float:
-    values = [v for k, v in row.items() if k.startswith("paths.") and k.endswith(pattern)
-              and isinstance(v, int | float) and np.isfinite(v)]
+def _least(row, suffix: str) -> float:
+    values = _paths_values(row, suffix)
     return min(values) if values else float("nan")
 
 

@@ -102,7 +102,7 @@ def _sweep(argv: list[str]) -> int:
 def _analyze(args: argparse.Namespace) -> int:
     from uuv_drake.analysis.linearize import analyze_main
 
-    return analyze_main(args.scenario, list(args.set or []))
+    return analyze_main(args.scenario, list(args.set or []), as_json=args.json)
 
 
 def _list(_: argparse.Namespace) -> int:
@@ -144,6 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
     analyze = sub.add_parser("analyze", help="linearise a scenario's closed loop; stability report")
     analyze.add_argument("scenario", nargs="?", default="hover")
     analyze.add_argument("--set", action="append", metavar="KEY=VALUE")
+    analyze.add_argument("--json", action="store_true",
+                         help="print one JSON document: {\"loops\": [{\"name\", "
+                         "\"phase_margin_deg\", \"gain_margin_db\", \"bandwidth_hz\"}, ...]}")
     analyze.set_defaults(func=_analyze)
 
     lst = sub.add_parser("list", help="list the shipped scenarios")

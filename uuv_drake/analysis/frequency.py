@@ -4,7 +4,8 @@ import math
 
 import numpy as np
 
-__all__ = ["frequency_response", "plant_with_lag", "stability_margins"]
+__all__ = ["closed_loop_bandwidth_hz", "frequency_response", "plant_with_lag",
+           "stability_margins"]
 
 
 def plant_with_lag(A_s, B_s, C_meas, lag: float, n_t: int):
@@ -58,3 +59,17 @@ def stability_margins(omega: np.ndarray, L: np.ndarray) -> tuple[float, float, f
         magnitude_at = math.sqrt(magnitude[k] * magnitude[k + 1])
         gm = min(gm, -20.0 * math.log10(max(magnitude_at, np.finfo(float).tiny)))
     return pm, gm, wc
+
+
+def closed_loop_bandwidth_hz(omega: np.ndarray, L: np.ndarray) -> float:
+    """The −3 dB bandwidth of the closed loop T = L/(1 + L) [Hz]: the highest frequency
+    of the grid where |T| falls through 1/√2 (a dip of |T| at low frequency, where a
+    restoring moment meets the integral action, does not end the band); nan if never."""
+    level = 1.0 / math.sqrt(2.0)
+    T = np.abs(L / (1.0 + L))
+    falls = np.flatnonzero((T[:-1] >= level) & (T[1:] < level))
+    if not falls.size:
+        return math.nan
+    k = falls[-1]
+    t = (T[k] - level) / (T[k] - T[k + 1])
+    return float((omega[k] + t * (omega[k + 1] - omega[k])) / (2 * math.pi))

@@ -54,7 +54,12 @@ import math
 
 import numpy as np
 
-from uuv_drake.analysis.frequency import frequency_response, plant_with_lag, stability_margins
+from uuv_drake.analysis.frequency import (
+    closed_loop_bandwidth_hz,
+    frequency_response,
+    plant_with_lag,
+    stability_margins,
+)
 from uuv_drake.analysis.linear_parts import (
     MEASUREMENT_SIZE,
     linearize_plant_side,
@@ -94,6 +99,8 @@ class HoverLinearization:
     delay_samples: int
     plant_description: str
     method: str
+    bandwidth_hz: np.ndarray = dataclasses.field(default_factory=lambda: np.full(6, np.nan))
+    """Per DOF: the −3 dB frequency of L/(1 + L), the loop broken at that DOF [Hz]."""
 
     @property
     def spectral_radius(self) -> float:
@@ -182,6 +189,7 @@ def linearize_loop(
     pm = np.full(WRENCH_SIZE, np.inf)
     gm = np.full(WRENCH_SIZE, np.inf)
     wc = np.full(WRENCH_SIZE, np.nan)
+    bandwidth = np.full(WRENCH_SIZE, np.nan)
     identity = np.eye(WRENCH_SIZE)
     for i in range(WRENCH_SIZE):
         # Loop i broken: u_cmd = S u_ctrl + e_i d  =>  u_ctrl = (I − G S)⁻¹ G e_i d.
@@ -189,7 +197,9 @@ def linearize_loop(
         S[i, i] = 0.0
         closed = np.linalg.solve(identity - G @ S, G[:, :, i:i + 1])
         pm[i], gm[i], wc[i] = stability_margins(omega, -closed[:, i, 0])
-    return HoverLinearization(T_s, eigenvalues, pm, gm, wc, delay, side.description, method)
+        bandwidth[i] = closed_loop_bandwidth_hz(omega, -closed[:, i, 0])
+    return HoverLinearization(T_s, eigenvalues, pm, gm, wc, delay, side.description, method,
+                              bandwidth)
 
 
 # ----------------------------------------------------------------------------------------
@@ -226,15 +236,52 @@ def format_report(report: HoverLinearization) -> str:
     return "\n".join(lines)
 
 
-def analyze_main(scenario_name: str, overrides) -> int:
-    """Body of ``uuv-drake analyze SCENARIO``: print the report; 0 if stable, 1 if not."""
+def loop_entries(report: HoverLinearization) -> list[dict]:
+    """The hover loops as ``analyze --json`` lists them: one entry per DOF."""
+    return [{"name": f"vehicle_{name}",
+             "phase_margin_deg": _finite(report.phase_margin_deg[i]),
+             "gain_margin_db": _finite(report.gain_margin_dB[i]),
+             "bandwidth_hz": _finite(report.bandwidth_hz[i]),
+             "crossover_hz": _finite(report.crossover_radps[i] / (2 * math.pi))}
+            for i, name in enumerate(DOF_NAMES)]
+
+
+def _finite(value: float):
+    """A float for strict JSON: None where it is infinite or nan (no crossing)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def analyze_main(scenario_name: str, overrides, as_json: bool = False) -> int:
+    """Body of ``uuv-drake analyze SCENARIO``: print the report (or one JSON document);
+    0 if every loop is stable, 1 if not. A scenario with the arm's force control
+    (stage ``arm_control``) gets the force loop at each of its paths' set forces too
+    (:mod:`uuv_drake.analysis.force_loop`)."""
+    import json
+
     from uuv_drake.scenarios import load_scenario
 
     scenario = load_scenario(scenario_name, list(overrides))
     report = linearize_hover(scenario)
+    loops, texts, stable = [], [], report.stable
+    if "arm_control" in scenario.stages:
+        from uuv_drake.analysis.force_loop import force_loop_entries
+
+        force_loops, force_texts, force_stable = force_loop_entries(scenario)
+        loops += force_loops
+        texts += force_texts
+        stable = stable and force_stable
+    loops += loop_entries(report)
+    if as_json:
+        print(json.dumps({"scenario": scenario.name, "stable": bool(stable), "loops": loops},
+                         allow_nan=False))
+        return 0 if stable else 1
+    for text in texts:
+        print(text)
+        print()
     print(format_report(report))
     nav_filter = scenario.navigation_filter
     if nav_filter.enabled and nav_filter.feed_stabiliser:
-        print("note: the loop above is linearised with the raw (delayed) navigation; the "
+        print("note: the loops above are linearised with the raw (delayed) navigation; the "
               "scenario's navigation_filter, which feeds its stabiliser, is not modelled")
-    return 0 if report.stable else 1
+    return 0 if stable else 1

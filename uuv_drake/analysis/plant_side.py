@@ -30,6 +30,7 @@ __all__ = [
     "MinimalVehicleConfig",
     "PlantSide",
     "WrenchOnBody",
+    "add_still_water_and_hull_wrench",
     "build_minimal_hover_loop",
     "build_minimal_plant_side",
     "build_scene_plant_side",
@@ -165,6 +166,25 @@ def _add_minimal_vehicle(builder: DiagramBuilder, vehicle: MinimalVehicleConfig)
     return plant, scene_graph
 
 
+def add_still_water_and_hull_wrench(builder: DiagramBuilder, scene, seed: int):
+    """HydrodynamicForces of ``scene`` in still water and a WrenchOnBody on its hull, both
+    reading the plant's kinematics; returns (hydro, adapter)."""
+    from uuv_drake.plant.hydro_config import CurrentConfig
+    from uuv_drake.plant.hydrodynamics import HydrodynamicForces
+
+    plant = scene.plant
+    hydro = builder.AddSystem(HydrodynamicForces(plant, scene.hydro_model, CurrentConfig(),
+                                                 seed=seed))
+    hydro.set_name("hydrodynamics")
+    adapter = builder.AddSystem(WrenchOnBody(plant, scene.hull))
+    adapter.set_name("wrench_on_hull")
+    for system in (hydro, adapter):
+        builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
+        builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                        system.GetInputPort("body_spatial_velocities"))
+    return hydro, adapter
+
+
 def build_scene_plant_side(scenario) -> PlantSide:
     """The real plant side of ``scenario``: vehicle + arm (+ tool) from ``add_scene``, the
     hydrodynamics of every hydro body, the arm held by the plant's joint PD at its
@@ -193,15 +213,7 @@ def build_scene_plant_side(scenario) -> PlantSide:
     builder = DiagramBuilder()
     scene = add_scene(builder, still)
     plant = scene.plant
-    hydro = builder.AddSystem(HydrodynamicForces(plant, scene.hydro_model, CurrentConfig(),
-                                                 seed=scenario.seed))
-    hydro.set_name("hydrodynamics")
-    adapter = builder.AddSystem(WrenchOnBody(plant, scene.hull))
-    adapter.set_name("wrench_on_hull")
-    for system in (hydro, adapter):
-        builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
-        builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                        system.GetInputPort("body_spatial_velocities"))
+    hydro, adapter = add_still_water_and_hull_wrench(builder, scene, scenario.seed)
     mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(2))
     mux.set_name("applied_force_mux")
     builder.Connect(hydro.GetOutputPort("spatial_forces"), mux.get_input_port(0))

@@ -1,0 +1,527 @@
+"""Linearised force loop at the pressing point: margins, bandwidth, step response, sweeps.
+
+The tool presses the barrel with the set force F₀ (60 or 90 N), at rest. The loop is
+assembled, like the hover loop (:mod:`uuv_drake.analysis.linearize`), from linearised
+parts; here at the control cycle T (``arm_controller.period_s``, 4 ms). A documented
+reduced model:
+
+1. **Plant** (:mod:`uuv_drake.analysis.press_side`): the real scene's step (vehicle + arm
+   + tool, hydrodynamics, the joint drives) by central differences at h = 1 ms, the
+   contact as a normal spring-damper K, c measured from the hydroelastic contact at the
+   pressing point (tangential friction left out), closed implicitly at each step; the
+   torque observer (the diagram's own ``TorqueObserver``, linearised) steps with it at
+   1 kHz; both lifted over the cycle with the drives' command held. The measured
+   accelerations (encoder differences of the plant's last step) are the estimator's
+   ``vdot_measured``; the vehicle's the ``vehicle_acceleration`` (the IMU as exact).
+2. **Controllers in their order within the cycle**: the diagram's ``force_estimator``,
+   ``force_pid`` and ``arm_controller`` (the systems ``make_diagram`` builds, with the
+   controllers' believed model), each linearised by central differences of its own
+   discrete update in a context of its own at the operating point; each reads what the
+   stage before computed in the same cycle, as in the diagram.
+3. **The vehicle under it**: the stabiliser's own update (its gains are continuous:
+   natural frequency and damping) at the cycle instead of 100 Hz, the thrusters' lag, the
+   feed-forward of the estimated arm wrench (its complementary filter with the wrench
+   predicted from the setpoint), and the navigation as in the hover analysis: a pure
+   delay of round((delay_s + T_nav/2)/T) cycles on the pose and velocity, read by the
+   stabiliser and by the arm's double correction. The navigation filter (INS), which
+   the barrel run feeds to both, is not modelled: the raw delayed navigation is the
+   conservative case, and the one whose delay the sweep varies.
+
+The loop is broken at the force PID's output k (the extra displacement along a);
+L(z) = −k_out/k_in with every other loop closed. Its phase and gain margins come from
+``stability_margins``; the bandwidth is the closed-loop −3 dB frequency of L/(1+L). The
+step response is that of the closed loop to the set force's step (or ramp), in the true
+contact force along a. Stability is the closed loop's spectral radius.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from uuv_drake.analysis.frequency import (
+    closed_loop_bandwidth_hz,
+    frequency_response,
+    stability_margins,
+)
+from uuv_drake.analysis.linear_parts import discrete_jacobians, flat_discrete_state
+from uuv_drake.analysis.press_side import (
+    PressLinearization,
+    build_press_side,
+    find_pressing_point,
+    linearize_press_side,
+    navigation_maps,
+)
+
+__all__ = [
+    "ForceLoopModel",
+    "ForceLoopReport",
+    "build_force_loop_model",
+    "force_loop_entries",
+    "force_loop_report",
+    "format_force_report",
+    "stability_grid",
+]
+
+NAVIGATION_SIZE = 12
+"""The delayed navigation signal: [θ; p_WV; ω_V; v_V]."""
+
+
+@dataclasses.dataclass
+class _Part:
+    """One controller's update x⁺ = A x + Σ B_port u_port, on its kept states."""
+
+    A: np.ndarray
+    B: dict
+    x0: np.ndarray
+    kept: np.ndarray
+    groups: dict
+    """Flat slice of each named state group, in the kept numbering."""
+
+
+def _group_slices(context, names) -> dict:
+    state = context.get_discrete_state()
+    out, start = {}, 0
+    for i in range(state.num_groups()):
+        n = state.get_vector(i).size()
+        out[names[i] if i < len(names) else f"g{i}"] = slice(start, start + n)
+        start += n
+    return out
+
+
+def _linearize_part(system, context, ports: dict, names, held_groups=(), held=()):
+    """Central differences of ``system``'s periodic update at ``context`` (inputs fixed)."""
+    groups = _group_slices(context, names)
+    held_idx = set(held)
+    for g in held_groups:
+        held_idx |= set(range(groups[g].start, groups[g].stop))
+    A, Bs = discrete_jacobians(system, context, list(ports.values()), held=sorted(held_idx))
+    x0 = flat_discrete_state(context.get_discrete_state())
+    kept = np.array([i for i in range(x0.size) if i not in held_idx])
+    renumber = {old: new for new, old in enumerate(kept)}
+    kept_groups = {}
+    for name, s in groups.items():
+        idx = [renumber[i] for i in range(s.start, s.stop) if i in renumber]
+        if idx:
+            kept_groups[name] = slice(idx[0], idx[-1] + 1)
+    return _Part(A[np.ix_(kept, kept)], {k: B[kept] for k, B in zip(ports, Bs)}, x0, kept,
+                 kept_groups)
+
+
+@dataclasses.dataclass
+class ForceLoopModel:
+    """The linearised parts at one pressing point; :meth:`assemble` closes them."""
+
+    scenario: object
+    force_N: float
+    period_s: float
+    press: PressLinearization
+    observer: _Part
+    estimator: _Part
+    pid: _Part
+    arm: _Part
+    stabiliser: _Part
+    E_stabiliser: np.ndarray
+    E_arm: np.ndarray
+    thruster_lag: float
+    feedforward_lag: float
+    """exp(−T/τ_f) of the feed-forward's filter (0: none)."""
+    feedforward_from_setpoint: bool
+    feedforward: bool
+
+    def delay_cycles(self, delay_s: float | None = None) -> int:
+        nav = self.scenario.navigation
+        delay = nav.delay_s if delay_s is None else delay_s
+        return round((delay + 0.5 / nav.update_rate_hz) / self.period_s)
+
+    def assemble(self, stiffness_scale: float = 1.0, delay_s: float | None = None,
+                 closed: bool = True):
+        """(M, N, B_k, C): x⁺ = M x + N r (+ B_k u when ``closed`` is False, the loop
+        broken at k), with the outputs C['force'] (true force along a), C['estimate'],
+        C['k'] as rows on x; r the set force's change [N]."""
+        return _assemble(self, stiffness_scale, self.delay_cycles(delay_s), closed)
+
+
+def build_force_loop_model(scenario, force_N: float, diagram=None, press_side=None
+                           ) -> ForceLoopModel:
+    """Linearise every part at the pressing point of ``force_N`` (see the module)."""
+    from pydrake.math import RigidTransform
+
+    from uuv_drake.control.allocation import WRENCH_SIZE, ThrustAllocator
+    from uuv_drake.control.arm_ik import pose_filter_memory
+    from uuv_drake.control.stabiliser import VehicleStabiliser
+    from uuv_drake.diagram import make_diagram
+    from uuv_drake.planning.phases import Phase
+    from uuv_drake.plant.statics import effective_vehicle_inertia_V
+
+    diagram = diagram if diagram is not None else make_diagram(scenario)
+    systems = diagram.systems
+    side = press_side if press_side is not None else build_press_side(scenario)
+    point = find_pressing_point(side, scenario, force_N)
+    press = linearize_press_side(side, scenario, point)
+    T = scenario.arm_controller.period_s
+    a = point.approach_W
+    q0, tau0 = point.q_arm, point.torque_Nm
+    arm_state0 = np.concatenate([q0, np.zeros(6)])
+    plant_context = side.plant.GetMyContextFromRoot(point.context)
+    x_plant0 = side.plant.GetPositionsAndVelocities(plant_context)
+    X_WV = side.X_WS
+    p0, R0 = X_WV.translation(), X_WV.rotation().matrix()
+
+    # The torque observer (1 kHz): in static balance, its estimate is the drive torque.
+    observer = systems.torque_observer
+    ctx = observer.CreateDefaultContext()
+    ports = {"motor_torque_command": observer.GetInputPort("motor_torque_command"),
+             "arm_state": observer.GetInputPort("arm_state")}
+    ports["motor_torque_command"].FixValue(ctx, tau0)
+    ports["arm_state"].FixValue(ctx, arm_state0)
+    for i, value in enumerate((tau0, np.zeros(6), tau0)):
+        ctx.SetDiscreteState(i, value)
+    observer_part = _linearize_part(observer, ctx, ports, ["estimate", "momentum", "drive"])
+
+    # The force estimator.
+    estimator = systems.force_estimator
+    ctx = estimator.CreateDefaultContext()
+    ctx.SetTime(1.0)  # past its start-up step
+    ports = {name: estimator.GetInputPort(name) for name in (
+        "tau_load_observed", "state", "vdot_measured", "vehicle_acceleration", "F_setpoint_W")}
+    ports["tau_load_observed"].FixValue(ctx, tau0)
+    ports["state"].FixValue(ctx, x_plant0)
+    ports["vdot_measured"].FixValue(ctx, np.zeros(6))
+    ports["vehicle_acceleration"].FixValue(ctx, np.zeros(6))
+    ports["F_setpoint_W"].FixValue(ctx, force_N * a)
+    estimator.GetInputPort("vdot_commanded").FixValue(ctx, np.zeros(6))
+    estimator.GetInputPort("phase").FixValue(ctx, [float(Phase.PRESS)])
+    names = ["learned", "F_G", "F_W", "wrench", "F_predicted", "wrench_predicted", "tau_id"]
+    groups = _group_slices(ctx, names)
+    x = flat_discrete_state(ctx.get_discrete_state())
+    x[groups["F_W"]] = force_N * a
+    x[groups["F_predicted"]] = force_N * a
+    ctx.SetDiscreteState(2, x[groups["F_W"]])
+    ctx.SetDiscreteState(4, x[groups["F_predicted"]])
+    estimator_part = _linearize_part(estimator, ctx, ports, names, held_groups=("learned",))
+
+    # The force PID.
+    pid = systems.force_pid
+    ctx = pid.CreateDefaultContext()
+    ports = {"force_setpoint_N": pid.GetInputPort("force_setpoint_N"),
+             "F_W_estimated": pid.GetInputPort("F_W_estimated")}
+    ports["force_setpoint_N"].FixValue(ctx, [force_N])
+    ports["F_W_estimated"].FixValue(ctx, force_N * a)
+    pid.GetInputPort("approach_W").FixValue(ctx, a)
+    pid.GetInputPort("path_speed_mps").FixValue(ctx, [0.0])
+    # k, integral, last force, derivative, time in band, reached, setpoint, integral2.
+    ctx.SetDiscreteState(0, [0.0, 0.0, force_N, 0.0, 1.0, 1.0, force_N, 0.0])
+    ctx.SetDiscreteState(1, [force_N, scenario.force_pid.friction_coefficient_prior, 0.0])
+    # Held: the band timer, the latch, the segment's setpoint, μ̂ and the sliding latch.
+    pid_part = _linearize_part(pid, ctx, ports, ["pid", "measure"], held=(4, 5, 6, 9, 10))
+
+    # The arm controller (its axial pose source is left unconnected: see the module).
+    arm = systems.arm_controller
+    ctx = arm.CreateDefaultContext()
+    ports = {name: arm.GetInputPort(name) for name in (
+        "k_displacement_m", "p_WV_measured", "R_WV_measured", "arm_state", "F_setpoint_W")}
+    ports["k_displacement_m"].FixValue(ctx, [0.0])
+    ports["p_WV_measured"].FixValue(ctx, p0)
+    ports["R_WV_measured"].FixValue(ctx, R0.reshape(9))
+    ports["arm_state"].FixValue(ctx, arm_state0)
+    ports["F_setpoint_W"].FixValue(ctx, force_N * a)
+    arm.GetInputPort("X_WG_desired").FixValue(ctx, RigidTransform(point.X_WG))
+    arm.GetInputPort("V_WG_desired").FixValue(ctx, np.zeros(6))
+    arm.GetInputPort("joint_move").FixValue(ctx, np.zeros(9))
+    names = ["tau", "vdot", "q_d", "v_d", "vehicle", "vehicle_axial", "vdot_ff", "integral",
+             "v_friction", "move"]
+    memory = pose_filter_memory(p0, R0)
+    for i, value in enumerate([tau0, np.zeros(6), q0, np.zeros(6), memory, memory]):
+        ctx.SetDiscreteState(i, value)
+    held = ["move"] + (["vehicle_axial"] if "vehicle_axial" in _group_slices(ctx, names) else [])
+    arm_part = _linearize_part(arm, ctx, ports, names, held_groups=held)
+
+    # The stabiliser at the cycle (its gains are continuous-time).
+    config = dataclasses.replace(scenario.stabiliser, update_rate_hz=1.0 / T)
+    allocator = ThrustAllocator(np.eye(WRENCH_SIZE), -np.inf, np.inf, config.allocation)
+    stabiliser = VehicleStabiliser(config, allocator, effective_vehicle_inertia_V(side.scene))
+    ctx = stabiliser.CreateDefaultContext()
+    ports = {name: stabiliser.GetInputPort(name) for name in (
+        "pose_error_V", "V_V_measured", "wrench_arm_on_vehicle_C")}
+    for port in ports.values():
+        port.FixValue(ctx, np.zeros(WRENCH_SIZE))
+    A, Bs = discrete_jacobians(stabiliser, ctx, list(ports.values()))
+    keep = np.arange(2 * WRENCH_SIZE)  # groups 0 (integral) and 1 (wrench) come first
+    stabiliser_part = _Part(A[np.ix_(keep, keep)], {k: B[keep] for k, B in zip(ports, Bs)},
+                            np.zeros(keep.size), keep,
+                            {"integral": slice(0, 6), "wrench": slice(6, 12)})
+
+    E_stab, E_arm = navigation_maps(X_WV, R0)
+    tau_thr = float(scenario.thrusters.time_constant_s)
+    tau_ff = float(scenario.stabiliser.feedforward_filter_s)
+    return ForceLoopModel(
+        scenario, force_N, T, press, observer_part, estimator_part, pid_part, arm_part,
+        stabiliser_part, E_stab, E_arm,
+        math.exp(-T / tau_thr) if tau_thr > 0 else 0.0,
+        math.exp(-T / tau_ff) if tau_ff > 0 else 0.0,
+        bool(scenario.stabiliser.feedforward_from_setpoint),
+        bool(scenario.stabiliser.feedforward))
+
+
+def _lifted_plant(model: ForceLoopModel, stiffness_scale: float):
+    """The plant + observer over one cycle, the contact closed: ([xp; xo]⁺ = Φ [xp; xo] +
+    Γ [τ; w]), the 3-substep map for the previous velocity, and the contact-force row."""
+    p = model.press
+    n_p = p.A.shape[0]
+    a = p.approach_W
+    nnT = np.outer(a, a)
+    # Force on the tool: −n nᵀ (K δp_P + c δv_P); n = −a, so n nᵀ = a aᵀ.
+    G = -nnT @ (stiffness_scale * p.stiffness_N_per_m * p.C_contact[:3]
+                + p.damping_Ns_per_m * p.C_contact[3:])
+    implicit = np.linalg.inv(np.eye(n_p) - p.B_force @ G)
+    A1, Bt1, Bw1 = implicit @ p.A, implicit @ p.B_torque, implicit @ p.B_wrench
+    o = model.observer
+    n_o = o.A.shape[0]
+    Phi = np.block([[A1, np.zeros((n_p, n_o))],
+                    [o.B["arm_state"] @ p.C_arm_state, o.A]])
+    Gam = np.block([[Bt1, Bw1], [o.B["motor_torque_command"], np.zeros((n_o, 6))]])
+    steps = round(model.period_s / p.period_s)
+    Phi_k, Gam_k = np.eye(n_p + n_o), np.zeros_like(Gam)
+    lifted = []
+    for _ in range(steps):
+        Gam_k = Phi @ Gam_k + Gam
+        Phi_k = Phi @ Phi_k
+        lifted.append((Phi_k.copy(), Gam_k.copy()))
+    force_row = -(a @ G)   # the force on the object along a, on xp
+    return lifted[-1], lifted[-2] if steps > 1 else (np.eye(n_p + n_o), np.zeros_like(Gam)), \
+        force_row, n_p, n_o
+
+
+def _assemble(model: ForceLoopModel, stiffness_scale: float, delay: int, closed: bool):
+    p = model.press
+    (Phi, Gam), (Phi3, Gam3), force_row, n_p, n_o = _lifted_plant(model, stiffness_scale)
+    nv = p.C_velocity.shape[0]
+    e, c, a_part, s = model.estimator, model.pid, model.arm, model.stabiliser
+    sizes = [("plant", n_p + n_o), ("v_prev", nv), ("est", e.A.shape[0]),
+             ("pid", c.A.shape[0]), ("arm", a_part.A.shape[0]), ("stab", s.A.shape[0]),
+             ("thr", 6), ("ff", 6), ("delay", NAVIGATION_SIZE * delay)]
+    idx, start = {}, 0
+    for name, n in sizes:
+        idx[name] = slice(start, start + n)
+        start += n
+    n = start
+    M = np.zeros((n, n))
+    N = np.zeros((n, 1))
+    Bk = np.zeros((n, 1))
+
+    def sel(block, sub=None):
+        """Selection (rows) of a block's state (or of a slice within it)."""
+        S = np.zeros((idx[block].stop - idx[block].start, n))
+        S[:, idx[block]] = np.eye(S.shape[0])
+        return S if sub is None else S[sub]
+
+    xp_sel = sel("plant", slice(0, n_p))
+    tau_sel = sel("arm", a_part.groups["tau"])
+    thr_sel = sel("thr")
+    # The plant and observer over the cycle, with the command τ_k and the wrench w_k = thr.
+    u_rows = np.vstack([tau_sel, thr_sel])
+    M[idx["plant"]] = Phi @ sel("plant") + Gam @ u_rows
+    M[idx["v_prev"]] = p.C_velocity @ (Phi3 @ sel("plant") + Gam3 @ u_rows)[:n_p]
+    xp_new, xo_new = M[idx["plant"]][:n_p], M[idx["plant"]][n_p:]
+    v_new = p.C_velocity @ xp_new
+    vdot_new = (v_new - M[idx["v_prev"]]) / p.period_s
+    h_vdot_arm, h_vdot_vehicle = vdot_new[p.arm_v], vdot_new[p.vehicle_v]
+    a_W = p.approach_W.reshape(3, 1)
+    # The estimator, on the observer's and the plant's new values.
+    tau_load = xo_new[model.observer.groups["estimate"]]
+    M[idx["est"]] = (e.A @ sel("est") + e.B["tau_load_observed"] @ tau_load
+                     + e.B["state"] @ (p.C_plant_state @ xp_new)
+                     + e.B["vdot_measured"] @ h_vdot_arm
+                     + e.B["vehicle_acceleration"] @ h_vdot_vehicle)
+    N[idx["est"]] = e.B["F_setpoint_W"] @ a_W
+    F_est = M[idx["est"]][e.groups["F_W"]]
+    F_est_N = N[idx["est"]][e.groups["F_W"]]
+    # The PID, on the new estimate.
+    M[idx["pid"]] = c.A @ sel("pid") + c.B["F_W_estimated"] @ F_est
+    N[idx["pid"]] = c.B["F_W_estimated"] @ F_est_N + c.B["force_setpoint_N"]
+    k_row, k_N = M[idx["pid"]][c.groups["pid"]][:1], N[idx["pid"]][c.groups["pid"]][:1]
+    # The arm controller, on the new k, the arm's new state and the delayed navigation.
+    tap = (sel("delay", slice(NAVIGATION_SIZE * (delay - 1), NAVIGATION_SIZE * delay))
+           if delay else p.C_navigation @ xp_sel)
+    nav_arm = model.E_arm @ tap
+    arm_state_new = p.C_arm_state @ xp_new
+    M[idx["arm"]] = (a_part.A @ sel("arm") + a_part.B["p_WV_measured"] @ nav_arm[:3]
+                     + a_part.B["R_WV_measured"] @ nav_arm[3:]
+                     + a_part.B["arm_state"] @ arm_state_new)
+    N[idx["arm"]] = a_part.B["F_setpoint_W"] @ a_W
+    if closed:
+        M[idx["arm"]] += a_part.B["k_displacement_m"] @ k_row
+        N[idx["arm"]] += a_part.B["k_displacement_m"] @ k_N
+    else:
+        Bk[idx["arm"]] = a_part.B["k_displacement_m"]
+    # The vehicle: the feed-forward filter, the stabiliser, the thrusters, the delay line.
+    wrench = sel("est", e.groups["wrench"])
+    predicted = sel("est", e.groups["wrench_predicted"])
+    ff_in = wrench - predicted if model.feedforward_from_setpoint else wrench
+    lag = model.feedforward_lag
+    M[idx["ff"]] = lag * sel("ff") + (1 - lag) * ff_in
+    ff_out = sel("ff") + (predicted if model.feedforward_from_setpoint else 0.0)
+    nav_stab = model.E_stabiliser @ tap
+    M[idx["stab"]] = (s.A @ sel("stab") + s.B["pose_error_V"] @ nav_stab[:6]
+                      + s.B["V_V_measured"] @ nav_stab[6:])
+    if model.feedforward:
+        M[idx["stab"]] += s.B["wrench_arm_on_vehicle_C"] @ ff_out
+    t = model.thruster_lag
+    M[idx["thr"]] = t * thr_sel + (1 - t) * sel("stab", s.groups["wrench"])
+    if delay:
+        d = idx["delay"]
+        M[d.start:d.start + NAVIGATION_SIZE] = p.C_navigation @ xp_sel
+        for j in range(1, delay):
+            rows = slice(d.start + j * NAVIGATION_SIZE, d.start + (j + 1) * NAVIGATION_SIZE)
+            M[rows] = sel("delay", slice((j - 1) * NAVIGATION_SIZE, j * NAVIGATION_SIZE))
+    outputs = {"force": force_row @ xp_sel,
+               "estimate": (a_W.T @ sel("est", e.groups["F_W"]))[0],
+               "k": sel("pid", c.groups["pid"])[0]}
+    return M, N, Bk, outputs
+
+
+@dataclasses.dataclass
+class ForceLoopReport:
+    """Margins, bandwidth and closed-loop figures of the force loop at one point."""
+
+    force_N: float
+    phase_margin_deg: float
+    gain_margin_dB: float
+    crossover_hz: float
+    bandwidth_hz: float
+    spectral_radius: float
+    stiffness_N_per_m: float
+    damping_Ns_per_m: float
+    delay_cycles: int
+    period_s: float
+    omega: np.ndarray
+    L: np.ndarray
+    step: dict
+    """t [s], force [N] (the true force's change for a unit-normalised setpoint step)."""
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+
+def open_loop_response(model: ForceLoopModel, omega: np.ndarray, stiffness_scale=1.0,
+                       delay_s=None) -> np.ndarray:
+    """L(e^{jωT}) = −k_out/k_in, the loop broken at k."""
+    M, _, Bk, out = model.assemble(stiffness_scale, delay_s, closed=False)
+    z = np.exp(1j * omega * model.period_s)
+    G = frequency_response(M, Bk, out["k"][None, :], z)[:, 0, 0]
+    return -z * G
+
+
+def spectral_radius(model: ForceLoopModel, stiffness_scale=1.0, delay_s=None) -> float:
+    M, _, _, _ = model.assemble(stiffness_scale, delay_s, closed=True)
+    return float(np.abs(np.linalg.eigvals(M)).max())
+
+
+def step_response(model: ForceLoopModel, setpoint: np.ndarray, stiffness_scale=1.0,
+                  delay_s=None) -> dict:
+    """The closed loop's response to the set force's change ``setpoint`` (one value a
+    cycle) [N]: the true contact force's and the estimate's change [N]."""
+    M, N, _, out = model.assemble(stiffness_scale, delay_s, closed=True)
+    x = np.zeros(M.shape[0])
+    force, estimate = [], []
+    for r in setpoint:
+        x = M @ x + N[:, 0] * r
+        force.append(out["force"] @ x)
+        estimate.append(out["estimate"] @ x)
+    t = model.period_s * np.arange(1, len(setpoint) + 1)
+    return {"t": t, "setpoint": np.asarray(setpoint), "force": np.array(force),
+            "estimate": np.array(estimate)}
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, step: float, t0: float = 0.0) -> dict:
+    """Rise time (10–90 %), overshoot [%] and 2 % settling time of a response y(t) to a
+    step of ``step`` at t0."""
+    after = t >= t0
+    t, y = t[after] - t0, y[after]
+    rise_10 = t[np.argmax(y >= 0.1 * step)]
+    rise_90 = t[np.argmax(y >= 0.9 * step)]
+    outside = np.flatnonzero(np.abs(y - step) > 0.02 * abs(step))
+    settle = t[outside[-1] + 1] if outside.size and outside[-1] + 1 < t.size else (
+        t[0] if not outside.size else np.nan)
+    return {"rise_time_s": float(rise_90 - rise_10),
+            "overshoot_percent": float(max(0.0, (y.max() - step) / step * 100.0)),
+            "settling_time_s": float(settle)}
+
+
+def force_loop_report(model: ForceLoopModel, frequency_points: int = 600,
+                      step_s: float = 1.0) -> ForceLoopReport:
+    nyquist = math.pi / model.period_s
+    omega = np.logspace(-2, math.log10(0.999 * nyquist), frequency_points)
+    L = open_loop_response(model, omega)
+    pm, gm, wc = stability_margins(omega, L)
+    steps = round(step_s / model.period_s)
+    response = step_response(model, np.ones(steps))
+    response.update(step_metrics(response["t"], response["force"], 1.0))
+    return ForceLoopReport(
+        model.force_N, pm, gm, wc / (2 * math.pi), closed_loop_bandwidth_hz(omega, L),
+        spectral_radius(model), model.press.stiffness_N_per_m, model.press.damping_Ns_per_m,
+        model.delay_cycles(), model.period_s, omega, L, response)
+
+
+def stability_grid(model: ForceLoopModel, stiffness_scales, delays_s) -> np.ndarray:
+    """Closed-loop spectral radius over (stiffness scale, navigation delay):
+    (len(stiffness_scales), len(delays_s)); < 1 is stable."""
+    return np.array([[spectral_radius(model, k, d) for d in delays_s]
+                     for k in stiffness_scales])
+
+
+def format_force_report(report: ForceLoopReport) -> str:
+    s = report.step
+    return "\n".join([
+        (f"force loop at {report.force_N:.0f} N: contact stiffness "
+         f"{report.stiffness_N_per_m / 1e3:.1f} N/mm, damping {report.damping_Ns_per_m:.0f} "
+         f"N s/m; cycle {report.period_s * 1e3:.0f} ms, navigation delay "
+         f"{report.delay_cycles} cycles"),
+        (f"  closed loop max |z| = {report.spectral_radius:.5f} -> "
+         f"{'STABLE' if report.stable else 'UNSTABLE'}"),
+        (f"  phase margin {report.phase_margin_deg:.1f} deg, gain margin "
+         f"{report.gain_margin_dB:.1f} dB, crossover {report.crossover_hz:.2f} Hz, "
+         f"bandwidth (-3 dB) {report.bandwidth_hz:.2f} Hz"),
+        (f"  set-force step: rise (10-90 %) {s['rise_time_s'] * 1e3:.0f} ms, overshoot "
+         f"{s['overshoot_percent']:.1f} %, 2 % settling {s['settling_time_s'] * 1e3:.0f} ms"),
+    ])
+
+
+def set_forces_N(scenario) -> list[float]:
+    """The distinct set forces of the scenario's paths, in order of first use [N]."""
+    forces = []
+    for path in scenario.paths:
+        for force in path.segment_forces_N:
+            if float(force) not in forces:
+                forces.append(float(force))
+    return forces
+
+
+def force_loop_entries(scenario) -> tuple[list[dict], list[str], bool]:
+    """``analyze``'s force loops: (JSON entries, text reports, all stable). The first set
+    force's loop is named ``force``, the others ``force_<F>N``."""
+    from uuv_drake.analysis.linearize import _finite
+    from uuv_drake.diagram import make_diagram
+    from uuv_drake.errors import ScenarioError
+
+    forces = set_forces_N(scenario)
+    if not forces:
+        raise ScenarioError("analyze: the scenario's paths set no force to press with")
+    diagram = make_diagram(scenario)
+    side = build_press_side(scenario)
+    entries, texts, stable = [], [], True
+    for i, force in enumerate(forces):
+        report = force_loop_report(build_force_loop_model(scenario, force, diagram, side))
+        entries.append({
+            "name": "force" if i == 0 else f"force_{force:g}N", "setpoint_N": force,
+            "phase_margin_deg": _finite(report.phase_margin_deg),
+            "gain_margin_db": _finite(report.gain_margin_dB),
+            "bandwidth_hz": _finite(report.bandwidth_hz),
+            "crossover_hz": _finite(report.crossover_hz),
+            "spectral_radius": report.spectral_radius,
+            "contact_stiffness_N_per_mm": report.stiffness_N_per_m / 1e3})
+        texts.append(format_force_report(report))
+        stable = stable and report.stable
+    return entries, texts, stable

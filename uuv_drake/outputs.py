@@ -167,6 +167,21 @@ def staged_out_folder(out: Path, command: str = ""):
             shutil.rmtree(staging, ignore_errors=True)
 
 
+def record_file(out: Path, relative: str) -> None:
+    """List ``relative`` (a file written later into a finished run's folder ``out``, such
+    as a regenerated ``paper_comparison.md``) in the folder's marker, so that a later run
+    may still replace the folder; nothing when ``out`` has no readable marker."""
+    marker = Path(out) / MARKER
+    try:
+        content = json.loads(marker.read_text())
+        files = set(content["files"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    if relative not in files:
+        content["files"] = sorted(files | {relative})
+        marker.write_text(json.dumps(content, indent=1) + "\n")
+
+
 def _replace(out: Path, staging: Path) -> None:
     """Rename ``staging`` to ``out``; an existing ``out`` (checked again: marked and
     holding only its own files, or empty) is moved aside first and then removed."""

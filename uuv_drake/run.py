@@ -172,10 +172,16 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
                                                              variant_logs, variant_wall)
             variant_metrics["overrides"] = list(comparison.set)
             metrics.setdefault("comparisons", {})[comparison.name] = variant_metrics
+        metrics["run"] = run_provenance(scenario, command)
         (staging / "metrics.json").write_text(json.dumps(_finite(metrics), indent=2) + "\n")
+        if "identification" in metrics:
+            from uuv_drake.paper import write_comparison
+
+            write_comparison(metrics, staging / "paper_comparison.md")
         if scenario.output.plots:
             plots.write_plots(diagram, scenario, logs, staging / "plots", comparison_logs,
-                              series=extras.get("series"), planned=extras.get("planned"))
+                              series=extras.get("series"), planned=extras.get("planned"),
+                              identification=extras.get("identification"))
         if scenario.output.recording and viewer is not None:
             write_recording(viewer, staging / "recording.html", diagram, logs,
                             extras.get("planned"))
@@ -183,6 +189,19 @@ def run_scenario(scenario, out: Path, *, meshcat: bool = False, progress: bool =
             write_diagram_svg(diagram, staging / "diagram.svg")
         shutil.rmtree(staging / "meshes", ignore_errors=True)
     return RunResult(metrics, Path(out), logs)
+
+
+def run_provenance(scenario, command: str = "") -> dict:
+    """metrics.json's ``run`` block: the scenario's seed, the command and the source's
+    commit (``git describe --always --dirty`` of the package's checkout; null outside one)."""
+    try:
+        commit = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=12"],
+            cwd=Path(__file__).resolve().parent, capture_output=True, text=True, check=True,
+            timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {"seed": int(scenario.seed), "command": command, "commit": commit}
 
 
 def _meshcat(live: bool) -> Meshcat:
@@ -283,6 +302,9 @@ def _work_outputs(diagram, scenario, context, logs, metrics: dict, out: Path) ->
     cloud = _camera_cloud(diagram, context)
     if cloud is not None and cloud.size:
         export_scene(out / "identification", cloud, model_mesh(config))
+        from uuv_drake.plots import identification_view
+
+        extras["identification"] = identification_view(held, cloud, *model_mesh(config))
 
     # The tool paths: planned in the loop (arm control) or, after an identification-only
     # run, from its result.

@@ -135,16 +135,23 @@ def real_scene(path: Path, repeats: int) -> float | None:
     print(f"\n== real scene {path.name}: {scene.grid.shape[1]}x{scene.grid.shape[0]}, "
           f"{len(scene.points)} finite points; model: the mug cut out of it ({len(mug)} points, "
           f"a cloud), {len(REAL_TRANSFORMS)} rigid transforms ==")
-    ours, base, ok_ours, ok_base, cpu = [], [], 0, 0, []
+    cold, warm, base, ok_ours, ok_base, cpu = [], [], [], 0, 0, []
+    stages = {"cold": [], "warm": []}
     for rotvec, shift in REAL_TRANSFORMS:
         R = Rotation.from_rotvec(rotvec).as_matrix()
         model = mug @ R.T + np.asarray(shift)
         X_true = np.eye(4)
         X_true[:3, :3], X_true[:3, 3] = R.T, -R.T @ np.asarray(shift)
+        # The first call prepares this (new) model, the repeats find it prepared.
+        times = {"cold": [], "warm": []}
         for _ in range(repeats):
             result, wall, c = timed(lambda: identify(model, scene))  # noqa: B023
-            ours.append(wall)
+            kind = "warm" if result.model_prepared_before else "cold"
+            times[kind].append(wall)
+            stages[kind].append(result.stage_ms)
             cpu.append(c)
+        cold += times["cold"]
+        warm += times["warm"]
         p = np.linalg.norm(result.pose[:3, 3] - X_true[:3, 3])
         r = rotation_error_deg(result.pose[:3, :3], X_true[:3, :3])
         good = result.accepted and not result.ambiguous and p <= REAL_SUCCESS_POSITION_M and (
@@ -158,16 +165,29 @@ def real_scene(path: Path, repeats: int) -> float | None:
         print(f"  rotation {np.degrees(np.linalg.norm(rotvec)):5.1f} deg: ours "
               f"{'accepted' if result.accepted else 'REJECTED'} ambiguous={result.ambiguous} "
               f"{1e3 * p:5.2f} mm {r:5.2f} deg Q {1e3 * result.Q_m:.2f} mm (threshold "
-              f"{1e3 * result.threshold_m:.2f} mm at {result.range_m:.2f} m)  {wall:4.0f} ms | "
+              f"{1e3 * result.threshold_m:.2f} mm at {result.range_m:.2f} m)  cold "
+              f"{_ms(times['cold'])} warm {_ms(times['warm'])} | "
               f"Open3D {1e3 * pb:8.1f} mm {rb:6.1f} deg {ms:5.0f} ms")
     n = len(REAL_TRANSFORMS)
-    ratio = np.median(base) / np.median(ours)
-    print(f"real scene: ours {ok_ours}/{n} right and accepted, median {np.median(ours):.0f} ms "
-          f"wall ({np.median(cpu):.0f} ms CPU; target <= {TARGET_REAL_MS:.0f} ms); Open3D "
-          f"FPFH+RANSAC+ICP {ok_base}/{n} within {1e3 * REAL_SUCCESS_POSITION_M:.0f} mm / "
-          f"{REAL_SUCCESS_ROTATION_DEG} deg, median {np.median(base):.0f} ms; "
-          f"speed ratio {ratio:.1f}x (target >= {TARGET_RATIO:.0f}x)")
-    return float(np.median(ours))
+    for kind, label in (("cold", "cold (a new model each call: preparation included)"),
+                        ("warm", "warm (the same model again: prepared before)")):
+        if stages[kind]:
+            print(f"  stages, {label}: " + ", ".join(
+                f"{k} {np.median([s[k] for s in stages[kind]]):.0f}" for k in stages[kind][0]
+            ) + " ms (medians)")
+    base_ms = float(np.median(base))
+    print(f"real scene: ours {ok_ours}/{n} right and accepted, median {_ms(cold)} cold, "
+          f"{_ms(warm)} warm wall ({np.median(cpu):.0f} ms CPU; target <= "
+          f"{TARGET_REAL_MS:.0f} ms, cold); Open3D FPFH+RANSAC+ICP {ok_base}/{n} within "
+          f"{1e3 * REAL_SUCCESS_POSITION_M:.0f} mm / {REAL_SUCCESS_ROTATION_DEG} deg, median "
+          f"{base_ms:.0f} ms; speed ratio {base_ms / np.median(cold):.1f}x cold"
+          + (f", {base_ms / np.median(warm):.1f}x warm" if warm else "")
+          + f" (target >= {TARGET_RATIO:.0f}x)")
+    return float(np.median(cold))
+
+
+def _ms(times) -> str:
+    return f"{np.median(times):4.0f} ms" if len(times) else "  -- ms"
 
 
 def targets(model, config, camera) -> None:
@@ -181,17 +201,20 @@ def targets(model, config, camera) -> None:
     for label, scale in (("noise only", 0.0), ("scale error 0.3 %", camera.scale_error)):
         cam = dataclasses.replace(camera, scale_error=scale)
         cloud = stereo_cloud(depth, cam, np.random.default_rng(0))
-        times, cpu, result = [], [], None
+        times, cpu, stages, result = [], [], [], None
         for _ in range(TIMING_REPEATS):
             result, wall, c = timed(lambda: identify_cloud(cloud, model, config, cam))  # noqa: B023
             times.append(wall)
             cpu.append(c)
+            stages.append(result.stage_ms)
         p, r = errors(result.X_CO.GetAsMatrix4(), X_CO, symmetry)
         print(f"{label:18s}: accepted={result.accepted}  position {1e3 * p:6.2f} mm "
               f"({100 * p / range_m:.3f} % of range)  rotation {r:.3f} deg  "
               f"Q {1e3 * result.Q_m:.2f} mm (threshold {1e3 * result.threshold_m:.2f})  "
               f"time median {np.median(times):.0f} ms, min {np.min(times):.0f} ms "
               f"({np.median(cpu):.0f} ms CPU)")
+        print(f"{'':18s}  stages (the model prepared once, before): " + ", ".join(
+            f"{k} {np.median([s[k] for s in stages]):.0f}" for k in stages[0]) + " ms (medians)")
         if scale == 0.0:
             points = cloud.reshape(-1, 3).astype(np.float64)
             segment = segment_object(points[np.isfinite(points).all(axis=1)], model.extents_m,

@@ -271,6 +271,21 @@ def test_mug_cloud_model_found_in_the_real_scene(table_scene, rotvec, shift):
 
 
 @real_scan
+def test_a_model_prepared_once_gives_the_same_answer(table_scene):
+    """The second call with the same model content finds it prepared (its preparation left
+    out of time_ms) and gives the same pose; a changed model is prepared again."""
+    scene, mug, _ = table_scene
+    model, _ = _moved(mug, [0.3, -0.2, 0.5], [0.1, 0.0, 0.2])
+    first = api.identify(model.copy(), scene)
+    again = api.identify(model.copy(), scene)
+    assert not first.model_prepared_before and again.model_prepared_before
+    assert first.stage_ms["preparation"] > again.stage_ms["preparation"]
+    assert np.allclose(first.pose, again.pose) and again.accepted == first.accepted
+    other = api.identify(model[::2], scene)
+    assert not other.model_prepared_before
+
+
+@real_scan
 def test_mug_model_rejected_in_the_scene_without_the_mug(table_scene):
     scene, mug, _ = table_scene
     result = api.identify(_moved(mug, [0.3, 0.2, 0.1], [0.1, 0, 0])[0], _without(scene, mug))

@@ -5,6 +5,7 @@ import time
 import numpy as np
 import pytest
 from _synthetic import barrel_mesh, finite, in_view_scan, merge, plane_mesh, scan
+from scipy.spatial.transform import Rotation
 
 from uuv_drake.perception import registration as reg
 from uuv_drake.perception import symmetry as sym
@@ -80,6 +81,60 @@ def test_hidden_point_removal_sphere_keeps_camera_facing_points():
     view = camera - points[alone]
     cos = np.einsum("ij,ij->i", normals[alone], view) / np.linalg.norm(view, axis=1)
     assert np.all(cos > np.cos(np.radians(95.0)))
+
+
+def test_nearest_grid_finds_a_point_within_a_cell_of_the_nearest():
+    """The coarse ICP's look-up: the point it finds is at most 2√3 cells farther than the
+    true nearest (cKDTree), and nothing beyond the bound or outside the grid."""
+    from scipy.spatial import cKDTree
+
+    from uuv_drake.perception.clouds import NearestGrid
+
+    rng = np.random.default_rng(3)
+    cloud = rng.normal(size=(700, 3)) * [0.1, 0.05, 0.03]
+    cell, bound = 0.004, 0.03
+    grid = NearestGrid(cloud, cell, bound)
+    queries = rng.normal(size=(5000, 3)) * [0.12, 0.07, 0.05]
+    d, idx = grid.query(queries, distance_upper_bound=bound)
+    exact, _ = cKDTree(cloud).query(queries)
+    found = np.isfinite(d)
+    assert found.mean() > 0.5
+    assert np.allclose(d[found], np.linalg.norm(queries[found] - cloud[idx[found]], axis=1))
+    # The cell nearest the query's cell holds a point within 2√3 cells of the nearest's
+    # distance (half a diagonal from query to its cell's centre, one from there to the
+    # nearest's cell, half a diagonal within the cell found).
+    slack = 2.0 * np.sqrt(3.0) * cell
+    assert np.all(d[found] <= exact[found] + slack)
+    assert np.mean(d[found] - exact[found] < 1e-12) > 0.5  # mostly the nearest itself
+    assert np.all(d[found] <= bound) and np.all(idx[~found] == len(cloud))
+    assert np.all(exact[~found] > bound - slack)  # a miss is (nearly) a true miss
+    far = grid.query(np.array([[5.0, 0.0, 0.0], [-5.0, -5.0, -5.0]]), bound)
+    assert np.all(np.isinf(far[0])) and np.all(far[1] == len(cloud))
+
+
+def test_mesh_visibility_is_exact_on_an_occluded_mesh():
+    """A mesh model's hidden-point step casts rays on its mesh (in the model frame, under the
+    pose): a small square 1 m from the camera in front of a large one at 1.5 m hides exactly
+    the back points whose line of sight crosses it; the front points are all seen."""
+    rng = np.random.default_rng(6)
+    front, back = plane_mesh([0, 0, 1.0], [0, 0, -1], 0.1), plane_mesh([0, 0, 1.5], [0, 0, -1], 0.3)
+    mesh_C = merge([front, back])
+    uv = rng.uniform(-1.0, 1.0, size=(4000, 2))
+    points_C = np.vstack([np.c_[0.1 * uv[:2000], np.full(2000, 1.0)],
+                          np.c_[0.3 * uv[2000:], np.full(2000, 1.5)]])  # fmt: skip
+    normals_C = np.tile([0.0, 0.0, -1.0], (len(points_C), 1))
+    behind_front = np.all(np.abs(points_C[:, :2]) / points_C[:, 2:] < 0.1, axis=1)
+    truth = ~(behind_front & (points_C[:, 2] > 1.2))
+    X_SM = np.eye(4)
+    X_SM[:3, :3], X_SM[:3, 3] = Rotation.random(random_state=rng).as_matrix(), [0.3, -0.2, 0.4]
+    X_MS = np.linalg.inv(X_SM)
+    mesh_M = mesh_C.transformed(X_MS, "O")
+    visible = reg._visible(points_C, normals_C, np.zeros(3), True, reg.RegistrationParams(),
+                           surface=mesh_M, X_SM=X_SM)  # fmt: skip
+    # Lines of sight that graze the front square's edge (within 2 mm of it) are left out.
+    edge = np.abs(np.max(np.abs(points_C[:, :2]) / points_C[:, 2:], axis=1) - 0.1) < 2e-3
+    assert np.array_equal(visible[~edge], truth[~edge])
+    assert truth.sum() < len(truth) - 200  # the front square hides a good part of the back
 
 
 def test_segment_object_on_seabed_and_timing(barrel):

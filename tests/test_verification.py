@@ -46,6 +46,25 @@ def test_raycasting_scene_agrees_with_eq2():
     np.testing.assert_allclose(t_o3d[hit], t_ref[hit], atol=1e-5)
 
 
+def test_posed_surface_casts_as_the_transformed_surface():
+    """A mesh cast in its own frame under a pose (its scene built once) meets each ray where
+    the moved copy does."""
+    surface = barrel_mesh()
+    rng = np.random.default_rng(2)
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = Rotation.random(random_state=rng).as_matrix(), [0.2, -0.1, 1.5]
+    moved, posed = surface.transformed(X, "C"), ver.PosedSurface(surface, X, "C")
+    origins = rng.normal(scale=0.3, size=(400, 3))
+    directions = X[:3, 3] - origins + rng.normal(scale=0.2, size=(400, 3))
+    t_moved, n_moved = moved.cast(origins, directions)
+    t_posed, n_posed = posed.cast(origins, directions)
+    hit = np.isfinite(t_moved)
+    assert 0.3 < hit.mean() and np.array_equal(hit, np.isfinite(t_posed))
+    assert np.allclose(t_posed[hit], t_moved[hit], atol=1e-5)
+    assert np.allclose(n_posed[hit], n_moved[hit], atol=1e-4)
+    assert np.allclose(posed.vertices, moved.vertices)
+
+
 def test_check_path_lies_in_plane_perpendicular_to_o():
     S, H = np.array([0.1, -0.2, 0.0]), np.array([0.3, 0.1, 1.2])
     for kind in ("circle", "line"):

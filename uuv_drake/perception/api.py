@@ -7,8 +7,10 @@ segment → register (the paper's eq. (1)) → verify (the paper's eq. (2)).  Th
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import dataclasses
+import hashlib
 import io
 import json
 import os
@@ -20,7 +22,6 @@ import numpy as np
 
 from uuv_drake.errors import IdentificationError, InputDataError, UuvDrakeError
 from uuv_drake.geometry import TriangleSurface
-from uuv_drake.perception.clouds import principal_extents
 from uuv_drake.perception.io import ModelParams, SceneCloud, check_cloud, load_model, load_scene
 from uuv_drake.perception.registration import (
     RegistrationParams,
@@ -31,6 +32,7 @@ from uuv_drake.perception.registration import (
 from uuv_drake.perception.segmentation import on_planes, segment_object
 from uuv_drake.perception.symmetry import NO_SYMMETRY, Symmetry
 from uuv_drake.perception.verification import (
+    PosedSurface,
     StereoDepthModel,
     VerificationParams,
     grid_triangulate,
@@ -55,6 +57,11 @@ class IdentificationParams:
     max_scan_grid_cells: int = 40000
     """The cropped scan grid is strided down to about this many cells before triangulation:
     check rays need the surface, not every pixel of it."""
+    prepared_model_cache_size: int = 4
+    """Models prepared for registration (downsampled, normals, start rotations, search
+    structures, a mesh's ray-casting scene) are kept for this many distinct models (by their
+    loaded content and the registration parameters): a user identifying the same object
+    again skips the preparation. 0: none kept."""
     max_threshold_fraction: float = 0.05
     """A pose is verified only when the threshold is at most this fraction of the model's
     diameter: farther away the sensor's depth noise (the threshold grows with range²) lets
@@ -94,6 +101,11 @@ class IdentificationResult:
     """S, the camera position in scene coordinates that visibility and the check rays used."""
     camera_source: str = "origin"
     """Where S came from: "given", "PCD VIEWPOINT" or "origin" (assumed)."""
+    model_prepared_before: bool = False
+    """The model was prepared by an earlier call (``prepared_model_cache_size``): time_ms
+    then leaves out the preparation."""
+    stage_ms: dict = dataclasses.field(default_factory=dict)
+    """Wall time of each stage [ms]: preparation, segmentation, registration, verification."""
 
     def to_json_dict(self) -> dict:
         """JSON-ready dict; the first keys are pose, fitness, inlier_rmse_m, Q_m, accepted, time_ms."""
@@ -120,6 +132,8 @@ class IdentificationResult:
             ],
             "camera_position": np.asarray(self.camera_position, float).tolist(),
             "camera_source": self.camera_source,
+            "model_prepared_before": bool(self.model_prepared_before),
+            "stage_ms": {k: float(v) for k, v in self.stage_ms.items()},
         }
 
 
@@ -200,34 +214,45 @@ def identify(
     import scipy.spatial  # noqa: F401
 
     t0 = time.perf_counter()
-    prepared = prepare_model(
-        model_cloud.points, model_cloud.normals, symmetry=symmetry or NO_SYMMETRY,
-        params=params.registration,
-    )  # fmt: skip
+    stage_ms = dict.fromkeys(("preparation", "segmentation", "registration", "verification"),
+                             0.0)  # fmt: skip
+
+    @contextlib.contextmanager
+    def stage(name):
+        t = time.perf_counter()
+        yield
+        stage_ms[name] += 1e3 * (time.perf_counter() - t)
+
+    with stage("preparation"):
+        model_cloud, prepared, prepared_before = _prepared(model_cloud, symmetry or NO_SYMMETRY,
+                                                           params)  # fmt: skip
 
     def not_found(reason: str) -> IdentificationResult:
         return IdentificationResult(
             np.eye(4), 0.0, float("nan"), float("nan"), False,
             1e3 * (time.perf_counter() - t0), reason=reason, camera_position=camera,
-            camera_source=camera_source,
+            camera_source=camera_source, model_prepared_before=prepared_before,
+            stage_ms=stage_ms,
         )  # fmt: skip
 
     try:
-        segment = segment_object(
-            scene_cloud.points, principal_extents(model_cloud.points), params.registration
-        )
+        with stage("segmentation"):
+            segment = segment_object(scene_cloud.points, prepared.extents_m, params.registration)
     except IdentificationError as exc:
         return not_found(str(exc))
     first = None
     for i in range(len(segment.clusters)):
-        points = segment.object_points(i)
         try:
-            registration = register(prepared, points, camera, params=params.registration)
+            with stage("segmentation"):
+                points = segment.object_points(i)
+            with stage("registration"):
+                registration = register(prepared, points, camera, params=params.registration)
         except IdentificationError as exc:
             first = first or not_found(str(exc))
             continue
-        result = _best_pose(registration, model_cloud, prepared, scene_cloud, segment, camera,
-                            params)
+        with stage("verification"):
+            result = _best_pose(registration, model_cloud, prepared, scene_cloud, segment,
+                                camera, params)  # fmt: skip
         result.n_object_points = len(points)
         first = first or result
         if result.accepted:
@@ -238,8 +263,38 @@ def identify(
             result.reason += (f" (the best of {len(segment.clusters)} clusters of the model's "
                               "size; none verified)")  # fmt: skip
     result.camera_position, result.camera_source = camera, camera_source
+    result.model_prepared_before, result.stage_ms = prepared_before, stage_ms
     result.time_ms = 1e3 * (time.perf_counter() - t0)
     return result
+
+
+_prepared_models: collections.OrderedDict = collections.OrderedDict()
+"""(content digest, registration parameters, symmetry) → (ModelCloud, PreparedModel), the
+most recently used last."""
+
+
+def _prepared(model_cloud, symmetry: Symmetry, params: IdentificationParams):
+    """(model cloud, its PreparedModel, whether an earlier call prepared it): prepared once
+    per distinct model content, registration parameters and symmetry (an LRU of
+    ``prepared_model_cache_size``).  The cached model cloud is returned too: a mesh's
+    ray-casting scene, built on its first check ray, is kept with it."""
+    digest = hashlib.blake2b(digest_size=16)
+    for A in (model_cloud.points, model_cloud.normals,
+              *((model_cloud.surface.vertices, model_cloud.surface.triangles)
+                if model_cloud.surface is not None else ())):  # fmt: skip
+        if A is not None:
+            digest.update(np.ascontiguousarray(A).tobytes())
+    key = (digest.hexdigest(), repr(params.registration), repr(symmetry))
+    if key in _prepared_models:
+        _prepared_models.move_to_end(key)
+        return (*_prepared_models[key], True)
+    prepared = prepare_model(model_cloud.points, model_cloud.normals, symmetry=symmetry,
+                             params=params.registration, surface=model_cloud.surface)
+    if params.prepared_model_cache_size > 0:
+        _prepared_models[key] = (model_cloud, prepared)
+        while len(_prepared_models) > params.prepared_model_cache_size:
+            _prepared_models.popitem(last=False)
+    return model_cloud, prepared, False
 
 
 def _camera(camera_position, scene: SceneCloud) -> tuple[np.ndarray, str]:
@@ -298,7 +353,7 @@ def _verified(reg, model_cloud, prepared, scene_cloud, segment, camera, params
     X = reg.X_SM
     center = reg.aligned_model_points.mean(axis=0)  # H_D of eq. (2)
     if model_cloud.surface is not None:
-        model_surface = model_cloud.surface.transformed(X, "C")
+        model_surface = PosedSurface(model_cloud.surface, X, "C")
     else:
         # A cloud model: its points as the camera would see them, z-buffered and triangulated.
         model_surface = triangulate_unorganised(reg.aligned_model_points, camera,
@@ -309,11 +364,14 @@ def _verified(reg, model_cloud, prepared, scene_cloud, segment, camera, params
     result = IdentificationResult(
         pose=X, fitness=reg.fitness, inlier_rmse_m=reg.inlier_rmse_m, Q_m=float("nan"),
         accepted=False, time_ms=0.0, range_m=range_m, scan_surface=scan_surface,
-        model_surface_aligned=model_surface,
+        model_surface_aligned=(model_surface.as_surface()
+                               if isinstance(model_surface, PosedSurface) else model_surface),
     )  # fmt: skip
-    if scan_surface is None or len(scan_surface.triangles) == 0:
-        result.reason = "no scan surface around the identified pose; object out of view"
-        return result
+    if scan_surface is None:
+        # No scan near the pose (a registration that ended off the cluster): every check
+        # ray misses the scan, and verify says so in its own words.
+        scan_surface = result.scan_surface = TriangleSurface(np.zeros((0, 3)),
+                                                             np.zeros((0, 3), int), "C")
     v = verify(scan_surface, model_surface, camera, center=center, params=params.verification,
                camera=params.camera)
     result.Q_m, result.accepted, result.reason = v.Q_m, v.accepted, v.reason

@@ -11,6 +11,7 @@ from uuv_drake.errors import InputDataError
 
 __all__ = [
     "CameraPixels",
+    "NearestGrid",
     "axis_angle_matrix",
     "batch_icp",
     "camera_pixels",
@@ -223,6 +224,51 @@ def zbuffer_front(pixels: CameraPixels, depth_pixels: float, splat_pixels: int =
     return pixels.range_m <= nearest[pixels.flat] + slack
 
 
+class NearestGrid:
+    """Nearest-point look-up on a voxel grid: a discrete distance field of a fixed cloud.
+
+    Every cell of a grid of ``cell_m`` over the cloud's box (widened by ``margin_m``) holds
+    the index of a cloud point in the occupied cell nearest to it (SciPy's Euclidean
+    distance transform), so a query is one array look-up instead of a KD-tree descent
+    (about 2 µs a point here).  The point found is within about one cell diagonal of the
+    true nearest one: enough for the coarse ICP's correspondences, whose point-to-plane
+    residual uses the found point's tangent plane.  ``query`` mimics ``cKDTree.query``:
+    (distance to the point found, its index), inf and ``len(points)`` beyond
+    ``distance_upper_bound`` or outside the grid.
+    """
+
+    def __init__(self, points: np.ndarray, cell_m: float, margin_m: float):
+        from scipy import ndimage
+
+        self.points = np.asarray(points, dtype=np.float64)
+        self.cell_m = float(cell_m)
+        self.origin = self.points.min(axis=0) - margin_m
+        self.shape = np.ceil((self.points.max(axis=0) + margin_m - self.origin) / cell_m
+                             ).astype(np.int64) + 1  # fmt: skip
+        cells = np.floor((self.points - self.origin) / cell_m).astype(np.int64)
+        owner = np.full(tuple(self.shape), -1, dtype=np.int64)
+        owner[tuple(cells.T)] = np.arange(len(self.points))
+        nearest_cell = ndimage.distance_transform_edt(
+            owner < 0, return_distances=False, return_indices=True
+        )
+        self.nearest = owner[tuple(nearest_cell)].ravel()
+
+    def query(self, Y: np.ndarray, distance_upper_bound: float = np.inf):
+        Y = np.asarray(Y, dtype=np.float64)
+        cells = ((Y - self.origin) * (1.0 / self.cell_m)).astype(np.int64)
+        # Negative cells wrap to huge unsigned ones: one comparison tests both bounds
+        # (truncation toward zero puts -1 < x < 0 in cell 0, a margin cell: harmless).
+        inside = (cells.view(np.uint64) < self.shape.astype(np.uint64)).all(axis=-1)
+        flat = (cells[..., 0] * self.shape[1] + cells[..., 1]) * self.shape[2] + cells[..., 2]
+        idx = self.nearest[np.where(inside, flat, 0)]
+        gap = Y - self.points[idx]
+        d = np.sqrt(np.einsum("...i,...i->...", gap, gap))
+        far = ~inside | (d > distance_upper_bound)
+        d[far] = np.inf
+        idx[far] = len(self.points)
+        return d, idx
+
+
 def batch_icp(
     source: np.ndarray,
     target: np.ndarray,
@@ -243,6 +289,8 @@ def batch_icp(
     least squares (Open3D's ``TransformationEstimationPointToPlane``) for each start.
     With keep_after and keep only the ``keep`` fittest starts go on after ``keep_after``
     iterations (the others keep their pose: early rejection of hopeless starts).
+    ``tree``: the target's nearest-point search (a ``cKDTree``, or a ``NearestGrid``, which
+    is faster and approximate), default a KD-tree built here.
     Returns (X (S, 4, 4), fitness (S,), inlier RMSE (S,)), scored at max_correspondence_m;
     NaN fitness and RMSE for the starts dropped.
     """
@@ -266,9 +314,15 @@ def batch_icp(
             best = np.argsort(-fitness, kind="stable")[:keep]
             active, Y, idx, ok = active[best], Y[best], idx[best], ok[best]
         idx = np.where(ok, idx, 0)
-        n = target_normals[idx]
-        r = ((Y - target[idx]) * n).sum(axis=-1) * ok
-        A = np.concatenate([np.cross(Y - c, n), n], axis=-1) * ok[..., None]
+        n = target_normals[idx] * ok[..., None]  # an unpaired point weighs nothing
+        r = np.einsum("sni,sni->sn", Y - target[idx], n)
+        # A = [(Y − c) × n, n], the cross product by components (np.cross costs 3× this).
+        p = Y - c
+        A = np.empty(Y.shape[:-1] + (6,))
+        A[..., 0] = p[..., 1] * n[..., 2] - p[..., 2] * n[..., 1]
+        A[..., 1] = p[..., 2] * n[..., 0] - p[..., 0] * n[..., 2]
+        A[..., 2] = p[..., 0] * n[..., 1] - p[..., 1] * n[..., 0]
+        A[..., 3:] = n
         At = A.transpose(0, 2, 1)
         H = At @ A + 1e-12 * np.eye(6)
         xi = np.linalg.solve(H, -(At @ r[..., None]))[..., 0]

@@ -23,7 +23,6 @@ from pydrake.systems.framework import LeafSystem
 
 from uuv_drake.errors import IdentificationError, InputDataError
 from uuv_drake.geometry import TriangleSurface
-from uuv_drake.perception.clouds import principal_extents
 from uuv_drake.perception.io import ModelParams, sample_surface
 from uuv_drake.perception.registration import (
     PreparedModel,
@@ -35,6 +34,7 @@ from uuv_drake.perception.registration import (
 from uuv_drake.perception.segmentation import on_planes, segment_object
 from uuv_drake.perception.symmetry import BARREL_SYMMETRY, NO_SYMMETRY, STARFISH_SYMMETRY, Symmetry
 from uuv_drake.perception.verification import (
+    PosedSurface,
     StereoDepthModel,
     VerificationParams,
     grid_triangulate,
@@ -138,6 +138,8 @@ class IdentificationResult:
     """Check-path points on the scanned surface (eq. 2), camera frame."""
     C_prime: np.ndarray | None = None
     """Check-path points on the aligned model surface, camera frame."""
+    stage_ms: dict = dataclasses.field(default_factory=dict)
+    """Wall time of each stage [ms]: segmentation, registration, verification."""
 
 
 def empty_surface(frame: str) -> TriangleSurface:
@@ -155,8 +157,9 @@ def make_identification_model(
     surface = TriangleSurface(vertices, triangles, "O")
     points, normals = sample_surface(surface, params.model)
     symmetry = symmetry or NO_SYMMETRY
-    prepared = prepare_model(points, normals, symmetry=symmetry, params=params.registration)
-    return IdentificationModel(surface, prepared, principal_extents(points), symmetry)
+    prepared = prepare_model(points, normals, symmetry=symmetry, params=params.registration,
+                             surface=surface)
+    return IdentificationModel(surface, prepared, prepared.extents_m, symmetry)
 
 
 def identify_cloud(
@@ -190,10 +193,12 @@ def identify_cloud(
         raise InputDataError("camera cloud has no valid depth; is the object in range/view?")
     # Range rather than z: the cloud may be in any frame with the camera at its origin.
     clean = finite & ~depth_edge_mask(np.linalg.norm(sub, axis=-1), params)
+    stage_ms = {}
     try:
         segment = segment_object(
             sub[clean].astype(np.float64), model.extents_m, params.registration
         )
+        stage_ms["segmentation"] = 1e3 * (time.perf_counter() - t0)
         registration = register(
             model.prepared, segment.points, np.zeros(3), params=params.registration
         )
@@ -202,13 +207,16 @@ def identify_cloud(
             RigidTransform(), False, False, np.inf, np.nan, 0.0, np.nan, np.nan,
             1e3 * (time.perf_counter() - t0), str(error), empty_surface("C"),
         )  # fmt: skip
+    stage_ms["registration"] = registration.time_ms
+    t_verification = time.perf_counter()
     X_CO = registration.X_SM
     center_C = registration.aligned_model_points.mean(axis=0)
     scan = _triangulate_around(grid, sub, finite, stride, center_C, model, params,
                                segment.planes)
-    model_C = model.surface.transformed(X_CO, "C")
+    model_C = PosedSurface(model.surface, X_CO, "C")  # the mesh's ray-casting scene reused
     check = verify(scan, model_C, np.zeros(3), center=center_C, params=params.verification,
                    camera=camera)
+    stage_ms["verification"] = 1e3 * (time.perf_counter() - t_verification)
     return IdentificationResult(
         X_CO=RigidTransform(X_CO),
         found=True,
@@ -224,6 +232,7 @@ def identify_cloud(
         n_object_points=len(segment.points),
         C=check.C,
         C_prime=check.C_prime,
+        stage_ms=stage_ms,
     )
 
 

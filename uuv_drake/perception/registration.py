@@ -41,13 +41,14 @@ import time
 import numpy as np
 
 from uuv_drake.perception.clouds import (
+    NearestGrid,
     batch_icp,
     finite_points,
-    homogeneous,
     invert_homogeneous,
     model_diameter,
     open3d_cloud,
     pca_normals,
+    principal_extents,
     stride_subsample,
     thin_per_voxel,
     unit,
@@ -68,6 +69,7 @@ __all__ = [
     "icp",
     "open3d_baseline_register",
     "prealign_centroid",
+    "prealign_centroids",
     "prepare_model",
     "register",
     "remove_hidden_points",
@@ -121,6 +123,10 @@ class RegistrationParams:
     coarse_prune_after_iterations: int = param(2, "", ge=0)
     """After this many coarse iterations only the ``coarse_keep_starts`` fittest starts go on."""
     coarse_keep_starts: int = param(20, "", ge=1)
+    coarse_grid_cell_fraction: float = param(0.5, "", gt=0)
+    """The coarse ICP finds its correspondences on a nearest-point grid of the coarse model
+    (``clouds.NearestGrid``) with cells of this fraction of the coarse voxel; the starts are
+    scored on the exact KD-tree."""
     fine_max_correspondence_m: float = param(0.03, "m", gt=0)
     """First fine ICP correspondence distance [m]."""
     final_max_correspondence_m: float = param(0.01, "m", gt=0)
@@ -129,6 +135,10 @@ class RegistrationParams:
     icp_relative_tolerance: float = param(1e-5, "", ge=0)
     hpr_radius_factor: float = param(100.0, "", gt=0)
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
+    visibility_tolerance_fraction: float = param(0.002, "", ge=0)
+    """A mesh model's point is seen when the ray from the camera meets the mesh no nearer
+    than this fraction of the model's diameter before it (float32 ray casting; a wall seen
+    through is a thickness away)."""
     normal_neighbours: int = param(12, "", ge=3)
     """A cloud model's normals: PCA over this many nearest points of its fine cloud."""
     zbuffer_points_per_pixel: float = param(3.0, "", gt=0)
@@ -248,19 +258,32 @@ def prealign_centroid(
     offset.
     """
     R = np.eye(3) if R is None else np.asarray(R)
-    M = np.asarray(model_points) @ R.T
+    return prealign_centroids(model_points, scene_points, R[None], model_normals=model_normals,
+                              camera_position=camera_position,
+                              unsigned_normals=unsigned_normals)[0]  # fmt: skip
+
+
+def prealign_centroids(model_points, scene_points, rotations, *, model_normals=None,
+                       camera_position=None, unsigned_normals: bool = False) -> np.ndarray:
+    """``prealign_centroid`` for a stack of rotations (S, 3, 3) at once: (S, 4, 4) X_SM."""
+    K = np.asarray(model_points)
+    R = np.asarray(rotations)
     scene_centroid = np.mean(scene_points, axis=0)
-    model_centroid = np.mean(M, axis=0)
+    centroid_M = np.tile(K.mean(axis=0), (len(R), 1))  # the model's centroid, model frame
     if model_normals is not None and camera_position is not None:
         # A camera samples a surface in proportion to its projected area: weight each model
         # point by cos(normal, view), zero for back faces (exact visibility for convex shapes).
         toward = np.asarray(camera_position) - scene_centroid
         toward /= np.linalg.norm(toward)
-        w = (np.asarray(model_normals) @ R.T) @ toward
+        w = np.asarray(model_normals) @ np.einsum("sji,j->si", R, toward).T  # (M, S)
         w = np.abs(w) if unsigned_normals else np.clip(w, 0.0, None)
-        if w.sum() > 0:
-            model_centroid = (w @ M) / w.sum()
-    return homogeneous(R, scene_centroid - model_centroid)
+        total = w.sum(axis=0)
+        weighted = total > 0
+        centroid_M[weighted] = (w[:, weighted].T @ K) / total[weighted, None]
+    X = np.tile(np.eye(4), (len(R), 1, 1))
+    X[:, :3, :3] = R
+    X[:, :3, 3] = scene_centroid - np.einsum("sij,sj->si", R, centroid_M)
+    return X
 
 
 def icp(
@@ -345,7 +368,13 @@ class PreparedModel:
     coarse_pcd: object = None
     fine_pcd: object = None
     normals_oriented: bool = True
+    extents_m: np.ndarray | None = None
+    surface: object = None
+    """The model's mesh (a ``TriangleSurface``, model frame) when it has one: visibility is
+    then cast on it exactly (its ray-casting scene built once) instead of HPR."""
+    """Principal extents of K_q, largest first [m] (what segmentation matches clusters to)."""
     _coarse_tree: object = None
+    _coarse_grid: object = None
 
     def coarse_tree(self):
         """A KD-tree of the coarse model points, built once."""
@@ -354,6 +383,16 @@ class PreparedModel:
 
             self._coarse_tree = cKDTree(self.coarse_points)
         return self._coarse_tree
+
+    def coarse_grid(self, params: "RegistrationParams"):
+        """The coarse model's ``NearestGrid`` (cells and margin from params), built once."""
+        if self._coarse_grid is None:
+            coarse_voxel = params.coarse_voxel_fraction * self.diameter_m
+            self._coarse_grid = NearestGrid(
+                self.coarse_points, params.coarse_grid_cell_fraction * coarse_voxel,
+                params.coarse_max_correspondence_fraction * self.diameter_m,
+            )  # fmt: skip
+        return self._coarse_grid
 
     """False for a model given as a cloud: its normals are estimated, their sign unknown
     (a scan's inner wall seen through a cup's opening faces the camera, not away from the
@@ -366,8 +405,12 @@ def prepare_model(
     *,
     symmetry: Symmetry | None = None,
     params: RegistrationParams | None = None,
+    surface=None,
 ) -> PreparedModel:
-    """Downsample the model once (coarse and fine levels) and build its start rotations."""
+    """Downsample the model once (coarse and fine levels) and build its start rotations.
+
+    surface: the model's mesh (model frame), when the points were sampled from one: the
+    hidden-point step then casts rays on it."""
     params = params or RegistrationParams()
     symmetry = symmetry or NO_SYMMETRY
     K = finite_points(model_points, "model cloud")
@@ -389,7 +432,7 @@ def prepare_model(
     starts = start_rotations(params.n_candidate_rotations, params.min_start_spacing_deg, symmetry)
     return PreparedModel(
         K, K_f, N_f, K_c, N_c, diameter, starts, symmetry, open3d_cloud(K_c, N_c),
-        open3d_cloud(K_f, N_f), oriented,
+        open3d_cloud(K_f, N_f), oriented, principal_extents(K), surface if oriented else None,
     )  # fmt: skip
 
 
@@ -428,24 +471,22 @@ def register(
     K_c, N_c = model.coarse_points, model.coarse_normals
 
     # Step 1 and a coarse ICP from every start at once, the weakest starts dropped early.
-    X0 = np.stack([
-        invert_homogeneous(prealign_centroid(
-            K_c, S_c, R, model_normals=N_c, camera_position=camera,
-            unsigned_normals=not model.normals_oriented,
-        ))
-        for R in model.starts
-    ])  # fmt: skip
-    tree = model.coarse_tree()
+    X_SM0 = prealign_centroids(K_c, S_c, model.starts, model_normals=N_c,
+                               camera_position=camera,
+                               unsigned_normals=not model.normals_oriented)  # fmt: skip
+    X0 = np.tile(np.eye(4), (len(X_SM0), 1, 1))  # their inverses, X_MS
+    X0[:, :3, :3] = X_SM0[:, :3, :3].transpose(0, 2, 1)
+    X0[:, :3, 3] = -np.einsum("sji,sj->si", X_SM0[:, :3, :3], X_SM0[:, :3, 3])
     X_MS_all, fitness_all, rmse_all = batch_icp(
         S_c, K_c, N_c, X0, params.coarse_max_correspondence_fraction * diameter,
-        iterations=params.coarse_iterations, tree=tree,
+        iterations=params.coarse_iterations, tree=model.coarse_grid(params),
         keep_after=params.coarse_prune_after_iterations, keep=params.coarse_keep_starts,
     )  # fmt: skip
     kept = np.flatnonzero(np.isfinite(fitness_all))
     X_MS_all = X_MS_all[kept]
     _, fitness_all, rmse_all = batch_icp(
         S_c, K_c, N_c, X_MS_all, params.coarse_inlier_fraction * diameter, iterations=0,
-        tree=tree,
+        tree=model.coarse_tree(),
     )  # fmt: skip
     order = np.lexsort((rmse_all, -fitness_all))
     chosen: list[np.ndarray] = []
@@ -481,7 +522,8 @@ def register(
             continue  # two coarse poses that the fine ICP brought together
         X_SM = invert_homogeneous(X_MS)
         D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]
-        visible = _visible(D_f, N_f @ X_SM[:3, :3].T, camera, model.normals_oriented, params)
+        visible = _visible(D_f, N_f @ X_SM[:3, :3].T, camera, model.normals_oriented, params,
+                           surface=model.surface, X_SM=X_SM)  # fmt: skip
         X_MS, fitness, rmse = icp(
             S_final, K_f[visible], N_f[visible], X_MS, lengths.final_max_correspondence_m,
             iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,
@@ -518,11 +560,13 @@ SAME_POSE_DEG = 5.0
 """Two registrations closer than this (modulo symmetry) are the same pose."""
 
 
-def _visible(D, N, camera, normals_oriented, params) -> np.ndarray:
+def _visible(D, N, camera, normals_oriented, params, surface=None, X_SM=None) -> np.ndarray:
     """Mask of the aligned model points D (normals N) that the camera sees.
 
-    Oriented normals (a mesh): back faces are culled first (cheap and exact), HPR then
-    removes self-occluded fronts.  Unsigned normals (a cloud): a z-buffer from the camera.
+    Oriented normals (a mesh): back faces are culled first (cheap and exact), then the
+    self-occluded fronts are removed: with the mesh (``surface``, model frame, and the pose
+    X_SM) exactly, by a ray from the camera to each point that must meet the mesh no nearer
+    than the point; without it by HPR.  Unsigned normals (a cloud): a z-buffer.
     """
     if not normals_oriented:
         from uuv_drake.perception.clouds import camera_pixels, zbuffer_front
@@ -533,6 +577,16 @@ def _visible(D, N, camera, normals_oriented, params) -> np.ndarray:
         return visible
     facing = np.einsum("ij,ij->i", N, camera - D) > 0.0
     visible = np.zeros(len(D), bool)
+    if surface is not None:
+        # In the model frame, where the mesh's ray-casting scene is (a rigid motion keeps t).
+        R, p = X_SM[:3, :3], X_SM[:3, 3]
+        S_M = (camera - p) @ R
+        toward = (D[facing] - p) @ R - S_M
+        distance = np.linalg.norm(toward, axis=1)
+        t, _ = surface.cast(np.broadcast_to(S_M, toward.shape), toward)
+        tolerance = params.visibility_tolerance_fraction * model_diameter(surface.vertices)
+        visible[np.flatnonzero(facing)[t >= distance - tolerance]] = True
+        return visible
     visible[np.flatnonzero(facing)[
         remove_hidden_points(D[facing], camera, radius_factor=params.hpr_radius_factor)
     ]] = True  # fmt: skip

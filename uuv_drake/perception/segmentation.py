@@ -165,8 +165,11 @@ class _Cropper:
         from scipy.spatial import cKDTree
 
         lo, hi = members.min(axis=0) - self.margin_m, members.max(axis=0) + self.margin_m
-        box = thin_per_voxel(self.P[np.all((self.P >= lo) & (self.P <= hi), axis=1)],
-                             self.fine_voxel_m)  # fmt: skip
+        # The box on x first, then y and z on the few left: a third of the passes over P.
+        x = self.P[:, 0]
+        slab = self.P[(x >= lo[0]) & (x <= hi[0])]
+        box = thin_per_voxel(slab[np.all((slab[:, 1:] >= lo[1:]) & (slab[:, 1:] <= hi[1:]),
+                                         axis=1)], self.fine_voxel_m)  # fmt: skip
         dist, _ = cKDTree(members).query(box, distance_upper_bound=self.margin_m)
         return box[np.isfinite(dist) & ~on_planes(box, self.planes, self.plane_distance_m)]
 

@@ -22,6 +22,7 @@ surfaces is "not verified", never a pass.
 
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -108,6 +109,37 @@ class VerificationResult:
     reason: str
 
 
+class PosedSurface:
+    """A surface under a rigid transform X, cast in its own frame.
+
+    What ``TriangleSurface.transformed(X, frame)`` gives, for ``verify``, without a new
+    ray-casting scene per pose: the rays are moved into the surface's frame instead, so a
+    model mesh's scene is built once (on its first cast) and reused for every pose.
+    """
+
+    def __init__(self, surface: TriangleSurface, X: np.ndarray, frame: str):
+        self.surface = surface
+        self.X = X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X, float)
+        self.frame = frame
+
+    @functools.cached_property
+    def vertices(self) -> np.ndarray:
+        return self.surface.vertices @ self.X[:3, :3].T + self.X[:3, 3]
+
+    @property
+    def triangles(self) -> np.ndarray:
+        return self.surface.triangles
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray):
+        """As ``TriangleSurface.cast``, in this frame (a rigid motion keeps t)."""
+        R, p = self.X[:3, :3], self.X[:3, 3]
+        t, normals = self.surface.cast((np.asarray(origins) - p) @ R, np.asarray(directions) @ R)
+        return t, normals @ R.T
+
+    def as_surface(self) -> TriangleSurface:
+        return TriangleSurface(self.vertices, self.triangles, self.frame)
+
+
 def ray_triangle_intersect(origin, direction, v0, v1, v2, *, eps: float = 1e-12) -> float:
     """Distance t ≥ 0 along ``direction`` to triangle (v0, v1, v2), or inf (Möller–Trumbore).
 
@@ -167,21 +199,26 @@ def grid_triangulate(
     G = np.asarray(grid, dtype=np.float64)
     H, W, _ = G.shape
     P = G.reshape(-1, 3)
-    valid = np.isfinite(P).all(axis=1)
+    valid = np.isfinite(G).all(axis=-1)
     idx = np.arange(H * W).reshape(H, W)
     a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
     c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    depth = np.linalg.norm(np.where(valid[:, None], P, 0.0), axis=1)
+    depth = np.sqrt(np.einsum("ijk,ijk->ij", G, G))
 
-    def edge(i, j):
+    def edge(G_i, G_j, depth_i, depth_j):
+        # On grid slices, not index arrays: each edge of the grid is computed once.
+        gap = G_i - G_j
         with np.errstate(invalid="ignore"):
-            return np.linalg.norm(P[i] - P[j], axis=1) / np.maximum(
-                np.minimum(depth[i], depth[j]), 1e-9
+            return np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) / np.maximum(
+                np.fmin(depth_i, depth_j), 1e-9
             )
 
-    rel_ab, rel_ac, rel_bd, rel_cd, rel_bc = (
-        edge(*e) for e in ((a, b), (a, c), (b, d), (c, d), (b, c))
-    )
+    across = edge(G[:, :-1], G[:, 1:], depth[:, :-1], depth[:, 1:])  # (H, W − 1)
+    down = edge(G[:-1], G[1:], depth[:-1], depth[1:])  # (H − 1, W)
+    rel_bc = edge(G[:-1, 1:], G[1:, :-1], depth[:-1, 1:], depth[1:, :-1]).ravel()
+    rel_ab, rel_cd = across[:-1].ravel(), across[1:].ravel()
+    rel_ac, rel_bd = down[:, :-1].ravel(), down[:, 1:].ravel()
+    valid = valid.ravel()
     both = valid[a] & valid[b]
     pitch = np.nanmedian(rel_ab[both]) if both.any() else np.inf
     limit = params.max_edge_pixels * pitch
@@ -189,7 +226,9 @@ def grid_triangulate(
         t1 = valid[a] & valid[b] & valid[c] & (rel_ab < limit) & (rel_ac < limit) & (rel_bc < limit)
         t2 = valid[b] & valid[c] & valid[d] & (rel_bd < limit) & (rel_cd < limit) & (rel_bc < limit)
     tris = np.vstack([np.stack([a, c, b], 1)[t1], np.stack([b, c, d], 1)[t2]])
-    used = np.unique(tris)
+    in_use = np.zeros(H * W, bool)
+    in_use[tris.ravel()] = True
+    used = np.flatnonzero(in_use)
     remap = np.full(H * W, -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return TriangleSurface(P[used], remap[tris], frame)
@@ -324,7 +363,8 @@ def verify(
         for f in params.ring_radius_fractions
     ])  # fmt: skip
     directions = np.broadcast_to(o, origins.shape)
-    t_scan, _ = scan_surface.cast(origins, directions)
+    t_scan = (scan_surface.cast(origins, directions)[0] if len(scan_surface.triangles)
+              else np.full(len(origins), np.inf))  # fmt: skip
     t_model, _ = model_surface.cast(origins, directions)
     on_model = np.isfinite(t_model)
     both = on_model & np.isfinite(t_scan)

@@ -31,7 +31,7 @@ def _metrics(**changes) -> dict:
                   "max_abs_error_N": 2.2, "settle_s": 0.2, "mean_tangential_N": 27.0}],
              "max_path_deviation_mm": 1.876, "rms_path_deviation_mm": 0.765,
              "contact_fraction": 1.0, "force_estimate_rms_error_N": 1.02,
-             "force_estimate_rms_error_percent": 1.43},
+             "force_estimate_rms_error_percent": 1.43, "length_m": 0.3456, "completed": True},
             {"name": "transverse", "segments": [], "max_path_deviation_mm": None,
              "rms_path_deviation_mm": None, "contact_fraction": 0.0,
              "force_estimate_rms_error_N": None},
@@ -60,6 +60,7 @@ def test_the_run_s_numbers_flow_into_the_table():
     deviation = _row(rows, "longitudinal: tool deviation")
     assert deviation.ours == "1.88 / 0.77 mm"
     assert deviation.paper == "< 3 mm" and deviation.figure == "Fig. 5a–b"
+    assert _row(rows, "longitudinal: the path").ours == "0.346 m long"
     force = _row(rows, "longitudinal: normal force at 60 N")
     assert "mean 60.1 N" in force.ours and "0.43 N (0.54 % from 2 s)" in force.ours
     assert force.figure == "Fig. 5b"

@@ -34,6 +34,9 @@ PAPER_IDENTIFICATION_ERROR_PERCENT_OF_RANGE = 1.0
 """The paper's conclusion: "up to 1 % of the distance from the camera to the object"."""
 PAPER_TOOL_DEVIATION_MM = 3.0
 """The paper's tool deviation from the desired paths: under 3 mm (both paths)."""
+PAPER_PATH_SHAPE = {"longitudinal": "straight, along the barrel's axis",
+                    "transverse": "a semicircle across the barrel"}
+"""The paper's paths (its Fig. 5a and 5c)."""
 PAPER_FIGURE_OF_PATH = {"longitudinal": "Fig. 5a–b", "transverse": "Fig. 5c–d"}
 """The paper's figures of each path: the arm on it (a, c) and its force components (b, d)."""
 
@@ -105,10 +108,15 @@ def path_rows(path: dict) -> list[Row]:
     force_figure = figure.replace("a–b", "b").replace("c–d", "d")
     if not path.get("segments") or path.get("rms_path_deviation_mm") is None:
         return [Row(f"{name} path", "cleaned", "not reached in this run", figure)]
-    rows = [Row(f"{name}: tool deviation from the path, max / RMS",
-                f"< {PAPER_TOOL_DEVIATION_MM:g} mm",
-                f"{_number(path['max_path_deviation_mm'])} / "
-                f"{_number(path['rms_path_deviation_mm'])} mm", figure)]
+    rows = []
+    if path.get("length_m") is not None:
+        rows.append(Row(f"{name}: the path", PAPER_PATH_SHAPE.get(name, "—"),
+                        f"{path['length_m']:.3f} m long"
+                        f"{'' if path.get('completed', True) else ', not completed'}", figure))
+    rows.append(Row(f"{name}: tool deviation from the path, max / RMS",
+                    f"< {PAPER_TOOL_DEVIATION_MM:g} mm",
+                    f"{_number(path['max_path_deviation_mm'])} / "
+                    f"{_number(path['rms_path_deviation_mm'])} mm", figure))
     for segment in path["segments"]:
         setpoint = segment["setpoint_N"]
         from_2s = segment.get("rms_error_percent_from_2s")

@@ -110,7 +110,11 @@ def test_refresh_docs_replaces_only_between_the_markers(tmp_path):
     stale = f"{paper.BEGIN_MARKER}\nold table\n{paper.END_MARKER}"
     (repo / "README.md").write_text(f"# top\n\n{stale}\n\n## after\n")
     (repo / "docs" / "paper_comparison.md").write_text(f"intro\n{stale}\nouttro\n")
-    assert paper.main([str(run), "--docs", "--repo", str(repo)]) == 0
+    starfish = tmp_path / "starfish"
+    (starfish / "plots").mkdir(parents=True)
+    plots.plot_paths_on_scan(np.zeros((3, 3)), {}, starfish / "plots" / "identification.png")
+    assert paper.main([str(run), "--docs", "--repo", str(repo), "--starfish", str(starfish)]) == 0
+    assert (repo / "docs" / "paper_starfish_identification.png").is_file()
     readme = (repo / "README.md").read_text()
     assert readme.startswith("# top\n") and readme.endswith("## after\n")
     assert "old table" not in readme and "1.88 / 0.77 mm" in readme

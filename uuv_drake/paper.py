@@ -256,31 +256,38 @@ def replace_between_markers(text: str, block: str) -> str:
     return pattern.sub(lambda _: f"{BEGIN_MARKER}\n{block}{END_MARKER}", text, count=1)
 
 
-def copy_figures(run_dir: Path, metrics: dict, docs: Path) -> list[Path]:
-    """Copy the run's plots of :func:`figure_names` into ``docs`` as palette PNGs named
-    ``paper_<name>``; returns the copies (a plot the run lacks is skipped)."""
+def copy_figures(run_dir: Path, metrics: dict, docs: Path, prefix: str = DOCS_FIGURE_PREFIX,
+                 names: tuple[str, ...] | None = None) -> list[Path]:
+    """Copy the run's plots (``names``, default those of :func:`figure_names`) into
+    ``docs`` as palette PNGs named ``prefix + name``; returns the copies (a plot the run
+    lacks is skipped)."""
     from PIL import Image
 
     copies = []
-    for _, name in figure_names(metrics):
+    for name in names or [name for _, name in figure_names(metrics)]:
         source = run_dir / "plots" / name
         if not source.is_file():
             continue
-        target = docs / f"{DOCS_FIGURE_PREFIX}{name}"
+        target = docs / f"{prefix}{name}"
         with Image.open(source) as image:
             image.convert("RGB").quantize(DOCS_FIGURE_COLORS).save(target, optimize=True)
         copies.append(target)
     return copies
 
 
-def refresh_docs(run_dir: Path, repo: Path) -> list[Path]:
+def refresh_docs(run_dir: Path, repo: Path, starfish_dir: Path | None = None) -> list[Path]:
     """From the run in ``run_dir``: its paper_comparison.md again, its figures into
     ``repo/docs``, and the table and figures between the markers of
-    ``repo/docs/paper_comparison.md`` and ``repo/README.md``. Returns the files written."""
+    ``repo/docs/paper_comparison.md`` and ``repo/README.md``; from ``starfish_dir`` (a
+    ``starfish_identification`` run, the paper's own Fig. 2 object), its identification
+    plot as ``docs/paper_starfish_identification.png``. Returns the files written."""
     metrics = json.loads((run_dir / "metrics.json").read_text())
     written = [write_comparison(metrics, run_dir / "paper_comparison.md")]
     docs = repo / "docs"
     written += copy_figures(run_dir, metrics, docs)
+    if starfish_dir is not None:
+        written += copy_figures(starfish_dir, {}, docs, prefix=f"{DOCS_FIGURE_PREFIX}starfish_",
+                                names=("identification.png",))
     for target, prefix, heading in (
             (docs / "paper_comparison.md", DOCS_FIGURE_PREFIX, "## The table"),
             (repo / "README.md", f"docs/{DOCS_FIGURE_PREFIX}",
@@ -300,6 +307,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", type=Path, help="a run's output folder (uuv-drake run --out)")
     parser.add_argument("--docs", action="store_true",
                         help="refresh the repository's docs and README from this run")
+    parser.add_argument("--starfish", type=Path, metavar="RUN_DIR",
+                        help="with --docs: a starfish_identification run whose identification "
+                             "plot (the paper's Fig. 2 object) is copied into docs/ too")
     parser.add_argument("--repo", type=Path, default=Path(__file__).resolve().parent.parent,
                         help="the repository whose docs --docs refreshes (default: this one)")
     args = parser.parse_args(argv)
@@ -307,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no metrics.json in {args.run_dir}", file=sys.stderr)
         return 2
     if args.docs:
-        written = refresh_docs(args.run_dir, args.repo)
+        written = refresh_docs(args.run_dir, args.repo, args.starfish)
     else:
         metrics = json.loads((args.run_dir / "metrics.json").read_text())
         written = [write_comparison(metrics, args.run_dir / "paper_comparison.md")]

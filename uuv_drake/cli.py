@@ -102,7 +102,8 @@ def _sweep(argv: list[str]) -> int:
 def _analyze(args: argparse.Namespace) -> int:
     from uuv_drake.analysis.linearize import analyze_main
 
-    return analyze_main(args.scenario, list(args.set or []), as_json=args.json)
+    return analyze_main(args.scenario, list(args.set or []), as_json=args.json,
+                        plots_dir=args.plots, sweep=args.sweep)
 
 
 def _list(_: argparse.Namespace) -> int:
@@ -147,6 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument("--json", action="store_true",
                          help="print one JSON document: {\"loops\": [{\"name\", "
                          "\"phase_margin_deg\", \"gain_margin_db\", \"bandwidth_hz\"}, ...]}")
+    analyze.add_argument("--plots", metavar="DIR",
+                         help="where the force loop's Bode and step plots go (default "
+                         "out/<scenario>-analysis/)")
+    analyze.add_argument("--sweep", action="store_true",
+                         help="the force loop's stability over contact stiffness (0.1-10x) x "
+                         "navigation delay (0.1-0.5 s), and its plot")
     analyze.set_defaults(func=_analyze)
 
     lst = sub.add_parser("list", help="list the shipped scenarios")

@@ -19,13 +19,30 @@ reduced model:
    discrete update in a context of its own at the operating point; each reads what the
    stage before computed in the same cycle, as in the diagram.
 3. **The vehicle under it**: the stabiliser's own update (its gains are continuous:
-   natural frequency and damping) at the cycle instead of 100 Hz, the thrusters' lag, the
-   feed-forward of the estimated arm wrench (its complementary filter with the wrench
-   predicted from the setpoint), and the navigation as in the hover analysis: a pure
-   delay of round((delay_s + T_nav/2)/T) cycles on the pose and velocity, read by the
-   stabiliser and by the arm's double correction. The navigation filter (INS), which
-   the barrel run feeds to both, is not modelled: the raw delayed navigation is the
-   conservative case, and the one whose delay the sweep varies.
+   natural frequency and damping) at the cycle instead of 100 Hz, on every state its
+   command depends on (the disturbance observer's when it is on), with the rotor lead
+   on its feed-forward; the thrusters' lag; the feed-forward of the estimated arm wrench
+   (its complementary filter with the wrench predicted from the setpoint).
+4. **Navigation, as the diagram connects it** (:func:`navigation_sources`): the raw
+   navigation is a pure delay of round((delay_s + T_nav/2)/T) cycles on the pose and
+   velocity (as in the hover analysis); the INS (``navigation_filter`` with its IMU),
+   noise-free and its IMU exact, is the true pose: each delayed sample corrects it by
+   its own error at its own time, zero here. barrel_cleaning feeds the INS to the
+   stabiliser and to the double correction along a, the raw navigation to the double
+   correction across a; the delay sweep varies the raw navigation's delay.
+
+The arm controller's vehicle-pose filters hold rotation matrices: their memory is
+linearised on SO(3)'s tangent space (:func:`_pose_memory_on_tangent`), so the 6
+off-rotation directions of each filter stage, which the filter carries unchanged
+(eigenvalues of exactly 1), are not in the model.
+
+At rest the drives' smoothed Coulomb friction τ_c tanh(v/v_s) is linearised at v = 0, at
+its steepest slope τ_c/v_s (494 N m s/rad on joint 1, 85 times its viscous 5.8). The
+arm controller compensates it and the torque observer models it with the *believed*
+τ_c (``controller_model.joint_coulomb_friction``); where the belief is over the truth
+the difference is a negative damping of the joint, and the force estimate books the
+observer's share as a tangential contact force that the feed-forward puts on the hull:
+a slow loop (docs/analysis.md, "The slow mode").
 
 The loop is broken at the force PID's output k (the extra displacement along a);
 L(z) = −k_out/k_in with every other loop closed. Its phase and gain margins come from
@@ -44,7 +61,13 @@ from uuv_drake.analysis.frequency import (
     frequency_response,
     stability_margins,
 )
-from uuv_drake.analysis.linear_parts import discrete_jacobians, flat_discrete_state
+from uuv_drake.analysis.linear_parts import (
+    STABILISER_GROUPS,
+    discrete_jacobians,
+    flat_discrete_state,
+    group_slices,
+    keep_updated_states,
+)
 from uuv_drake.analysis.press_side import (
     PressLinearization,
     build_press_side,
@@ -52,10 +75,13 @@ from uuv_drake.analysis.press_side import (
     linearize_press_side,
     navigation_maps,
 )
+from uuv_drake.control.allocation import WRENCH_SIZE
 
 __all__ = [
+    "ForceLoopAnalysis",
     "ForceLoopModel",
     "ForceLoopReport",
+    "analyze_force_loops",
     "build_force_loop_model",
     "force_loop_entries",
     "force_loop_report",
@@ -79,19 +105,9 @@ class _Part:
     """Flat slice of each named state group, in the kept numbering."""
 
 
-def _group_slices(context, names) -> dict:
-    state = context.get_discrete_state()
-    out, start = {}, 0
-    for i in range(state.num_groups()):
-        n = state.get_vector(i).size()
-        out[names[i] if i < len(names) else f"g{i}"] = slice(start, start + n)
-        start += n
-    return out
-
-
 def _linearize_part(system, context, ports: dict, names, held_groups=(), held=()):
     """Central differences of ``system``'s periodic update at ``context`` (inputs fixed)."""
-    groups = _group_slices(context, names)
+    groups = group_slices(context, names)
     held_idx = set(held)
     for g in held_groups:
         held_idx |= set(range(groups[g].start, groups[g].stop))
@@ -106,6 +122,86 @@ def _linearize_part(system, context, ports: dict, names, held_groups=(), held=()
             kept_groups[name] = slice(idx[0], idx[-1] + 1)
     return _Part(A[np.ix_(kept, kept)], {k: B[kept] for k, B in zip(ports, Bs)}, x0, kept,
                  kept_groups)
+
+
+POSE_STAGE_SIZE = 12
+"""One stage of the arm controller's vehicle-pose filter memory: [p_WV (3); R_WV (9)]."""
+
+
+def _hat(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _pose_memory_on_tangent(part: _Part, R_WV0: np.ndarray,
+                            groups=("vehicle", "vehicle_axial")) -> _Part:
+    """The pose-filter memories of ``part`` on SO(3)'s tangent space.
+
+    The memory holds each filter stage's attitude as the 9 entries of a rotation matrix;
+    central differences of those entries one at a time leave the rotations, and the 6
+    symmetric (off-rotation) directions of each stage come out as eigenvalues of exactly
+    1: the filter steps R ← exp(α θ) R, which carries a non-orthogonal part along
+    unchanged. Those are not dynamics of the controller (its memory is a rotation). Here
+    each stage's δR is written δR = [θ]× R₀ (θ in W, the perturbation R = exp(θ) R₀) and
+    the step is mapped back by the least-squares inverse of that map: exact for the
+    rotation directions (the update is smooth in the entries), the off-rotation ones
+    removed. 12 states per stage become 6."""
+    L = np.column_stack([(_hat(e) @ R_WV0).reshape(9) for e in np.eye(3)])   # (9, 3)
+    P = np.linalg.pinv(L)                                                      # (3, 9)
+    n = part.A.shape[0]
+    rotation_rows = set()
+    for name in groups:
+        if name in part.groups:
+            g = part.groups[name]
+            for stage in range(g.start, g.stop, POSE_STAGE_SIZE):
+                rotation_rows.add(stage + 3)
+    new_index, i, r = {}, 0, 0
+    blocks = []
+    while i < n:
+        if i in rotation_rows:
+            blocks.append((i, 9, r, 3))
+            for k in range(9):
+                new_index[i + k] = r
+            i, r = i + 9, r + 3
+        else:
+            blocks.append((i, 1, r, 1))
+            new_index[i] = r
+            i, r = i + 1, r + 1
+    expand = np.zeros((n, r))
+    project = np.zeros((r, n))
+    for i, size, j, size_new in blocks:
+        if size == 9:
+            expand[i:i + 9, j:j + 3] = L
+            project[j:j + 3, i:i + 9] = P
+        else:
+            expand[i, j] = project[j, i] = 1.0
+    new_stop = {i + size - 1: j + size_new for i, size, j, size_new in blocks}
+    groups_new = {name: slice(new_index[g.start], new_stop[g.stop - 1])
+                  for name, g in part.groups.items()}
+    return _Part(project @ part.A @ expand, {k: project @ B for k, B in part.B.items()},
+                 part.x0, part.kept, groups_new)
+
+
+@dataclasses.dataclass
+class NavigationSources:
+    """Where the controllers' vehicle pose comes from in the scenario's diagram."""
+
+    stabiliser_ins: bool
+    """The stabiliser reads the INS (the navigation filter on the hull's IMU)."""
+    arm_axial: bool
+    """The arm controller's double correction along a reads a pose source of its own."""
+    arm_axial_ins: bool
+    """... and that source is the INS (else the constant-velocity navigation filter)."""
+
+
+def navigation_sources(scenario) -> NavigationSources:
+    """As ``make_diagram`` connects them (diagram.py: the stabiliser's source, the arm
+    controller's ``p/R_WV_axial``)."""
+    f = scenario.navigation_filter
+    return NavigationSources(
+        stabiliser_ins=bool(f.enabled and f.feed_stabiliser and f.imu),
+        arm_axial=bool(f.enabled and f.feed_arm_controller_axial
+                       and scenario.arm_controller.double_correction),
+        arm_axial_ins=bool(f.enabled and f.imu))
 
 
 @dataclasses.dataclass
@@ -128,6 +224,9 @@ class ForceLoopModel:
     """exp(−T/τ_f) of the feed-forward's filter (0: none)."""
     feedforward_from_setpoint: bool
     feedforward: bool
+    sources: NavigationSources
+    """The controllers' pose sources; the INS is modelled as the true pose, the raw
+    navigation as the delay line."""
 
     def delay_cycles(self, delay_s: float | None = None) -> int:
         nav = self.scenario.navigation
@@ -147,7 +246,7 @@ def build_force_loop_model(scenario, force_N: float, diagram=None, press_side=No
     """Linearise every part at the pressing point of ``force_N`` (see the module)."""
     from pydrake.math import RigidTransform
 
-    from uuv_drake.control.allocation import WRENCH_SIZE, ThrustAllocator
+    from uuv_drake.control.allocation import ThrustAllocator
     from uuv_drake.control.arm_ik import pose_filter_memory
     from uuv_drake.control.stabiliser import VehicleStabiliser
     from uuv_drake.diagram import make_diagram
@@ -193,7 +292,7 @@ def build_force_loop_model(scenario, force_N: float, diagram=None, press_side=No
     estimator.GetInputPort("vdot_commanded").FixValue(ctx, np.zeros(6))
     estimator.GetInputPort("phase").FixValue(ctx, [float(Phase.PRESS)])
     names = ["learned", "F_G", "F_W", "wrench", "F_predicted", "wrench_predicted", "tau_id"]
-    groups = _group_slices(ctx, names)
+    groups = group_slices(ctx, names)
     x = flat_discrete_state(ctx.get_discrete_state())
     x[groups["F_W"]] = force_N * a
     x[groups["F_predicted"]] = force_N * a
@@ -216,14 +315,17 @@ def build_force_loop_model(scenario, force_N: float, diagram=None, press_side=No
     # Held: the band timer, the latch, the segment's setpoint, μ̂ and the sliding latch.
     pid_part = _linearize_part(pid, ctx, ports, ["pid", "measure"], held=(4, 5, 6, 9, 10))
 
-    # The arm controller (its axial pose source is left unconnected: see the module).
+    # The arm controller, its pose sources as the diagram connects them (see the module).
     arm = systems.arm_controller
     ctx = arm.CreateDefaultContext()
+    sources = navigation_sources(scenario)
+    pose_inputs = ("p_WV_measured", "R_WV_measured") + (
+        ("p_WV_axial", "R_WV_axial") if sources.arm_axial else ())
     ports = {name: arm.GetInputPort(name) for name in (
-        "k_displacement_m", "p_WV_measured", "R_WV_measured", "arm_state", "F_setpoint_W")}
+        "k_displacement_m", *pose_inputs, "arm_state", "F_setpoint_W")}
     ports["k_displacement_m"].FixValue(ctx, [0.0])
-    ports["p_WV_measured"].FixValue(ctx, p0)
-    ports["R_WV_measured"].FixValue(ctx, R0.reshape(9))
+    for name in pose_inputs:
+        ports[name].FixValue(ctx, p0 if name.startswith("p_") else R0.reshape(9))
     ports["arm_state"].FixValue(ctx, arm_state0)
     ports["F_setpoint_W"].FixValue(ctx, force_N * a)
     arm.GetInputPort("X_WG_desired").FixValue(ctx, RigidTransform(point.X_WG))
@@ -234,26 +336,22 @@ def build_force_loop_model(scenario, force_N: float, diagram=None, press_side=No
     memory = pose_filter_memory(p0, R0)
     for i, value in enumerate([tau0, np.zeros(6), q0, np.zeros(6), memory, memory]):
         ctx.SetDiscreteState(i, value)
-    held = ["move"] + (["vehicle_axial"] if "vehicle_axial" in _group_slices(ctx, names) else [])
-    arm_part = _linearize_part(arm, ctx, ports, names, held_groups=held)
+    # The axial filter's memory is dynamics only when its source is connected.
+    held = ["move"] + (["vehicle_axial"] if "vehicle_axial" in group_slices(ctx, names)
+                       and not sources.arm_axial else [])
+    arm_part = _pose_memory_on_tangent(_linearize_part(arm, ctx, ports, names,
+                                                       held_groups=held), R0)
 
-    # The stabiliser at the cycle (its gains are continuous-time).
+    # The stabiliser at the cycle (its gains are continuous-time), with the rotors' lag
+    # the diagram gives it (its feed-forward lead, its observer's believed thrust).
+    tau_thr = float(scenario.thrusters.time_constant_s)
     config = dataclasses.replace(scenario.stabiliser, update_rate_hz=1.0 / T)
     allocator = ThrustAllocator(np.eye(WRENCH_SIZE), -np.inf, np.inf, config.allocation)
-    stabiliser = VehicleStabiliser(config, allocator, effective_vehicle_inertia_V(side.scene))
-    ctx = stabiliser.CreateDefaultContext()
-    ports = {name: stabiliser.GetInputPort(name) for name in (
-        "pose_error_V", "V_V_measured", "wrench_arm_on_vehicle_C")}
-    for port in ports.values():
-        port.FixValue(ctx, np.zeros(WRENCH_SIZE))
-    A, Bs = discrete_jacobians(stabiliser, ctx, list(ports.values()))
-    keep = np.arange(2 * WRENCH_SIZE)  # groups 0 (integral) and 1 (wrench) come first
-    stabiliser_part = _Part(A[np.ix_(keep, keep)], {k: B[keep] for k, B in zip(ports, Bs)},
-                            np.zeros(keep.size), keep,
-                            {"integral": slice(0, 6), "wrench": slice(6, 12)})
+    stabiliser = VehicleStabiliser(config, allocator, effective_vehicle_inertia_V(side.scene),
+                                   rotor_time_constant_s=tau_thr)
+    stabiliser_part = linearize_stabiliser_part(stabiliser)
 
     E_stab, E_arm = navigation_maps(X_WV, R0)
-    tau_thr = float(scenario.thrusters.time_constant_s)
     tau_ff = float(scenario.stabiliser.feedforward_filter_s)
     return ForceLoopModel(
         scenario, force_N, T, press, observer_part, estimator_part, pid_part, arm_part,
@@ -261,7 +359,33 @@ def build_force_loop_model(scenario, force_N: float, diagram=None, press_side=No
         math.exp(-T / tau_thr) if tau_thr > 0 else 0.0,
         math.exp(-T / tau_ff) if tau_ff > 0 else 0.0,
         bool(scenario.stabiliser.feedforward_from_setpoint),
-        bool(scenario.stabiliser.feedforward))
+        bool(scenario.stabiliser.feedforward), sources)
+
+
+
+
+def linearize_stabiliser_part(stabiliser) -> _Part:
+    """The stabiliser's update at zero pose error, velocity and arm wrench, on every
+    state its update reads (the integral, the latched feed-forward for the rotor lead,
+    the disturbance observer's when it is on) and its command ``rotor`` (the thrust
+    commands: with the identity allocation and thrust curve of the analysis, the thrusts
+    plus the feed-forward's rotor lead); the rest is memory only written."""
+    ctx = stabiliser.CreateDefaultContext()
+    ports = {name: stabiliser.GetInputPort(name) for name in (
+        "pose_error_V", "V_V_measured", "wrench_arm_on_vehicle_C")}
+    for port in ports.values():
+        port.FixValue(ctx, np.zeros(WRENCH_SIZE))
+    groups = group_slices(ctx, STABILISER_GROUPS)
+    A, Bs = discrete_jacobians(stabiliser, ctx, list(ports.values()))
+    keep = keep_updated_states(A, groups["rotor"])
+    position = {int(j): i for i, j in enumerate(keep)}
+    kept_groups = {}
+    for name, g in groups.items():
+        rows = [position[j] for j in range(g.start, g.stop) if j in position]
+        if rows:
+            kept_groups[name] = slice(rows[0], rows[-1] + 1)
+    return _Part(A[np.ix_(keep, keep)], {k: B[keep] for k, B in zip(ports, Bs)},
+                 flat_discrete_state(ctx.get_discrete_state())[keep], keep, kept_groups)
 
 
 def _lifted_plant(model: ForceLoopModel, stiffness_scale: float):
@@ -344,11 +468,17 @@ def _assemble(model: ForceLoopModel, stiffness_scale: float, delay: int, closed:
     # The arm controller, on the new k, the arm's new state and the delayed navigation.
     tap = (sel("delay", slice(NAVIGATION_SIZE * (delay - 1), NAVIGATION_SIZE * delay))
            if delay else p.C_navigation @ xp_sel)
+    # The INS: the true pose (noise-free, its IMU propagation exact), at the cycle's end.
+    ins = p.C_navigation @ xp_new
     nav_arm = model.E_arm @ tap
     arm_state_new = p.C_arm_state @ xp_new
     M[idx["arm"]] = (a_part.A @ sel("arm") + a_part.B["p_WV_measured"] @ nav_arm[:3]
                      + a_part.B["R_WV_measured"] @ nav_arm[3:]
                      + a_part.B["arm_state"] @ arm_state_new)
+    if model.sources.arm_axial:
+        axial = model.E_arm @ (ins if model.sources.arm_axial_ins else tap)
+        M[idx["arm"]] += (a_part.B["p_WV_axial"] @ axial[:3]
+                          + a_part.B["R_WV_axial"] @ axial[3:])
     N[idx["arm"]] = a_part.B["F_setpoint_W"] @ a_W
     if closed:
         M[idx["arm"]] += a_part.B["k_displacement_m"] @ k_row
@@ -362,13 +492,14 @@ def _assemble(model: ForceLoopModel, stiffness_scale: float, delay: int, closed:
     lag = model.feedforward_lag
     M[idx["ff"]] = lag * sel("ff") + (1 - lag) * ff_in
     ff_out = sel("ff") + (predicted if model.feedforward_from_setpoint else 0.0)
-    nav_stab = model.E_stabiliser @ tap
+    nav_stab = model.E_stabiliser @ (p.C_navigation @ xp_sel if model.sources.stabiliser_ins
+                                     else tap)
     M[idx["stab"]] = (s.A @ sel("stab") + s.B["pose_error_V"] @ nav_stab[:6]
                       + s.B["V_V_measured"] @ nav_stab[6:])
     if model.feedforward:
         M[idx["stab"]] += s.B["wrench_arm_on_vehicle_C"] @ ff_out
     t = model.thruster_lag
-    M[idx["thr"]] = t * thr_sel + (1 - t) * sel("stab", s.groups["wrench"])
+    M[idx["thr"]] = t * thr_sel + (1 - t) * sel("stab", s.groups["rotor"])
     if delay:
         d = idx["delay"]
         M[d.start:d.start + NAVIGATION_SIZE] = p.C_navigation @ xp_sel
@@ -399,6 +530,9 @@ class ForceLoopReport:
     L: np.ndarray
     step: dict
     """t [s], force [N] (the true force's change for a unit-normalised setpoint step)."""
+    dominant_mode: tuple = (math.nan, math.nan)
+    """The closed loop's eigenvalue of largest |z| as (frequency [Hz], growth rate
+    Re ln(z)/T [1/s]; > 0 grows)."""
 
     @property
     def stable(self) -> bool:
@@ -417,6 +551,17 @@ def open_loop_response(model: ForceLoopModel, omega: np.ndarray, stiffness_scale
 def spectral_radius(model: ForceLoopModel, stiffness_scale=1.0, delay_s=None) -> float:
     M, _, _, _ = model.assemble(stiffness_scale, delay_s, closed=True)
     return float(np.abs(np.linalg.eigvals(M)).max())
+
+
+def dominant_mode(model: ForceLoopModel, stiffness_scale=1.0, delay_s=None
+                  ) -> tuple[float, float, float]:
+    """(max |z|, frequency [Hz], growth rate [1/s]) of the closed loop's eigenvalue of
+    largest magnitude."""
+    M, _, _, _ = model.assemble(stiffness_scale, delay_s, closed=True)
+    z = np.linalg.eigvals(M)
+    zk = complex(z[np.argmax(np.abs(z))])
+    s = np.log(zk) / model.period_s
+    return abs(zk), abs(s.imag) / (2 * math.pi), s.real
 
 
 def step_response(model: ForceLoopModel, setpoint: np.ndarray, stiffness_scale=1.0,
@@ -459,13 +604,21 @@ def force_loop_report(model: ForceLoopModel, frequency_points: int = 600,
     steps = round(step_s / model.period_s)
     response = step_response(model, np.ones(steps))
     response.update(step_metrics(response["t"], response["force"], 1.0))
+    radius, mode_hz, growth = dominant_mode(model)
     return ForceLoopReport(
         model.force_N, pm, gm, wc / (2 * math.pi), closed_loop_bandwidth_hz(omega, L),
-        spectral_radius(model), model.press.stiffness_N_per_m, model.press.damping_Ns_per_m,
-        model.delay_cycles(), model.period_s, omega, L, response)
+        radius, model.press.stiffness_N_per_m, model.press.damping_Ns_per_m,
+        model.delay_cycles(), model.period_s, omega, L, response, (mode_hz, growth))
 
 
-def stability_grid(model: ForceLoopModel, stiffness_scales, delays_s) -> np.ndarray:
+STIFFNESS_SCALES = (0.1, 0.3, 1.0, 3.0, 10.0)
+"""The sweep's contact stiffness, times the measured one: soft fouling to bare steel."""
+DELAYS_S = (0.1, 0.3, 0.5)
+"""The sweep's navigation delays [s]."""
+
+
+def stability_grid(model: ForceLoopModel, stiffness_scales=STIFFNESS_SCALES,
+                   delays_s=DELAYS_S) -> np.ndarray:
     """Closed-loop spectral radius over (stiffness scale, navigation delay):
     (len(stiffness_scales), len(delays_s)); < 1 is stable."""
     return np.array([[spectral_radius(model, k, d) for d in delays_s]
@@ -480,7 +633,8 @@ def format_force_report(report: ForceLoopReport) -> str:
          f"N s/m; cycle {report.period_s * 1e3:.0f} ms, navigation delay "
          f"{report.delay_cycles} cycles"),
         (f"  closed loop max |z| = {report.spectral_radius:.5f} -> "
-         f"{'STABLE' if report.stable else 'UNSTABLE'}"),
+         f"{'STABLE' if report.stable else 'UNSTABLE'} (its mode: "
+         f"{report.dominant_mode[0]:.3f} Hz, growth {report.dominant_mode[1]:+.3f} 1/s)"),
         (f"  phase margin {report.phase_margin_deg:.1f} deg, gain margin "
          f"{report.gain_margin_dB:.1f} dB, crossover {report.crossover_hz:.2f} Hz, "
          f"bandwidth (-3 dB) {report.bandwidth_hz:.2f} Hz"),
@@ -499,10 +653,65 @@ def set_forces_N(scenario) -> list[float]:
     return forces
 
 
-def force_loop_entries(scenario) -> tuple[list[dict], list[str], bool]:
-    """``analyze``'s force loops: (JSON entries, text reports, all stable). The first set
-    force's loop is named ``force``, the others ``force_<F>N``."""
-    from uuv_drake.analysis.linearize import _finite
+@dataclasses.dataclass
+class ForceLoopAnalysis:
+    """``analyze``'s force loops: one report per set force, the sweep if asked for."""
+
+    reports: list
+    grid: np.ndarray | None = None
+    """Spectral radius over (STIFFNESS_SCALES, DELAYS_S) at the first set force."""
+    stiffness_scales: tuple = STIFFNESS_SCALES
+    delays_s: tuple = DELAYS_S
+
+    @property
+    def stable(self) -> bool:
+        return all(r.stable for r in self.reports)
+
+    def entries(self) -> list[dict]:
+        """The JSON entries: the first set force's loop is named ``force``, the others
+        ``force_<F>N``."""
+        from uuv_drake.analysis.linearize import _finite
+
+        out = []
+        for i, report in enumerate(self.reports):
+            out.append({
+                "name": "force" if i == 0 else f"force_{report.force_N:g}N",
+                "setpoint_N": report.force_N,
+                "phase_margin_deg": _finite(report.phase_margin_deg),
+                "gain_margin_db": _finite(report.gain_margin_dB),
+                "bandwidth_hz": _finite(report.bandwidth_hz),
+                "crossover_hz": _finite(report.crossover_hz),
+                "spectral_radius": report.spectral_radius,
+                "stable": report.stable,
+                "dominant_mode_hz": _finite(report.dominant_mode[0]),
+                "dominant_mode_growth_per_s": _finite(report.dominant_mode[1]),
+                "contact_stiffness_N_per_mm": report.stiffness_N_per_m / 1e3,
+                "step_rise_time_s": _finite(report.step["rise_time_s"]),
+                "step_overshoot_percent": _finite(report.step["overshoot_percent"]),
+                "step_settling_time_s": _finite(report.step["settling_time_s"])})
+        if self.grid is not None and out:
+            out[0]["stability_grid"] = {
+                "stiffness_scale": list(self.stiffness_scales),
+                "delay_s": list(self.delays_s),
+                "spectral_radius": self.grid.tolist()}
+        return out
+
+    def texts(self) -> list[str]:
+        texts = [format_force_report(r) for r in self.reports]
+        if self.grid is not None:
+            rows = [(f"stability over contact stiffness x navigation delay at "
+                    f"{self.reports[0].force_N:g} N (max |z|; * = unstable):"),
+                    "  K scale " + "".join(f"{d:>10.2f} s" for d in self.delays_s)]
+            for k, row in zip(self.stiffness_scales, self.grid):
+                rows.append(f"  {k:>7g} " + "".join(
+                    f"{r:>11.5f}{'*' if r >= 1.0 else ' '}" for r in row))
+            texts.append("\n".join(rows))
+        return texts
+
+
+def analyze_force_loops(scenario, sweep: bool = False) -> ForceLoopAnalysis:
+    """The force loop at each of the scenario's set forces (and the stability grid at
+    the first, with ``sweep``)."""
     from uuv_drake.diagram import make_diagram
     from uuv_drake.errors import ScenarioError
 
@@ -511,17 +720,16 @@ def force_loop_entries(scenario) -> tuple[list[dict], list[str], bool]:
         raise ScenarioError("analyze: the scenario's paths set no force to press with")
     diagram = make_diagram(scenario)
     side = build_press_side(scenario)
-    entries, texts, stable = [], [], True
+    reports, grid = [], None
     for i, force in enumerate(forces):
-        report = force_loop_report(build_force_loop_model(scenario, force, diagram, side))
-        entries.append({
-            "name": "force" if i == 0 else f"force_{force:g}N", "setpoint_N": force,
-            "phase_margin_deg": _finite(report.phase_margin_deg),
-            "gain_margin_db": _finite(report.gain_margin_dB),
-            "bandwidth_hz": _finite(report.bandwidth_hz),
-            "crossover_hz": _finite(report.crossover_hz),
-            "spectral_radius": report.spectral_radius,
-            "contact_stiffness_N_per_mm": report.stiffness_N_per_m / 1e3})
-        texts.append(format_force_report(report))
-        stable = stable and report.stable
-    return entries, texts, stable
+        model = build_force_loop_model(scenario, force, diagram, side)
+        reports.append(force_loop_report(model))
+        if sweep and i == 0:
+            grid = stability_grid(model)
+    return ForceLoopAnalysis(reports, grid)
+
+
+def force_loop_entries(scenario) -> tuple[list[dict], list[str], bool]:
+    """``analyze``'s force loops: (JSON entries, text reports, all stable)."""
+    analysis = analyze_force_loops(scenario)
+    return analysis.entries(), analysis.texts(), analysis.stable

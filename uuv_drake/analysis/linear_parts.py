@@ -21,8 +21,11 @@ MEASUREMENT_SIZE = 2 * WRENCH_SIZE
 
 __all__ = [
     "MEASUREMENT_SIZE",
+    "STABILISER_GROUPS",
     "discrete_jacobians",
     "flat_discrete_state",
+    "group_slices",
+    "keep_updated_states",
     "linearize_plant_side",
     "linearize_stabiliser",
     "set_flat_discrete_state",
@@ -229,6 +232,27 @@ def _measurement_jacobian(side: PlantSide, context, kept, step: float = 1e-7) ->
     return C
 
 
+STABILISER_GROUPS = ["integral", "wrench", "thrust", "rotor", "arm_previous", "dob_z", "dob_r",
+                     "thrust_lagged"]
+"""The stabiliser's discrete state groups, in declaration order (control/stabiliser.py)."""
+
+
+def keep_updated_states(A: np.ndarray, output: slice) -> np.ndarray:
+    """``output``'s states (read by the rest of the loop) and every state they depend
+    on through the update, directly or through other states (a path in the graph of
+    A); the others are memory the update only writes (an output nothing reads) or
+    leaves alone (a part switched off, such as an observer of gain zero)."""
+    keep = set(range(output.start, output.stop))
+    frontier = list(keep)
+    while frontier:
+        i = frontier.pop()
+        for j in np.flatnonzero(A[i] != 0.0):
+            if int(j) not in keep:
+                keep.add(int(j))
+                frontier.append(int(j))
+    return np.array(sorted(keep))
+
+
 def linearize_stabiliser(stabiliser: VehicleStabiliser):
     """Stabiliser update for its (integral, wrench) states: x⁺ = Ac x + Bc m, u = Cc x."""
     context = stabiliser.CreateDefaultContext()
@@ -236,8 +260,23 @@ def linearize_stabiliser(stabiliser: VehicleStabiliser):
         stabiliser.GetInputPort(name).FixValue(context, np.zeros(WRENCH_SIZE))
     ports = [stabiliser.GetInputPort("pose_error_V"), stabiliser.GetInputPort("V_V_measured")]
     A, (B_e, B_nu) = discrete_jacobians(stabiliser, context, ports)
-    keep = np.arange(2 * WRENCH_SIZE)  # groups 0 (integral) and 1 (wrench) come first
+    # The command and every state it depends on (the disturbance observer's when it is
+    # on), whatever the stabiliser's state layout.
+    wrench = group_slices(context, STABILISER_GROUPS)["wrench"]
+    keep = keep_updated_states(A, wrench)
     Ac = A[np.ix_(keep, keep)]
     Bc = np.hstack([B_e, B_nu])[keep]
-    Cc = np.hstack([np.zeros((WRENCH_SIZE, WRENCH_SIZE)), np.eye(WRENCH_SIZE)])
+    Cc = np.zeros((WRENCH_SIZE, keep.size))
+    Cc[:, np.searchsorted(keep, np.arange(wrench.start, wrench.stop))] = np.eye(WRENCH_SIZE)
     return Ac, Bc, Cc
+
+
+def group_slices(context, names) -> dict:
+    """Flat slice of each discrete state group of ``context``, by ``names`` in order."""
+    state = context.get_discrete_state()
+    out, start = {}, 0
+    for i in range(state.num_groups()):
+        n = state.get_vector(i).size()
+        out[names[i] if i < len(names) else f"g{i}"] = slice(start, start + n)
+        start += n
+    return out

@@ -252,36 +252,50 @@ def _finite(value: float):
     return value if math.isfinite(value) else None
 
 
-def analyze_main(scenario_name: str, overrides, as_json: bool = False) -> int:
+def analyze_main(scenario_name: str, overrides, as_json: bool = False,
+                 plots_dir=None, sweep: bool = False) -> int:
     """Body of ``uuv-drake analyze SCENARIO``: print the report (or one JSON document);
     0 if every loop is stable, 1 if not. A scenario with the arm's force control
     (stage ``arm_control``) gets the force loop at each of its paths' set forces too
-    (:mod:`uuv_drake.analysis.force_loop`)."""
+    (:mod:`uuv_drake.analysis.force_loop`): with ``sweep`` its stability over contact
+    stiffness x navigation delay; its Bode and step plots (and the stable region) go
+    into ``plots_dir`` (default ``out/<scenario>-analysis/``)."""
     import json
+    from pathlib import Path
 
     from uuv_drake.scenarios import load_scenario
 
     scenario = load_scenario(scenario_name, list(overrides))
     report = linearize_hover(scenario)
     loops, texts, stable = [], [], report.stable
+    written = []
     if "arm_control" in scenario.stages:
-        from uuv_drake.analysis.force_loop import force_loop_entries
+        from uuv_drake.analysis.force_loop import analyze_force_loops
+        from uuv_drake.analysis.force_plots import write_force_plots
 
-        force_loops, force_texts, force_stable = force_loop_entries(scenario)
-        loops += force_loops
-        texts += force_texts
-        stable = stable and force_stable
+        force = analyze_force_loops(scenario, sweep=sweep)
+        loops += force.entries()
+        texts += force.texts()
+        stable = stable and force.stable
+        directory = Path(plots_dir) if plots_dir is not None else (
+            Path("out") / f"{scenario.name}-analysis")
+        written = write_force_plots(force, directory)
     loops += loop_entries(report)
     if as_json:
-        print(json.dumps({"scenario": scenario.name, "stable": bool(stable), "loops": loops},
-                         allow_nan=False))
+        document = {"scenario": scenario.name, "stable": bool(stable), "loops": loops}
+        if written:
+            document["plots"] = [str(path) for path in written]
+        print(json.dumps(document, allow_nan=False))
         return 0 if stable else 1
     for text in texts:
         print(text)
         print()
     print(format_report(report))
+    for path in written:
+        print(f"wrote {path}")
     nav_filter = scenario.navigation_filter
     if nav_filter.enabled and nav_filter.feed_stabiliser:
-        print("note: the loops above are linearised with the raw (delayed) navigation; the "
-              "scenario's navigation_filter, which feeds its stabiliser, is not modelled")
+        print("note: the hover loops above are linearised with the raw (delayed) navigation; "
+              "the scenario's navigation_filter, which feeds its stabiliser, is not modelled "
+              "there (the force loop models its INS as the true pose)")
     return 0 if stable else 1

@@ -86,6 +86,7 @@ __all__ = [
     "force_loop_entries",
     "force_loop_report",
     "format_force_report",
+    "response_to_logged_setpoint",
     "stability_grid",
 ]
 
@@ -578,6 +579,19 @@ def step_response(model: ForceLoopModel, setpoint: np.ndarray, stiffness_scale=1
     t = model.period_s * np.arange(1, len(setpoint) + 1)
     return {"t": t, "setpoint": np.asarray(setpoint), "force": np.array(force),
             "estimate": np.array(estimate)}
+
+
+def response_to_logged_setpoint(model: ForceLoopModel, t_s: np.ndarray,
+                                 setpoint_N: np.ndarray, t0_s: float,
+                                 duration_s: float) -> dict:
+    """The linear prediction of a run's force: the closed loop driven by a logged set
+    force (sampled at the control cycle from ``t0_s`` on, as its change from the
+    model's F₀), the true force back in newtons."""
+    t = np.arange(0.0, duration_s, model.period_s)
+    change = np.interp(t0_s + t, t_s, setpoint_N) - model.force_N
+    response = step_response(model, change)
+    return {"t": response["t"], "setpoint": model.force_N + change,
+            "force": model.force_N + response["force"]}
 
 
 def step_metrics(t: np.ndarray, y: np.ndarray, step: float, t0: float = 0.0) -> dict:

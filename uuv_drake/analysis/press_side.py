@@ -224,16 +224,51 @@ def _set_arm(side: PressSide, context, q: np.ndarray) -> None:
     plant.SetVelocities(plant_context, side.scene.arm, np.zeros(NUM_JOINTS))
 
 
+def press_start_q(side: PressSide, scenario, arm_model=None) -> np.ndarray:
+    """The arm's configuration at the first path's start: the paths planned on the
+    object's true pose (as the preflight check plans them), the tool pose there (its
+    tip sphere on the surface) reached by IK from ``arm.initial_q_rad`` at the station."""
+    from pydrake.math import RollPitchYaw
+
+    from uuv_drake.errors import UuvDrakeError
+    from uuv_drake.perception.identifier import SYMMETRY_OF_KIND
+    from uuv_drake.planning.planner import plan_paths
+    from uuv_drake.planning.reachability import path_tool_poses
+
+    name = scenario.identification.object_name
+    config = side.scene.object_configs[name]
+    X_WO = RigidTransform(RollPitchYaw(config.rpy_W_rad), config.position_W_m)
+    tip = scenario.arm.tool_tip_radius_m()
+    planned = plan_paths(scenario.paths[:1], scenario.trajectory, X_WO, scan_W=None,
+                         symmetry=SYMMETRY_OF_KIND.get(config.kind),
+                         planner_config=scenario.planner, tip_radius_m=tip)
+    _, poses = path_tool_poses(planned[0].smooth, planned[0].smooth.length_m, tip)
+    arm_model = arm_model if arm_model is not None else _arm_ik(side, scenario)
+    plant = side.plant
+    context = plant.CreateDefaultContext()
+    plant.SetFreeBodyPose(context, side.scene.hull, side.X_WS)
+    X_WB = plant.GetFrameByName("arm_mount", side.scene.vehicle).CalcPoseInWorld(context)
+    q0 = np.asarray(scenario.arm.initial_q_rad, dtype=float)
+    q, e_p, angle = arm_model.best_effort(X_WB.inverse() @ poses[0], [q0], arm_model.q_lower,
+                                          arm_model.q_upper, 1.0, roll_free=True)
+    if e_p > 1e-3 or angle > NORMAL_TOLERANCE_rad:
+        raise UuvDrakeError(
+            f"analyze: the arm does not reach path '{planned[0].name}''s start from the "
+            f"station ({e_p * 1e3:.1f} mm, {np.degrees(angle):.1f} deg off)")
+    return q
+
+
 def find_pressing_point(side: PressSide, scenario, force_N: float,
                         iterations: int = 3) -> PressingPoint:
     """The tool normal to the object, its tip sphere pushed in until the hydroelastic
     contact gives ``force_N``, everything at rest; the drives' command and hull wrench
     that hold it (solved on the plant step: v⁺ = 0).
 
-    The arm starts at ``arm.initial_q_rad``; the tool is turned normal to the surface by
-    IK (its tip sphere's centre kept), and the penetration is set by moving the vehicle
-    (and with it the arm) along the approach direction: exact, where an IK tolerance of
-    micrometres would not be. The vehicle's pose there is the linearisation's station.
+    The arm starts at the first path's start (:func:`press_start_q`); the tool is turned
+    normal to the surface by IK (its tip sphere's centre kept), and the penetration is
+    set by moving the vehicle (and with it the arm) along the approach direction: exact,
+    where an IK tolerance of micrometres would not be. The vehicle's pose there is the
+    linearisation's station.
     """
     from uuv_drake.errors import UuvDrakeError
     from uuv_drake.plant.arm_model import TOOL_FRAME
@@ -244,7 +279,7 @@ def find_pressing_point(side: PressSide, scenario, force_N: float,
     arm_model = _arm_ik(side, scenario)
     tool_frame = plant.GetFrameByName(TOOL_FRAME, side.scene.tool)
     mount = plant.GetFrameByName("arm_mount", side.scene.vehicle)
-    q = np.asarray(scenario.arm.initial_q_rad, dtype=float)
+    q = press_start_q(side, scenario, arm_model)
     X_WS0 = side.X_WS
     _set_arm(side, context, q)
 

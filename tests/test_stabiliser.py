@@ -1,5 +1,7 @@
 """Stabiliser: returns to the set pose; feedforward cancels the arm wrench."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -25,15 +27,19 @@ def _pose_error(diagram, context, side):
     return X.translation(), RollPitchYaw(X.rotation()).vector()
 
 
-def test_returns_to_the_set_pose_after_an_offset():
-    config = StabiliserConfig()
-    diagram, side, _, _ = build_minimal_hover_loop(QUIET, config, THRUST_LIMIT_N)
+def _offset_hover(config: StabiliserConfig, navigation: NavigationConfig):
+    """The minimal hover loop started OFFSET_M / OFFSET_RAD off its station."""
+    diagram, side, _, _ = build_minimal_hover_loop(navigation, config, THRUST_LIMIT_N)
     context = diagram.CreateDefaultContext()
     diagram.GetInputPort("wrench_arm_on_vehicle_C").FixValue(context, np.zeros(6))
     plant_context = side.plant.GetMyMutableContextFromRoot(context)
     side.plant.SetFreeBodyPose(plant_context, side.body, RigidTransform(
         RollPitchYaw(0.0, 0.0, OFFSET_RAD), [OFFSET_M, 0.0, 0.0]))
-    simulator = Simulator(diagram, context)
+    return diagram, side, context, Simulator(diagram, context)
+
+
+def test_returns_to_the_set_pose_after_an_offset():
+    diagram, side, context, simulator = _offset_hover(StabiliserConfig(), QUIET)
     x_history, yaw_history = [], []
     for t in np.arange(0.5, 40.01, 0.5):
         simulator.AdvanceTo(t)
@@ -207,3 +213,49 @@ def test_complementary_feedforward_filter_passes_the_prediction_without_lag():
     # f = 0: after 0.2 s (20 samples of 10 ms) the low-pass has 1 − e^(−20·0.01/0.05).
     y = run(ConstantVectorSource([10.0, 0.0]), ConstantVectorSource([0.0, 0.0]), 0.2)
     assert y[0] == pytest.approx(10.0 * (1.0 - np.exp(-20 * 0.01 / 0.05)), rel=1e-9)
+
+
+# The INS's velocity (gyro rate, IMU-propagated velocity): current, sampled at the
+# stabiliser's rate. The disturbance observer is built on it (stabiliser docstring).
+INS_LIKE = dataclasses.replace(QUIET, update_rate_hz=100.0, delay_s=0.0)
+UNKNOWN_WRENCH = np.array([5.0, -30.0, 4.0, 60.0, -10.0, 20.0])
+
+
+def _push_without_feedforward(bandwidth_radps: float):
+    """An arm wrench the stabiliser does not know (no feed-forward): the peak position and
+    attitude deviation over 30 s, and the observer's estimate at the end."""
+    config = StabiliserConfig(feedforward=False,
+                              disturbance_observer_bandwidth_radps=[bandwidth_radps] * 6)
+    diagram, side, _, stabiliser = build_minimal_hover_loop(INS_LIKE, config, THRUST_LIMIT_N)
+    context = diagram.CreateDefaultContext()
+    diagram.GetInputPort("wrench_arm_on_vehicle_C").FixValue(context, UNKNOWN_WRENCH)
+    simulator = Simulator(diagram, context)
+    X_WS = side.X_WS
+    peak_p = peak_rpy = 0.0
+    for t in np.arange(0.1, 30.01, 0.1):
+        simulator.AdvanceTo(t)
+        p, rpy = _pose_error(diagram, context, side)
+        peak_p = max(peak_p, np.linalg.norm(p - X_WS.translation()))
+        peak_rpy = max(peak_rpy, np.abs(rpy - RollPitchYaw(X_WS.rotation()).vector()).max())
+    r = stabiliser.GetOutputPort("disturbance_V").Eval(stabiliser.GetMyContextFromRoot(context))
+    return peak_p, peak_rpy, r
+
+
+def test_disturbance_observer_estimates_and_cancels_an_unknown_wrench():
+    peak_p_off, peak_rpy_off, r_off = _push_without_feedforward(0.0)
+    peak_p_on, peak_rpy_on, r_on = _push_without_feedforward(2.0)
+    np.testing.assert_array_equal(r_off, np.zeros(6))
+    # r converges to the wrench it does not know (the hull's momentum explains it).
+    np.testing.assert_allclose(r_on, UNKNOWN_WRENCH, rtol=0.02, atol=0.02 * 60.0)
+    # The integral alone removes it only at its zero (0.12 rad/s); the observer at 2 rad/s
+    # leaves a fraction of the deviation.
+    assert peak_p_on < 0.3 * peak_p_off
+    assert peak_rpy_on < 0.3 * peak_rpy_off
+
+
+def test_disturbance_observer_keeps_the_return_to_the_set_pose():
+    diagram, side, context, simulator = _offset_hover(
+        StabiliserConfig(disturbance_observer_bandwidth_radps=[2.0] * 6), INS_LIKE)
+    simulator.AdvanceTo(40.0)
+    p, rpy = _pose_error(diagram, context, side)
+    assert abs(p[0]) < 0.01 * OFFSET_M and abs(rpy[2]) < 0.01 * OFFSET_RAD

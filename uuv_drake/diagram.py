@@ -236,7 +236,7 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief:
     )
     from uuv_drake.control.navigation import Navigation
     from uuv_drake.control.stabiliser import VehicleStabiliser
-    from uuv_drake.plant.thrusters import rotor_speed_for_thrust
+    from uuv_drake.plant.thrusters import rotor_speed_for_thrust, thrust_from_rotor_speed
 
     plant = scene.plant
     config = scenario.stabiliser
@@ -283,7 +283,8 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief:
                                           with_arm=not arm_fed_forward,
                                           context=belief.plant_context()),
         rotor_speed_for_thrust=lambda T: rotor_speed_for_thrust(T / gains, scenario.thrusters),
-        rotor_time_constant_s=scenario.thrusters.time_constant_s))
+        rotor_time_constant_s=scenario.thrusters.time_constant_s,
+        thrust_for_rotor_speed=lambda n: gains * thrust_from_rotor_speed(n, scenario.thrusters)))
     stabiliser.set_name("stabiliser")
     builder.Connect(navigation_for["stabiliser"].GetOutputPort("pose_error_V"),
                     stabiliser.GetInputPort("pose_error_V"))
@@ -291,6 +292,8 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief:
                     stabiliser.GetInputPort("V_V_measured"))
     builder.Connect(stabiliser.GetOutputPort("thrust_commands"),
                     thrusters.GetInputPort("rotor_speed_commands"))
+    # The rotors' measured speeds (the drives report them) for its disturbance observer.
+    builder.Connect(thrusters.GetOutputPort("rotor_speed"), stabiliser.GetInputPort("rotor_speed"))
     log = LogVectorOutput(stabiliser.GetOutputPort("wrench_command_V"), builder,
                           scenario.output.log_period_s)
     log.set_name("log_wrench_command_V")

@@ -38,6 +38,24 @@ lag; ``uuv-drake analyze hover`` reports the margins (real vehicle + arm:
 56.5–58.8° phase, 11.9–12.6 dB gain margin, crossovers 1.6–2.6 rad/s; ωn = 2
 leaves ≈ 20°, ωn = 4 is unstable).
 
+Disturbance observer (``disturbance_observer_bandwidth_radps`` > 0). What the model behind
+the command gets wrong — each thruster's gain (a 5 % error turns a 90 N reaction
+into several newtons of cross-coupled wrench), the current's drag, the error of the
+fed-forward arm wrench — is a wrench d on the hull. The integral removes it only at
+its zero (0.12 rad/s: seconds), and while the tool presses along a turning path it
+never catches up. The observer estimates d from the hull's momentum, the generalised
+momentum observer of the joints applied to the hull, per DOF in V:
+
+    r = K (M ν − z),    z⁺ = z + T_s (τ_thrust + w_arm − w_trim + r),
+
+M the believed effective inertia, ν the navigation filter's velocity (gyro rate, INS
+velocity: no delay), τ_thrust the believed thrust wrench (believed gains × thrust
+curve of the measured rotor speeds when ``rotor_speed`` is connected, else the
+command through the believed rotor lag), w_arm the fed-forward arm wrench. Then
+r → d through a first-order lag 1/K, and the command subtracts r. The integral is
+left with what r does not see (the navigation's bias, nothing in a steady state).
+Coriolis and damping at hover speeds are left out of the model: r carries them.
+
 Why not Drake's ``PidController``: it is a continuous-time system (its integral
 is continuous state), so it would add continuous state to an otherwise
 discrete diagram (the integrator then steps the whole simulation, and
@@ -93,6 +111,12 @@ class StabiliserConfig:
     feedforward_rotor_lead: bool = param(True)
     """Lead on the feed-forward's rotor commands that cancels the rotors' lag (the
     thrusters' ``time_constant_s``, which the diagram passes; see the module docstring)."""
+    disturbance_observer_bandwidth_radps: list[float] = param(
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "rad/s", length=6, ge=0)
+    """Per DOF, Drake order: bandwidth of the hull's disturbance observer [rad/s] (0 = off;
+    module docstring, "Disturbance observer"). It estimates the wrench on the hull that
+    the stabiliser's own model does not explain (its thruster gains, the current's drag,
+    the error of the arm's fed-forward wrench) from the hull's momentum, and cancels it."""
     allocation: AllocationConfig = section(AllocationConfig)
 
 
@@ -147,9 +171,12 @@ class VehicleStabiliser(LeafSystem):
         trim_wrench_V: np.ndarray | None = None,
         rotor_speed_for_thrust: Callable[[np.ndarray], np.ndarray] | None = None,
         rotor_time_constant_s: float = 0.0,
+        thrust_for_rotor_speed: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
         """``rotor_time_constant_s``: the rotors' lag that ``feedforward_rotor_lead``
-        cancels (0: no lead)."""
+        cancels (0: no lead) and the disturbance observer's model of the thrust without
+        rotor speeds; ``thrust_for_rotor_speed``: the believed thrust [N] (n,) of rotor
+        speeds [rev/s] (n,), for the observer with the ``rotor_speed`` input."""
         super().__init__()
         self._config = config
         self._lead_s = rotor_time_constant_s if config.feedforward_rotor_lead else 0.0
@@ -166,6 +193,14 @@ class VehicleStabiliser(LeafSystem):
         self._arm_wrench = self.DeclareVectorInputPort("wrench_arm_on_vehicle_C", WRENCH_SIZE)
         n = allocator.B.shape[1]
         self._failed = self.DeclareVectorInputPort("thruster_failed", n)
+        self._rotor_speed = self.DeclareVectorInputPort("rotor_speed", n)
+        self._thrust_for_rotor = thrust_for_rotor_speed
+        self._M = np.asarray(inertia_V, dtype=float).reshape(WRENCH_SIZE)
+        self._K_dob = np.asarray(config.disturbance_observer_bandwidth_radps, dtype=float)
+        self._dob = bool(np.any(self._K_dob > 0.0))
+        # The rotors' lag on the command, for the believed thrust without rotor speeds.
+        self._lag_alpha = (1.0 - np.exp(-self._period_s / rotor_time_constant_s)
+                           if rotor_time_constant_s > 0.0 else 1.0)
         self._allocators = {(False,) * n: allocator}
 
         self._integral = self.DeclareDiscreteState(WRENCH_SIZE)
@@ -175,11 +210,17 @@ class VehicleStabiliser(LeafSystem):
         self._rotor = self.DeclareDiscreteState(np.asarray(self._to_rotor(T0), dtype=float))
         # w_arm at the last update, for the feed-forward's rotor-lag lead.
         self._arm_previous = self.DeclareDiscreteState(WRENCH_SIZE)
+        # Disturbance observer: z (momentum integral), r (the estimate, held), and the
+        # believed thrust wrench through the rotor lag (used without rotor speeds).
+        self._dob_z = self.DeclareDiscreteState(WRENCH_SIZE)
+        self._dob_r = self.DeclareDiscreteState(WRENCH_SIZE)
+        self._thrust_lagged = self.DeclareDiscreteState(self._trim)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period_s, offset_sec=0.0, update=self._update)
         self.DeclareStateOutputPort("thrust_commands", self._rotor)
         self.DeclareStateOutputPort("wrench_command_V", self._wrench)
         self.DeclareStateOutputPort("thrust_N", self._thrust)
+        self.DeclareStateOutputPort("disturbance_V", self._dob_r)
 
     @property
     def gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -203,10 +244,13 @@ class VehicleStabiliser(LeafSystem):
         thrusts and the rotor commands. Returns the rotor commands [rev/s]."""
         ki = np.maximum(self._ki, np.finfo(float).tiny)
         feedforward = arm_wrench_V if self._config.feedforward else np.zeros(WRENCH_SIZE)
-        integral = (self._trim - feedforward - wrench_command_V) / ki
+        correction = self._trim - feedforward - wrench_command_V
+        # With the observer on, its estimate holds the correction in its DOFs.
+        r = np.where(self._K_dob > 0.0, correction, 0.0)
+        integral = (correction - r) / ki
         limit = self._integral_limit / ki
         integral = np.clip(integral, -limit, limit)
-        wrench = self._trim - self._ki * integral - feedforward
+        wrench = self._trim - self._ki * integral - feedforward - r
         thrust, _ = self._allocator.allocate(wrench)
         rotor = np.asarray(self._to_rotor(thrust), dtype=float)
         state = context.get_mutable_discrete_state()
@@ -215,7 +259,31 @@ class VehicleStabiliser(LeafSystem):
         state.get_mutable_vector(self._thrust).SetFromVector(thrust)
         state.get_mutable_vector(self._rotor).SetFromVector(rotor)
         state.get_mutable_vector(self._arm_previous).SetFromVector(feedforward)
+        state.get_mutable_vector(self._dob_r).SetFromVector(r)
+        # At rest (ν = 0) r = K (0 − z): z = −r / K.
+        state.get_mutable_vector(self._dob_z).SetFromVector(
+            -r / np.maximum(self._K_dob, np.finfo(float).tiny))
+        state.get_mutable_vector(self._thrust_lagged).SetFromVector(wrench)
         return rotor
+
+    def _observe_disturbance(self, context, discrete_state, nu, arm) -> np.ndarray:
+        """One step of the hull's momentum observer (module docstring); returns r."""
+        state = context.get_discrete_state
+        lagged = state(self._thrust_lagged).value()
+        if self._rotor_speed.HasValue(context) and self._thrust_for_rotor is not None:
+            thrust_V = self._allocator.B @ self._thrust_for_rotor(
+                self._rotor_speed.Eval(context))
+        else:
+            thrust_V = lagged
+        discrete_state.get_mutable_vector(self._thrust_lagged).SetFromVector(
+            lagged + self._lag_alpha * (state(self._wrench).value() - lagged))
+        z = state(self._dob_z).value()
+        r_old = state(self._dob_r).value()
+        z_new = z + self._period_s * (thrust_V + arm - self._trim + r_old)
+        r = self._K_dob * (self._M * nu - z_new)
+        discrete_state.get_mutable_vector(self._dob_z).SetFromVector(z_new)
+        discrete_state.get_mutable_vector(self._dob_r).SetFromVector(r)
+        return r
 
     def _update(self, context, discrete_state):
         e = self._pose_error.Eval(context)
@@ -232,6 +300,9 @@ class VehicleStabiliser(LeafSystem):
         if self._config.feedforward and self._arm_wrench.HasValue(context):
             arm = self._arm_wrench.Eval(context)
             wrench = wrench - arm
+        if self._dob:
+            r = self._observe_disturbance(context, discrete_state, nu, arm)
+            wrench = wrench - r
         allocator = self._allocator
         if self._failed.HasValue(context):
             failed = tuple(bool(f > 0.5) for f in self._failed.Eval(context))

@@ -40,6 +40,10 @@ navigation_filter:
   enabled: true
 force_estimator:
   vehicle_acceleration_source: imu
+stabiliser:
+  # On the INS's velocity: what the stabiliser's model of the hull gets wrong (thruster
+  # gains, the current, the fed-forward arm wrench) estimated from the hull's momentum.
+  disturbance_observer_bandwidth_radps: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
 # What the controllers believe, as a real vehicle knows itself (docs/controller_model.md):
 # masses weighed, volumes from CAD, hydrodynamic coefficients from a towing tank or
 # strip theory, friction from a bench test, thrust curves from a bollard test.

@@ -230,6 +230,8 @@ def test_a_comparison_with_a_bad_override_is_refused_at_load():
     (["thrusters.dead_band_rps=40"], "thrusters.dead_band_rps = 40: must be <"),
     (["vehicle.initial_position_W_m=[0, 0, -3]"], "= -3: must be above plant.seabed_z_W_m"),
     (["planner.up_W=[0, 0, 0]"], "planner.up_W = [0, 0, 0]: must not be zero"),
+    (["navigation_filter.enabled=false"],
+     "stabiliser.disturbance_observer_bandwidth_radps = [2, 2, 2, 2, 2, 2]: needs the present"),
 ])
 def test_fields_that_contradict_each_other_are_refused_at_load(overrides, needle):
     assert needle in _refused("barrel_cleaning", overrides)

@@ -354,6 +354,13 @@ def _check_consistency(scenario: Scenario) -> None:
                     warnings.warn(f"{key}.segment_forces_N.{j} = {show(force)}: below "
                                   f"force_pid.min_active_setpoint_N = {show(floor)} [N]; "
                                   "the force loop idles on that segment", ScenarioWarning)
+    observer = scenario.stabiliser.disturbance_observer_bandwidth_radps
+    nav_filter = scenario.navigation_filter
+    if any(k > 0.0 for k in observer) and not (nav_filter.enabled
+                                              and nav_filter.feed_stabiliser):
+        fail("stabiliser.disturbance_observer_bandwidth_radps", observer,
+             "needs the present velocity: navigation_filter.enabled and feed_stabiliser "
+             "true (on the delayed navigation it would cancel stale momentum)")
     camera = scenario.camera
     _ordered(camera.min_range_m, camera.max_range_m, "camera.min_range_m",
              "camera.max_range_m")

@@ -56,23 +56,31 @@ def test_the_run_s_numbers_flow_into_the_table():
     assert "2.35 mm at 0.80 m" in identification.ours
     assert "0.29 % of range" in identification.ours  # 2.345 mm / 800 mm
     assert "5 mm at 1 m" in identification.paper and "1 %" in identification.paper
+    assert identification.verdict == "within"
     assert "1.68 mm, accepted" in _row(rows, "verification").ours
     deviation = _row(rows, "longitudinal: tool deviation")
     assert deviation.ours == "1.88 / 0.77 mm"
     assert deviation.paper == "< 3 mm" and deviation.figure == "Fig. 5a–b"
+    assert deviation.verdict == "within"
     assert _row(rows, "longitudinal: the path").ours == "0.346 m long"
-    force = _row(rows, "longitudinal: normal force at 60 N")
+    force = _row(rows, "longitudinal, segment 1 (60 N): normal force")
     assert "mean 60.1 N" in force.ours and "0.43 N (0.54 % from 2 s)" in force.ours
     assert force.figure == "Fig. 5b"
-    assert "from 2 s" not in _row(rows, "longitudinal: normal force at 90 N").ours
-    assert "ratio to normal 0.30" in _row(rows, "longitudinal: tangential (friction) force at 90").ours
+    assert "from 2 s" not in _row(rows, "longitudinal, segment 2 (90 N): normal force").ours
+    assert "ratio to normal 0.30" in _row(rows, "longitudinal, segment 2 (90 N): tangential").ours
     assert "(1.43 %)" in _row(rows, "longitudinal: sensorless").ours
-    assert "3.21 mm, 0.234 deg" in _row(rows, "vehicle while pressing 60 N").ours
+    assert "3.21 mm, 0.234 deg" in _row(rows, "vehicle while pressing: longitudinal, segment 1").ours
     assert _row(rows, "vehicle deviation from station").ours == "6.54 mm, 0.812 deg"
     assert _row(rows, "safety events").ours == "none"
 
 
 def test_a_path_not_reached_and_a_failed_identification_are_said_so():
+    over = _metrics()
+    over["paths"][0]["max_path_deviation_mm"] = 3.27
+    over["identification"].update(position_error_mm=6.0, range_m=1.2)  # 0.5 % but over 5 mm
+    rows = paper.comparison_rows(over)
+    assert _row(rows, "longitudinal: tool deviation").verdict == "**over**"
+    assert _row(rows, "object position error").verdict == "**over**"
     rows = paper.comparison_rows(_metrics(identification={
         "accepted": False, "position_error_mm": None, "rotation_error_deg": None,
         "range_m": 0.8, "Q_mm": None, "time_ms": None, "found": False,

@@ -60,12 +60,14 @@ DOCS_FIGURE_COLORS = 256
 @dataclasses.dataclass
 class Row:
     """One line of the table: what, the paper's result, this run's, and where the paper
-    shows it."""
+    shows it; against the paper's number, where it gives one."""
 
     what: str
     paper: str
     ours: str
     figure: str = ""
+    verdict: str = ""
+    """Where the paper gives a number: "within" or "over" it."""
 
 
 def _number(value, digits: int = 2, unit: str = "") -> str:
@@ -81,15 +83,20 @@ def identification_rows(identification: dict) -> list[Row]:
                    f"(≤ {PAPER_IDENTIFICATION_ERROR_PERCENT_OF_RANGE:g} % of range)")
     error_mm = identification.get("position_error_mm")
     range_m = identification.get("range_m")
+    verdict = ""
     if error_mm is None:
         ours = f"not identified ({identification.get('reason', '')})"
     else:
         percent = 0.1 * error_mm / range_m if range_m else None
         ours = (f"{error_mm:.2f} mm at {range_m:.2f} m ({_number(percent, 2)} % of range)"
                 if range_m else f"{error_mm:.2f} mm")
+        within = (error_mm <= PAPER_IDENTIFICATION_ERROR_MM and percent is not None
+                  and percent <= PAPER_IDENTIFICATION_ERROR_PERCENT_OF_RANGE)
+        verdict = _verdict(within)
     accepted = identification.get("accepted")
     return [
-        Row("object position error (identification)", paper_error, ours, "Fig. 2b, Fig. 3"),
+        Row("object position error (identification)", paper_error, ours, "Fig. 2b, Fig. 3",
+            verdict),
         Row("object orientation error", "not reported",
             _number(identification.get("rotation_error_deg"), 3, "deg")),
         Row("verification criterion Q (eq. 2)",
@@ -116,22 +123,24 @@ def path_rows(path: dict) -> list[Row]:
     rows.append(Row(f"{name}: tool deviation from the path, max / RMS",
                     f"< {PAPER_TOOL_DEVIATION_MM:g} mm",
                     f"{_number(path['max_path_deviation_mm'])} / "
-                    f"{_number(path['rms_path_deviation_mm'])} mm", figure))
-    for segment in path["segments"]:
+                    f"{_number(path['rms_path_deviation_mm'])} mm", figure,
+                    _verdict(path["max_path_deviation_mm"] < PAPER_TOOL_DEVIATION_MM)))
+    for k, segment in enumerate(path["segments"], start=1):
         setpoint = segment["setpoint_N"]
+        label = f"{name}, segment {k} ({setpoint:g} N)"
         from_2s = segment.get("rms_error_percent_from_2s")
         ours = (f"mean {_number(segment.get('mean_normal_N'), 1)} N; RMS error "
                 f"{_number(segment.get('rms_error_N'))} N"
                 f"{f' ({from_2s:.2f} % from 2 s)' if from_2s is not None else ''}, max "
                 f"{_number(segment.get('max_abs_error_N'))} N; in the 2 % band after "
                 f"{_number(segment.get('settle_s'))} s")
-        rows.append(Row(f"{name}: normal force at {setpoint:g} N (red)",
+        rows.append(Row(f"{label}: normal force (red)",
                         "the set force along the whole path after the transients", ours,
                         force_figure))
         tangential = segment.get("mean_tangential_N")
         normal = segment.get("mean_normal_N")
         ratio = tangential / normal if tangential is not None and normal else None
-        rows.append(Row(f"{name}: tangential (friction) force at {setpoint:g} N (blue)",
+        rows.append(Row(f"{label}: tangential (friction) force (blue)",
                         "friction, against the motion",
                         f"mean {_number(tangential, 1)} N (ratio to normal {_number(ratio)})",
                         force_figure))
@@ -161,11 +170,11 @@ def vehicle_rows(metrics: dict) -> list[Row]:
                         f"{_number(pressing['max_position_deviation_mm'])} mm, "
                         f"{_number(pressing.get('max_attitude_deviation_deg'), 3)} deg"))
     for path in metrics.get("paths", []):
-        for segment in path.get("segments", []):
+        for k, segment in enumerate(path.get("segments", []), start=1):
             if segment.get("vehicle_max_position_deviation_mm") is None:
                 continue
-            rows.append(Row(f"vehicle while pressing {segment['setpoint_N']:g} N "
-                            f"({path['name']}, max)", "not reported",
+            rows.append(Row(f"vehicle while pressing: {path['name']}, segment {k} "
+                            f"({segment['setpoint_N']:g} N), max", "not reported",
                             f"{_number(segment['vehicle_max_position_deviation_mm'])} mm, "
                             f"{_number(segment.get('vehicle_max_attitude_deviation_deg'), 3)}"
                             " deg"))
@@ -185,6 +194,10 @@ def comparison_rows(metrics: dict) -> list[Row]:
     for path in metrics.get("paths", []):
         rows += path_rows(path)
     return rows + vehicle_rows(metrics)
+
+
+def _verdict(within: bool) -> str:
+    return "within" if within else "**over**"
 
 
 def _cell(text: str) -> str:
@@ -222,11 +235,12 @@ def comparison_markdown(metrics: dict, figure_prefix: str = "plots/",
     """The table and the figures as Markdown; the figures linked as
     ``figure_prefix + name`` (a run's folder: ``plots/``)."""
     lines = [heading, "", f"Run: {provenance_line(metrics)}.", "",
-             "| | the paper (Konoplin et al.) | this run | the paper's figure |",
-             "|---|---|---|---|"]
+             ("| | the paper (Konoplin et al.) | this run | against the paper's number "
+             "| the paper's figure |"),
+             "|---|---|---|---|---|"]
     for row in comparison_rows(metrics):
         lines.append(f"| {_cell(row.what)} | {_cell(row.paper)} | {_cell(row.ours)} | "
-                     f"{_cell(row.figure)} |")
+                     f"{row.verdict} | {_cell(row.figure)} |")
     lines += ["", "Ours against the paper's figures:", ""]
     for caption, name in figure_names(metrics):
         lines += [f"**{caption}**", "", f"![{caption}]({figure_prefix}{name})", ""]

@@ -105,20 +105,12 @@ if not SHORT:
 
 # %%
 if not SHORT:
-    scales, delays = force_loop.STIFFNESS_SCALES, force_loop.DELAYS_S
+    from uuv_drake.analysis.force_plots import stability_figure
+
     for name, m in (("as believed", model), ("friction belief exact", exact)):
-        grid = force_loop.stability_grid(m, scales, delays)
-        fig, ax = plt.subplots(figsize=(6, 4))
-        mesh = ax.pcolormesh(delays, scales, grid, shading="nearest", cmap="RdYlGn_r",
-                             vmin=0.99, vmax=1.01)
-        for i, k in enumerate(scales):
-            for j, d in enumerate(delays):
-                ax.text(d, k, f"{grid[i, j]:.4f}", ha="center", va="center", fontsize=7)
-        ax.set_yscale("log")
-        ax.set_xlabel("navigation delay [s]")
-        ax.set_ylabel("contact stiffness / measured")
-        ax.set_title(f"max |z| ({name})")
-        fig.colorbar(mesh, ax=ax)
+        analysis = force_loop.ForceLoopAnalysis([force_loop.force_loop_report(m)],
+                                                force_loop.stability_grid(m))
+        stability_figure(analysis).axes[0].set_title(f"max |z| at 60 N, {name}")
 
 # %% [markdown]
 # ## 4. The nonlinear step beside the linear prediction

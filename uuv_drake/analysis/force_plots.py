@@ -13,14 +13,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["BODE_PNG", "STABILITY_PNG", "STEP_PNG", "write_force_plots"]
+__all__ = ["BODE_PNG", "STABILITY_PNG", "STEP_PNG", "bode_figure", "stability_figure",
+           "step_figure", "write_force_plots"]
 
 BODE_PNG = "force_loop_bode.png"
 STEP_PNG = "force_loop_step.png"
 STABILITY_PNG = "force_loop_stability.png"
 
 
-def _bode(reports, path: Path) -> None:
+def bode_figure(reports):
+    """|L| and its phase of each report's loop, the crossovers marked."""
     fig, (ax_mag, ax_phase) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
     for report in reports:
         f = report.omega / (2 * math.pi)
@@ -40,11 +42,11 @@ def _bode(reports, path: Path) -> None:
     for ax in (ax_mag, ax_phase):
         ax.grid(True, which="both", lw=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
 
 
-def _step(reports, path: Path) -> None:
+def step_figure(reports):
+    """Each report's true-force response to a step of the set force."""
     fig, ax = plt.subplots(figsize=(7, 4))
     for report in reports:
         s = report.step
@@ -58,31 +60,33 @@ def _step(reports, path: Path) -> None:
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
 
 
-def _stability(analysis, path: Path) -> None:
+def stability_figure(analysis):
+    """The grid as cells (one per point swept): coloured by the growth rate
+    ln(max |z|)/T of the slowest-decaying mode [1/s] (< 0 stable), annotated with max |z|."""
     grid = np.asarray(analysis.grid)
-    k = np.asarray(analysis.stiffness_scales, dtype=float)
-    d = np.asarray(analysis.delays_s, dtype=float)
+    period = analysis.reports[0].period_s
+    growth = np.log(grid) / period
+    limit = max(float(np.abs(growth).max()), 1e-3)
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    mesh = ax.pcolormesh(d, k, grid, shading="nearest", cmap="RdYlGn_r",
-                         vmin=min(0.99, grid.min()), vmax=max(1.01, grid.max()))
-    if grid.min() < 1.0 < grid.max():
-        ax.contour(d, k, grid, levels=[1.0], colors="k", linewidths=1.5)
-    for i, ki in enumerate(k):
-        for j, dj in enumerate(d):
-            ax.text(dj, ki, f"{grid[i, j]:.4f}", ha="center", va="center", fontsize=7)
-    ax.set_yscale("log")
+    image = ax.imshow(growth, origin="lower", cmap="RdYlGn_r", vmin=-limit, vmax=limit,
+                      aspect="auto")
+    for i in range(grid.shape[0]):
+        for j in range(grid.shape[1]):
+            ax.text(j, i, f"{grid[i, j]:.5f}\n{'unstable' if grid[i, j] >= 1 else 'stable'}",
+                    ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(analysis.delays_s)), [f"{d:g}" for d in analysis.delays_s])
+    ax.set_yticks(range(len(analysis.stiffness_scales)),
+                  [f"{k:g}" for k in analysis.stiffness_scales])
     ax.set_xlabel("navigation delay [s]")
     ax.set_ylabel("contact stiffness / measured [-]")
-    ax.set_title(f"Force loop at {analysis.reports[0].force_N:g} N: max |z| "
-                 "(< 1 stable)")
-    fig.colorbar(mesh, ax=ax, label="closed-loop spectral radius")
+    ax.set_title(f"Force loop at {analysis.reports[0].force_N:g} N: max |z| of the closed "
+                 "loop")
+    fig.colorbar(image, ax=ax, label="growth rate ln(max |z|)/T [1/s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
 
 
 def write_force_plots(analysis, directory: Path) -> list[Path]:
@@ -90,10 +94,13 @@ def write_force_plots(analysis, directory: Path) -> list[Path]:
     into ``directory`` (created); returns the paths written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    written = [directory / BODE_PNG, directory / STEP_PNG]
-    _bode(analysis.reports, written[0])
-    _step(analysis.reports, written[1])
+    figures = [(BODE_PNG, bode_figure(analysis.reports)),
+               (STEP_PNG, step_figure(analysis.reports))]
     if analysis.grid is not None:
-        written.append(directory / STABILITY_PNG)
-        _stability(analysis, written[-1])
+        figures.append((STABILITY_PNG, stability_figure(analysis)))
+    written = []
+    for name, fig in figures:
+        written.append(directory / name)
+        fig.savefig(written[-1], dpi=120)
+        plt.close(fig)
     return written

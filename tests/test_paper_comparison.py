@@ -121,9 +121,14 @@ def test_refresh_docs_replaces_only_between_the_markers(tmp_path):
     starfish = tmp_path / "starfish"
     (starfish / "plots").mkdir(parents=True)
     plots.plot_paths_on_scan(np.zeros((3, 3)), {}, starfish / "plots" / "identification.png")
+    starfish_metrics = _metrics(scenario="starfish_identification", paths=[])
+    starfish_metrics["identification"]["position_error_mm"] = 3.54
+    (starfish / "metrics.json").write_text(json.dumps(starfish_metrics))
     assert paper.main([str(run), "--docs", "--repo", str(repo), "--starfish", str(starfish)]) == 0
     assert (repo / "docs" / "paper_starfish_identification.png").is_file()
     readme = (repo / "README.md").read_text()
+    assert "scenario `starfish_identification`" in readme and "3.54 mm at 0.80 m" in readme
+    assert "](docs/paper_starfish_identification.png)" in readme
     assert readme.startswith("# top\n") and readme.endswith("## after\n")
     assert "old table" not in readme and "1.88 / 0.77 mm" in readme
     assert "](docs/paper_paths_on_scan.png)" in readme

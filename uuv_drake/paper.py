@@ -48,6 +48,8 @@ FIGURES = (
 )
 """(the paper's figure, our plot in ``plots/``), besides one force plot per path."""
 
+STARFISH_CAPTION = ("Fig. 2b with the paper's own object: the starfish among rocks and a box "
+                    "on the seabed")
 BEGIN_MARKER = "<!-- paper-comparison:begin (python -m uuv_drake.paper RUN_DIR --docs) -->"
 END_MARKER = "<!-- paper-comparison:end -->"
 README_SECTION = "The paper side by side"
@@ -230,20 +232,31 @@ def figure_names(metrics: dict) -> list[tuple[str, str]]:
     return figures
 
 
+TABLE_HEADER = ("| | the paper (Konoplin et al.) | this run | against the paper's number "
+                "| the paper's figure |\n|---|---|---|---|---|")
+
+
+def _table(rows: list[Row]) -> list[str]:
+    return [TABLE_HEADER] + [f"| {_cell(row.what)} | {_cell(row.paper)} | {_cell(row.ours)} | "
+                             f"{row.verdict} | {_cell(row.figure)} |" for row in rows]
+
+
 def comparison_markdown(metrics: dict, figure_prefix: str = "plots/",
-                        heading: str = "## The paper's results beside this run's") -> str:
+                        heading: str = "## The paper's results beside this run's",
+                        starfish: dict | None = None) -> str:
     """The table and the figures as Markdown; the figures linked as
-    ``figure_prefix + name`` (a run's folder: ``plots/``)."""
+    ``figure_prefix + name`` (a run's folder: ``plots/``). ``starfish``: the metrics of a
+    ``starfish_identification`` run (the paper's Fig. 2 object), its identification rows
+    and plot (``figure_prefix + "starfish_identification.png"``) added."""
     lines = [heading, "", f"Run: {provenance_line(metrics)}.", "",
-             ("| | the paper (Konoplin et al.) | this run | against the paper's number "
-             "| the paper's figure |"),
-             "|---|---|---|---|---|"]
-    for row in comparison_rows(metrics):
-        lines.append(f"| {_cell(row.what)} | {_cell(row.paper)} | {_cell(row.ours)} | "
-                     f"{row.verdict} | {_cell(row.figure)} |")
-    lines += ["", "Ours against the paper's figures:", ""]
+             *_table(comparison_rows(metrics)), "", "Ours against the paper's figures:", ""]
     for caption, name in figure_names(metrics):
         lines += [f"**{caption}**", "", f"![{caption}]({figure_prefix}{name})", ""]
+    if starfish is not None and "identification" in starfish:
+        caption = STARFISH_CAPTION
+        lines += [f"**{caption}**", "", f"Run: {provenance_line(starfish)}.", "",
+                  *_table(identification_rows(starfish["identification"])), "",
+                  f"![{caption}]({figure_prefix}starfish_identification.png)", ""]
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -294,12 +307,15 @@ def refresh_docs(run_dir: Path, repo: Path, starfish_dir: Path | None = None) ->
     ``repo/docs``, and the table and figures between the markers of
     ``repo/docs/paper_comparison.md`` and ``repo/README.md``; from ``starfish_dir`` (a
     ``starfish_identification`` run, the paper's own Fig. 2 object), its identification
-    plot as ``docs/paper_starfish_identification.png``. Returns the files written."""
+    rows in the tables and its plot as ``docs/paper_starfish_identification.png``. Returns
+    the files written."""
     metrics = json.loads((run_dir / "metrics.json").read_text())
     written = [write_comparison(metrics, run_dir / "paper_comparison.md")]
     docs = repo / "docs"
     written += copy_figures(run_dir, metrics, docs)
+    starfish = None
     if starfish_dir is not None:
+        starfish = json.loads((starfish_dir / "metrics.json").read_text())
         written += copy_figures(starfish_dir, {}, docs, prefix=f"{DOCS_FIGURE_PREFIX}starfish_",
                                 names=("identification.png",))
     for target, prefix, heading in (
@@ -307,7 +323,7 @@ def refresh_docs(run_dir: Path, repo: Path, starfish_dir: Path | None = None) ->
             (repo / "README.md", f"docs/{DOCS_FIGURE_PREFIX}",
              "### The paper's results beside the default run's")):
         target.write_text(replace_between_markers(
-            target.read_text(), comparison_markdown(metrics, prefix, heading)))
+            target.read_text(), comparison_markdown(metrics, prefix, heading, starfish)))
         written.append(target)
     return written
 

@@ -4,7 +4,8 @@ Outputs in ``out`` (written to a staging folder first and moved into place at th
 end, so a failed run leaves nothing half-written; ``out`` itself is checked before
 anything is built, and only a folder an earlier run wrote is ever replaced, see
 :mod:`uuv_drake.outputs`): ``metrics.json``, ``plots/*.png``, ``recording.html``,
-``diagram.svg``.
+``diagram.svg``, and where the scenario identifies, ``paper_comparison.md``
+(:mod:`uuv_drake.paper`).
 
 A run that goes wrong (a state or logged signal turns non-finite, Drake's solver or
 the thrust allocation fails) raises :class:`SimulationError` naming the first

@@ -121,17 +121,27 @@ def thin_per_voxel(points: np.ndarray, voxel_m: float) -> np.ndarray:
 def pca_normals(points: np.ndarray, queries, k: int) -> list[np.ndarray]:
     """Unit normals at each array of ``queries`` by PCA over its k nearest ``points``, signed
     away from the points' centroid (the sign is a guess for an open scan)."""
+    import open3d as o3d
     from scipy.spatial import cKDTree
 
-    tree = cKDTree(points)
+    tree = None
     center = points.mean(axis=0)
     out = []
     for Q in queries:
-        _, idx = tree.query(Q, k=min(k, len(points)))
-        nbrs = points[idx.reshape(len(Q), -1)]
-        d = nbrs - nbrs.mean(axis=1, keepdims=True)
-        _, vecs = np.linalg.eigh(d.transpose(0, 2, 1) @ d)
-        N = vecs[:, :, 0]
+        if Q is points:
+            # At the points themselves Open3D's estimate_normals does the same (k nearest,
+            # the point included; the covariance's smallest axis) about 3× faster.
+            pcd = open3d_cloud(points)
+            pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(min(k, len(points))))
+            N = np.asarray(pcd.normals).copy()
+        else:
+            if tree is None:
+                tree = cKDTree(points)
+            _, idx = tree.query(Q, k=min(k, len(points)))
+            nbrs = points[idx.reshape(len(Q), -1)]
+            d = nbrs - nbrs.mean(axis=1, keepdims=True)
+            _, vecs = np.linalg.eigh(d.transpose(0, 2, 1) @ d)
+            N = vecs[:, :, 0]
         N[np.einsum("ij,ij->i", N, Q - center) < 0] *= -1
         out.append(N)
     return out

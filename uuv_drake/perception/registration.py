@@ -126,7 +126,8 @@ class RegistrationParams:
     coarse_grid_cell_fraction: float = param(0.5, "", gt=0)
     """The coarse ICP finds its correspondences on a nearest-point grid of the coarse model
     (``clouds.NearestGrid``) with cells of this fraction of the coarse voxel; the starts are
-    scored on the exact KD-tree."""
+    scored on the exact KD-tree.  (1.0, an eighth of the cells to build for a new model,
+    lost the right pose of the barrel with a knob to its 180° twin.)"""
     fine_max_correspondence_m: float = param(0.03, "m", gt=0)
     """First fine ICP correspondence distance [m]."""
     final_max_correspondence_m: float = param(0.01, "m", gt=0)

@@ -105,7 +105,10 @@ def segment_object(
     Raises IdentificationError when no cluster is the model's size.
     """
     params = params or RegistrationParams()
-    P = stride_subsample(finite_points(scene_points, "scene cloud"), params.segmentation_max_points)
+    # Strided, then the NaNs dropped (the same points for a finite scene, as a loaded one is;
+    # a third of the passes over a 640×480 one).
+    P = finite_points(stride_subsample(np.asarray(scene_points).reshape(-1, 3),
+                                       params.segmentation_max_points), "scene cloud")
     model_extent = np.sort(np.asarray(model_extent, dtype=float))[::-1]
     diameter = float(np.linalg.norm(model_extent))
     lengths = scaled_lengths(params, diameter)
@@ -126,10 +129,17 @@ def segment_object(
         )
     )
     n_clusters = int(labels.max()) + 1 if len(labels) else 0
+    # Each cluster's points in their order in C_obj (a stable sort by label, split).
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(n_clusters + 1))
     ranked = []
     for k in range(n_clusters):
-        members = C_obj[labels == k]
+        members = C_obj[order[bounds[k]:bounds[k + 1]]]
         if len(members) < params.dbscan_min_points:
+            continue
+        # No principal extent exceeds the box diagonal: a cluster whose diagonal is under
+        # the smallest size accepted fails the test below, without its SVD.
+        if np.linalg.norm(np.ptp(members, axis=0)) < params.min_size_ratio * model_extent[0]:
             continue
         ratio = principal_extents(members)[:2] / model_extent[:2]
         if np.any(ratio < params.min_size_ratio) or np.any(ratio > params.max_size_ratio):

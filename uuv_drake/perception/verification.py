@@ -267,8 +267,7 @@ def triangulate_unorganised(
     pixels = camera_pixels(P, S, pixel_rad, params.regrid_points_per_pixel)
     flat = pixels.flat
     n_pixels = pixels.shape[0] * pixels.shape[1]
-    sums = np.zeros((n_pixels, 3))
-    np.add.at(sums, flat, P)
+    sums = np.stack([np.bincount(flat, P[:, k], minlength=n_pixels) for k in range(3)], -1)
     counts = np.bincount(flat, minlength=n_pixels)
     with np.errstate(invalid="ignore", divide="ignore"):
         grid = (sums / counts[:, None]).reshape(*pixels.shape, 3)

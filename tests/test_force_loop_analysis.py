@@ -168,6 +168,14 @@ def test_nonlinear_force_step_beside_the_linear_prediction(tmp_path):
     def crossing(y, level):
         return linear["t"][np.argmax(y >= level)]
 
+    early = linear["t"] <= 1.5
+    print("75 N at {:.3f} / {:.3f} s; 63-87 N rise {:.3f} / {:.3f} s; peak {:.2f} / {:.2f} N; "
+          "rms difference {:.2f} N (nonlinear / linear)".format(
+              crossing(nonlinear, 75.0), crossing(linear["force"], 75.0),
+              crossing(nonlinear, 87.0) - crossing(nonlinear, 63.0),
+              crossing(linear["force"], 87.0) - crossing(linear["force"], 63.0),
+              nonlinear[early].max(), linear["force"][early].max(),
+              np.sqrt(np.mean((nonlinear - linear["force"]) ** 2))))
     for name, y in (("nonlinear", nonlinear), ("linear", linear["force"])):
         assert y[-1] == pytest.approx(90.0, abs=2.0), name
     assert crossing(nonlinear, 75.0) == pytest.approx(crossing(linear["force"], 75.0),
@@ -175,6 +183,5 @@ def test_nonlinear_force_step_beside_the_linear_prediction(tmp_path):
     rise_nl = crossing(nonlinear, 87.0) - crossing(nonlinear, 63.0)
     rise_l = crossing(linear["force"], 87.0) - crossing(linear["force"], 63.0)
     assert rise_nl == pytest.approx(rise_l, rel=0.2)
-    early = linear["t"] <= 1.5
     assert nonlinear[early].max() == pytest.approx(linear["force"][early].max(), abs=2.0)
     assert np.sqrt(np.mean((nonlinear - linear["force"]) ** 2)) < 1.0

@@ -639,6 +639,12 @@ def stability_grid(model: ForceLoopModel, stiffness_scales=STIFFNESS_SCALES,
                      for k in stiffness_scales])
 
 
+def _rise_text(rise_s: float, period_s: float) -> str:
+    """The rise time, or that it is within one cycle (a step the feed-forward passes)."""
+    return (f"within one cycle ({period_s * 1e3:.0f} ms)" if rise_s < period_s
+            else f"{rise_s * 1e3:.0f} ms")
+
+
 def format_force_report(report: ForceLoopReport) -> str:
     s = report.step
     return "\n".join([
@@ -652,7 +658,8 @@ def format_force_report(report: ForceLoopReport) -> str:
         (f"  phase margin {report.phase_margin_deg:.1f} deg, gain margin "
          f"{report.gain_margin_dB:.1f} dB, crossover {report.crossover_hz:.2f} Hz, "
          f"bandwidth (-3 dB) {report.bandwidth_hz:.2f} Hz"),
-        (f"  set-force step: rise (10-90 %) {s['rise_time_s'] * 1e3:.0f} ms, overshoot "
+        (f"  set-force step: rise (10-90 %) {_rise_text(s['rise_time_s'], report.period_s)}, "
+         "overshoot "
          f"{s['overshoot_percent']:.1f} %, 2 % settling {s['settling_time_s'] * 1e3:.0f} ms"),
     ])
 

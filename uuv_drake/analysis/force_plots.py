@@ -13,6 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from uuv_drake.analysis.force_loop import _rise_text
+
 __all__ = ["BODE_PNG", "STABILITY_PNG", "STEP_PNG", "bode_figure", "stability_figure",
            "step_figure", "write_force_plots"]
 
@@ -51,7 +53,8 @@ def step_figure(reports):
     for report in reports:
         s = report.step
         ax.plot(s["t"], s["force"], label=(
-            f"{report.force_N:g} N: rise {s['rise_time_s'] * 1e3:.0f} ms, overshoot "
+            f"{report.force_N:g} N: rise (10-90 %) "
+            f"{_rise_text(s['rise_time_s'], report.period_s)}, overshoot "
             f"{s['overshoot_percent']:.0f} %"))
     ax.axhline(1.0, color="k", lw=0.6)
     ax.set_xlabel("time after the set force's step [s]")

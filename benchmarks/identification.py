@@ -135,8 +135,8 @@ def real_scene(path: Path, repeats: int) -> float | None:
     print(f"\n== real scene {path.name}: {scene.grid.shape[1]}x{scene.grid.shape[0]}, "
           f"{len(scene.points)} finite points; model: the mug cut out of it ({len(mug)} points, "
           f"a cloud), {len(REAL_TRANSFORMS)} rigid transforms ==")
-    cold, warm, base, ok_ours, ok_base, cpu = [], [], [], 0, 0, []
-    stages = {"cold": [], "warm": []}
+    cold, warm, base, base_cpu, ok_ours, ok_base = [], [], [], [], 0, 0
+    stages, cpu = {"cold": [], "warm": []}, {"cold": [], "warm": []}
     for rotvec, shift in REAL_TRANSFORMS:
         R = Rotation.from_rotvec(rotvec).as_matrix()
         model = mug @ R.T + np.asarray(shift)
@@ -149,7 +149,7 @@ def real_scene(path: Path, repeats: int) -> float | None:
             kind = "warm" if result.model_prepared_before else "cold"
             times[kind].append(wall)
             stages[kind].append(result.stage_ms)
-            cpu.append(c)
+            cpu[kind].append(c)
         cold += times["cold"]
         warm += times["warm"]
         p = np.linalg.norm(result.pose[:3, 3] - X_true[:3, 3])
@@ -157,8 +157,10 @@ def real_scene(path: Path, repeats: int) -> float | None:
         good = result.accepted and not result.ambiguous and p <= REAL_SUCCESS_POSITION_M and (
             r <= REAL_SUCCESS_ROTATION_DEG)
         ok_ours += bool(good)
-        X, _, _, ms = open3d_baseline_register(model, scene.points, voxel_m=REAL_BASELINE_VOXEL_M)
+        (X, _, _, ms), _, c = timed(lambda: open3d_baseline_register(
+            model, scene.points, voxel_m=REAL_BASELINE_VOXEL_M))  # noqa: B023
         base.append(ms)
+        base_cpu.append(c)
         pb = np.linalg.norm(X[:3, 3] - X_true[:3, 3])
         rb = rotation_error_deg(X[:3, :3], X_true[:3, :3])
         ok_base += bool(pb <= REAL_SUCCESS_POSITION_M and rb <= REAL_SUCCESS_ROTATION_DEG)
@@ -177,12 +179,14 @@ def real_scene(path: Path, repeats: int) -> float | None:
             ) + " ms (medians)")
     base_ms = float(np.median(base))
     print(f"real scene: ours {ok_ours}/{n} right and accepted, median {_ms(cold)} cold, "
-          f"{_ms(warm)} warm wall ({np.median(cpu):.0f} ms CPU; target <= "
-          f"{TARGET_REAL_MS:.0f} ms, cold); Open3D FPFH+RANSAC+ICP {ok_base}/{n} within "
+          f"{_ms(warm)} warm wall (CPU {_ms(cpu['cold'])} cold, {_ms(cpu['warm'])} warm; "
+          f"target <= {TARGET_REAL_MS:.0f} ms, cold); Open3D FPFH+RANSAC+ICP {ok_base}/{n} within "
           f"{1e3 * REAL_SUCCESS_POSITION_M:.0f} mm / {REAL_SUCCESS_ROTATION_DEG} deg, median "
-          f"{base_ms:.0f} ms; speed ratio {base_ms / np.median(cold):.1f}x cold"
+          f"{base_ms:.0f} ms ({np.median(base_cpu):.0f} ms CPU); speed ratio "
+          f"{base_ms / np.median(cold):.1f}x cold"
           + (f", {base_ms / np.median(warm):.1f}x warm" if warm else "")
-          + f" (target >= {TARGET_RATIO:.0f}x)")
+          + f" (target >= {TARGET_RATIO:.0f}x); in CPU time "
+          f"{np.median(base_cpu) / np.median(cpu['cold']):.1f}x cold")
     return float(np.median(cold))
 
 

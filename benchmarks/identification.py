@@ -338,7 +338,8 @@ def main() -> None:
                         help="items 1 and 4 only (the two timing targets), no sweep")
     args = parser.parse_args()
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} "
-          "CPUs (wall times include other processes' work)")
+          "CPUs (wall times include other processes' work); OMP_NUM_THREADS="
+          f"{os.environ.get('OMP_NUM_THREADS', 'unset')} (Open3D's OpenMP threads)")
     real_scene(args.scene, TIMING_REPEATS if not args.quick else 1)
     camera = StereoCameraConfig()
     config = IdentifierParams()

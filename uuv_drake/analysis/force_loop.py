@@ -101,9 +101,12 @@ class _Part:
     A: np.ndarray
     B: dict
     x0: np.ndarray
+    """The operating point's flat discrete state (all of it)."""
     kept: np.ndarray
+    """The flat indices the linearisation perturbed (before a tangent-space reduction,
+    which then maps some of them to fewer coordinates)."""
     groups: dict
-    """Flat slice of each named state group, in the kept numbering."""
+    """Slice of each named state group in the part's own coordinates (those of A)."""
 
 
 def _linearize_part(system, context, ports: dict, names, held_groups=(), held=()):
@@ -386,7 +389,7 @@ def linearize_stabiliser_part(stabiliser) -> _Part:
         if rows:
             kept_groups[name] = slice(rows[0], rows[-1] + 1)
     return _Part(A[np.ix_(keep, keep)], {k: B[keep] for k, B in zip(ports, Bs)},
-                 flat_discrete_state(ctx.get_discrete_state())[keep], keep, kept_groups)
+                 flat_discrete_state(ctx.get_discrete_state()), keep, kept_groups)
 
 
 def _lifted_plant(model: ForceLoopModel, stiffness_scale: float):

@@ -263,8 +263,11 @@ def test_imu_acceleration_for_the_estimator_needs_the_inertial_filter():
     from uuv_drake.errors import ScenarioError
     from uuv_drake.scenarios import load_scenario
 
-    scenario = load_scenario("barrel_cleaning", ["navigation_filter.enabled=false",
-                                                 "force_estimator.vehicle_acceleration_source=imu",
-                                                 "output.recording=false"])
+    # The stabiliser's disturbance observer, which needs the filter too, is refused at
+    # load; off here, the estimator's own check in make_diagram is what is tested.
+    scenario = load_scenario("barrel_cleaning", [
+        "navigation_filter.enabled=false", "force_estimator.vehicle_acceleration_source=imu",
+        "stabiliser.disturbance_observer_bandwidth_radps=[0, 0, 0, 0, 0, 0]",
+        "output.recording=false"])
     with pytest.raises(ScenarioError, match="vehicle_acceleration_source"):
         make_diagram(scenario)

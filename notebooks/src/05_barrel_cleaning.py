@@ -101,7 +101,10 @@ else:
     for name, extra in [("no feed-forward", ["stabiliser.feedforward=false"]),
                         ("no double correction", ["arm_controller.double_correction=false"]),
                         ("raw navigation", ["navigation_filter.enabled=false",
-                                            "force_estimator.vehicle_acceleration_source=none"]),
+                                            "force_estimator.vehicle_acceleration_source=none",
+                                            # the hull's disturbance observer needs the INS
+                                            "stabiliser.disturbance_observer_bandwidth_radps="
+                                            "[0, 0, 0, 0, 0, 0]"]),
                         ("force along a_j", ["force_pid.friction_cone=false"])]:
         variant = load_scenario("barrel_cleaning", overrides + extra + ["output.recording=false"])
         rows[name] = run_scenario(variant, out_root / name.replace(" ", "_"),

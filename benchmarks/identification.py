@@ -43,6 +43,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from scipy.spatial.transform import Rotation
 
+from uuv_drake.perception.baseline import open3d_baseline_register
 from uuv_drake.perception.camera import StereoCameraConfig, pixel_rays, raycast_depth, stereo_cloud
 from uuv_drake.perception.identifier import (
     SYMMETRY_OF_KIND,
@@ -50,7 +51,6 @@ from uuv_drake.perception.identifier import (
     identify_cloud,
     model_for_object,
 )
-from uuv_drake.perception.registration import open3d_baseline_register
 from uuv_drake.perception.segmentation import segment_object
 from uuv_drake.perception.symmetry import rotation_error_deg
 from uuv_drake.plant.objects import BARREL_RADIUS_m, ObjectConfig, barrel_mesh

@@ -87,7 +87,8 @@ def test_force_loop_with_the_exact_belief_is_stable_with_margins():
     """The rig's force loop at 60 N with the controllers' friction belief exact: no mode
     grows, no structurally neutral direction is left (the pose filters' memories on
     SO(3)'s tangent space), and the margins and bandwidth of docs/analysis.md."""
-    from uuv_drake.analysis.force_loop import build_force_loop_model, force_loop_report
+    from uuv_drake.analysis.force_loop import build_force_loop_model
+    from uuv_drake.analysis.force_loop_report import force_loop_report
 
     scenario = load_scenario("barrel_cleaning",
                              [*RIG, "controller_model.joint_coulomb_friction=0.0"])
@@ -147,10 +148,8 @@ def test_nonlinear_force_step_beside_the_linear_prediction(tmp_path):
     ramp (from 22.72 s, 60 -> 90 N in 1.0 s). Measured (docs/analysis.md): the force
     crosses 75 N at 0.47 s (linear 0.48 s), rises 10-90 % in 0.62 s (0.58 s), peaks at
     90.7 N (90.4 N) in the first 1.5 s, and the two differ by 0.53 N rms over 3 s."""
-    from uuv_drake.analysis.force_loop import (
-        build_force_loop_model,
-        response_to_logged_setpoint,
-    )
+    from uuv_drake.analysis.force_loop import build_force_loop_model
+    from uuv_drake.analysis.force_loop_report import response_to_logged_setpoint
     from uuv_drake.run import run_scenario
 
     scenario = load_scenario("barrel_cleaning", [

@@ -13,7 +13,7 @@ LAYER = {
     "planning": 3,
     "scenarios": 3.5,
     "preflight": 4, "diagram": 4, "metrics": 4, "outputs": 4, "station": 4,
-    "plots": 4.5,
+    "plots": 4.5, "paper": 4.5,
     "analysis": 5, "run": 5,
     "sweeps": 5.5,
     "cli": 6, "__init__": 6,

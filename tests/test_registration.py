@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 from uuv_drake.perception import registration as reg
 from uuv_drake.perception import symmetry as sym
 from uuv_drake.perception.api import identify
+from uuv_drake.perception.baseline import open3d_baseline_register
 from uuv_drake.perception.clouds import axis_angle_matrix, principal_extents
 from uuv_drake.perception.io import load_model
 from uuv_drake.perception.segmentation import segment_object
@@ -159,7 +160,7 @@ def test_segment_object_on_seabed_and_timing(barrel):
 def test_open3d_baseline_runs(barrel):
     surface, model, _ = barrel
     _, grid = in_view_scan(surface, np.random.default_rng(2), width=320, height=180)
-    X, fitness, _, ms = reg.open3d_baseline_register(model.points, finite(grid))
+    X, fitness, _, ms = open3d_baseline_register(model.points, finite(grid))
     assert X.shape == (4, 4) and 0.0 <= fitness <= 1.0 and ms > 0
 
 

@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from uuv_drake import load_scenario
-from uuv_drake.analysis import force_loop
+from uuv_drake.analysis import force_loop, force_loop_report
 
 RIG = [("paths=[{name: longitudinal, kind: barrel_longitudinal, "
        "segment_forces_N: [60.0, 90.0], line_length_m: 0.10}]"),
@@ -42,8 +42,8 @@ RIG = [("paths=[{name: longitudinal, kind: barrel_longitudinal, "
 # %%
 scenario = load_scenario("barrel_cleaning", RIG)
 model = force_loop.build_force_loop_model(scenario, 60.0)
-report = force_loop.force_loop_report(model)
-print(force_loop.format_force_report(report))
+report = force_loop_report.force_loop_report(model)
+print(force_loop_report.format_force_report(report))
 
 # %%
 f = report.omega / (2 * np.pi)
@@ -92,7 +92,7 @@ if not SHORT:
     exact = force_loop.build_force_loop_model(
         load_scenario("barrel_cleaning", [*RIG, "controller_model.joint_coulomb_friction=0.0"]),
         60.0)
-    radius, hz, growth = force_loop.dominant_mode(exact)
+    radius, hz, growth = force_loop_report.dominant_mode(exact)
     print(f"friction belief exact:      max |z| = {radius:.5f}, {hz:.3f} Hz, "
           f"growth {growth:+.3f} 1/s")
 
@@ -108,8 +108,8 @@ if not SHORT:
     from uuv_drake.analysis.force_plots import stability_figure
 
     for name, m in (("as believed", model), ("friction belief exact", exact)):
-        analysis = force_loop.ForceLoopAnalysis([force_loop.force_loop_report(m)],
-                                                force_loop.stability_grid(m))
+        analysis = force_loop_report.ForceLoopAnalysis([force_loop_report.force_loop_report(m)],
+                                                force_loop_report.stability_grid(m))
         stability_figure(analysis).axes[0].set_title(f"max |z| at 60 N, {name}")
 
 # %% [markdown]
@@ -129,7 +129,7 @@ if not SHORT:
     t_contact, contact = logs["tool_contact_W"]
     normal = -np.einsum("ik,ik->k", contact[:3], contact[7:10])
     t0 = t[np.flatnonzero((setpoint[1:] > 60.01) & (setpoint[:-1] <= 60.01))[-1]]
-    linear = force_loop.response_to_logged_setpoint(model, t, setpoint, t0, 3.0)
+    linear = force_loop_report.response_to_logged_setpoint(model, t, setpoint, t0, 3.0)
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(t_contact - t0, normal, label="nonlinear run: true normal force")
     ax.plot(linear["t"], linear["force"], label="linear prediction")

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from uuv_drake.analysis.force_loop import _rise_text
+from uuv_drake.analysis.force_loop_report import _rise_text
 
 __all__ = ["BODE_PNG", "STABILITY_PNG", "STEP_PNG", "bode_figure", "stability_figure",
            "step_figure", "write_force_plots"]

@@ -73,3 +73,9 @@ def closed_loop_bandwidth_hz(omega: np.ndarray, L: np.ndarray) -> float:
     k = falls[-1]
     t = (T[k] - level) / (T[k] - T[k + 1])
     return float((omega[k] + t * (omega[k + 1] - omega[k])) / (2 * math.pi))
+
+
+def finite_or_none(value: float):
+    """A float for strict JSON: None where it is infinite or nan (no crossing)."""
+    value = float(value)
+    return value if math.isfinite(value) else None

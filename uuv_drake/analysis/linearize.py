@@ -56,6 +56,7 @@ import numpy as np
 
 from uuv_drake.analysis.frequency import (
     closed_loop_bandwidth_hz,
+    finite_or_none,
     frequency_response,
     plant_with_lag,
     stability_margins,
@@ -239,17 +240,11 @@ def format_report(report: HoverLinearization) -> str:
 def loop_entries(report: HoverLinearization) -> list[dict]:
     """The hover loops as ``analyze --json`` lists them: one entry per DOF."""
     return [{"name": f"vehicle_{name}",
-             "phase_margin_deg": _finite(report.phase_margin_deg[i]),
-             "gain_margin_db": _finite(report.gain_margin_dB[i]),
-             "bandwidth_hz": _finite(report.bandwidth_hz[i]),
-             "crossover_hz": _finite(report.crossover_radps[i] / (2 * math.pi))}
+             "phase_margin_deg": finite_or_none(report.phase_margin_deg[i]),
+             "gain_margin_db": finite_or_none(report.gain_margin_dB[i]),
+             "bandwidth_hz": finite_or_none(report.bandwidth_hz[i]),
+             "crossover_hz": finite_or_none(report.crossover_radps[i] / (2 * math.pi))}
             for i, name in enumerate(DOF_NAMES)]
-
-
-def _finite(value: float):
-    """A float for strict JSON: None where it is infinite or nan (no crossing)."""
-    value = float(value)
-    return value if math.isfinite(value) else None
 
 
 def analyze_main(scenario_name: str, overrides, as_json: bool = False,
@@ -270,7 +265,7 @@ def analyze_main(scenario_name: str, overrides, as_json: bool = False,
     loops, texts, stable = [], [], report.stable
     written = []
     if "arm_control" in scenario.stages:
-        from uuv_drake.analysis.force_loop import analyze_force_loops
+        from uuv_drake.analysis.force_loop_report import analyze_force_loops
         from uuv_drake.analysis.force_plots import write_force_plots
 
         force = analyze_force_loops(scenario, sweep=sweep)

@@ -205,12 +205,13 @@ def targets(model, config, camera) -> None:
     for label, scale in (("noise only", 0.0), ("scale error 0.3 %", camera.scale_error)):
         cam = dataclasses.replace(camera, scale_error=scale)
         cloud = stereo_cloud(depth, cam, np.random.default_rng(0))
-        times, cpu, stages, result = [], [], [], None
+        times, cpu, stages, steps, result = [], [], [], [], None
         for _ in range(TIMING_REPEATS):
             result, wall, c = timed(lambda: identify_cloud(cloud, model, config, cam))  # noqa: B023
             times.append(wall)
             cpu.append(c)
             stages.append(result.stage_ms)
+            steps.append(result.step_ms)
         p, r = errors(result.X_CO.GetAsMatrix4(), X_CO, symmetry)
         print(f"{label:18s}: accepted={result.accepted}  position {1e3 * p:6.2f} mm "
               f"({100 * p / range_m:.3f} % of range)  rotation {r:.3f} deg  "
@@ -219,6 +220,8 @@ def targets(model, config, camera) -> None:
               f"({np.median(cpu):.0f} ms CPU)")
         print(f"{'':18s}  stages (the model prepared once, before): " + ", ".join(
             f"{k} {np.median([s[k] for s in stages]):.0f}" for k in stages[0]) + " ms (medians)")
+        print(f"{'':18s}  steps: " + ", ".join(
+            f"{k} {np.median([s.get(k, 0.0) for s in steps]):.1f}" for k in steps[0]) + " ms")
         if scale == 0.0:
             points = cloud.reshape(-1, 3).astype(np.float64)
             segment = segment_object(points[np.isfinite(points).all(axis=1)], model.extents_m,

@@ -5,12 +5,15 @@ Clouds are (N, 3) float arrays in metres; a transform X is a 4×4 homogeneous ma
 rotations are (3, 3) or stacks (N, 3, 3).
 """
 
+import time
+
 import numpy as np
 
 from uuv_drake.errors import InputDataError
 
 __all__ = [
     "CameraPixels",
+    "Laps",
     "NearestGrid",
     "axis_angle_matrix",
     "batch_icp",
@@ -30,6 +33,20 @@ __all__ = [
     "voxel_down",
     "zbuffer_front",
 ]
+
+
+class Laps:
+    """Wall time of the named steps of a computation [ms], each lap from the previous one
+    (the breakdown of a stage's ``stage_ms``); a name met again adds up."""
+
+    def __init__(self):
+        self.ms: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        now = time.perf_counter()
+        self.ms[name] = self.ms.get(name, 0.0) + 1e3 * (now - self._t)
+        self._t = now
 
 
 def unit(v: np.ndarray) -> np.ndarray:

@@ -88,6 +88,10 @@ class IdentifierParams:
     """The grid is subsampled (every k-th pixel) so that the pixel spacing at the median
     depth stays under this fraction of the fine voxel: the voxel grid then still sees every
     voxel, at a fraction of the points (a 1280×720 scan has ~10⁶)."""
+    coarse_spacing_fraction: float = param(0.5, "", gt=0)
+    """Segmentation's coarse voxel grid (planes, clusters) is built from a sparser pixel stride:
+    the spacing at the median depth under this fraction of the coarse voxel (each voxel of a
+    surface facing the camera still holds ~4 points; the object is cut at the fine stride)."""
     crop_radius_fraction: float = param(0.75, "", gt=0)
     """The scan is triangulated within this fraction of the model's diameter around the
     identified centre (object plus the background around it, for verification)."""
@@ -140,6 +144,9 @@ class IdentificationResult:
     """Check-path points on the aligned model surface, camera frame."""
     stage_ms: dict = dataclasses.field(default_factory=dict)
     """Wall time of each stage [ms]: segmentation, registration, verification."""
+    step_ms: dict = dataclasses.field(default_factory=dict)
+    """The stages' steps [ms], "stage: step" (``SegmentationResult.step_ms``,
+    ``RegistrationResult.step_ms``, the verification's triangulation and ray casting)."""
 
 
 def empty_surface(frame: str) -> TriangleSurface:
@@ -186,18 +193,26 @@ def identify_cloud(
     # a 1280×720 frame is ~10⁶ points, and every pass over all of them costs milliseconds.
     budget = int(np.ceil(np.sqrt(grid.shape[0] * grid.shape[1]
                                  / params.registration.segmentation_max_points)))  # fmt: skip
-    stride = max(segmentation_stride(grid, params, camera.focal_length_px), budget)
+    pixel_m = median_pixel_m(grid, camera.focal_length_px)
+    stride = max(segmentation_stride(grid, params, camera.focal_length_px, pixel_m), budget)
     sub = grid[::stride, ::stride]
-    finite = np.isfinite(sub).all(axis=-1)
+    # Range rather than z: the cloud may be in any frame with the camera at its origin.
+    range_m = np.sqrt(np.einsum("ijk,ijk->ij", sub, sub))
+    finite = np.isfinite(range_m)  # NaN in any coordinate: NaN range
     if not finite.any():
         raise InputDataError("camera cloud has no valid depth; is the object in range/view?")
-    # Range rather than z: the cloud may be in any frame with the camera at its origin.
-    clean = finite & ~depth_edge_mask(np.linalg.norm(sub, axis=-1), params)
+    clean = finite & ~depth_edge_mask(range_m, params)
+    coarse_voxel_m = params.registration.coarse_voxel_fraction * model.prepared.diameter_m
+    k = (max(1, int(params.coarse_spacing_fraction * coarse_voxel_m / (stride * pixel_m)))
+         if pixel_m > 0 else 1)  # fmt: skip
     stage_ms = {}
+    step_ms = {"segmentation: stride, edges": 1e3 * (time.perf_counter() - t0)}
     try:
         segment = segment_object(
-            sub[clean].astype(np.float64), model.extents_m, params.registration
-        )
+            sub[clean].astype(np.float64), model.extents_m, params.registration,
+            coarse_points=sub[::k, ::k][clean[::k, ::k]].astype(np.float64),
+        )  # fmt: skip
+        step_ms.update({f"segmentation: {k}": v for k, v in segment.step_ms.items()})
         stage_ms["segmentation"] = 1e3 * (time.perf_counter() - t0)
         registration = register(
             model.prepared, segment.points, np.zeros(3), params=params.registration
@@ -208,15 +223,19 @@ def identify_cloud(
             1e3 * (time.perf_counter() - t0), str(error), empty_surface("C"),
         )  # fmt: skip
     stage_ms["registration"] = registration.time_ms
+    step_ms.update({f"registration: {k}": v for k, v in registration.step_ms.items()})
     t_verification = time.perf_counter()
     X_CO = registration.X_SM
     center_C = registration.aligned_model_points.mean(axis=0)
     scan = _triangulate_around(grid, sub, finite, stride, center_C, model, params,
                                segment.planes)
+    step_ms["verification: triangulation"] = 1e3 * (time.perf_counter() - t_verification)
     model_C = PosedSurface(model.surface, X_CO, "C")  # the mesh's ray-casting scene reused
     check = verify(scan, model_C, np.zeros(3), center=center_C, params=params.verification,
                    camera=camera)
     stage_ms["verification"] = 1e3 * (time.perf_counter() - t_verification)
+    step_ms["verification: ray casting"] = (stage_ms["verification"]
+                                            - step_ms["verification: triangulation"])
     return IdentificationResult(
         X_CO=RigidTransform(X_CO),
         found=True,
@@ -233,6 +252,7 @@ def identify_cloud(
         C=check.C,
         C_prime=check.C_prime,
         stage_ms=stage_ms,
+        step_ms=step_ms,
     )
 
 
@@ -262,18 +282,25 @@ def depth_edge_mask(z: np.ndarray, params: IdentifierParams) -> np.ndarray:
     return edge & np.isfinite(z)
 
 
-def segmentation_stride(grid: np.ndarray, params: IdentifierParams,
-                        focal_length_px: float) -> int:
+def median_pixel_m(grid: np.ndarray, focal_length_px: float) -> float:
+    """A pixel's footprint at the median range of the (H, W, 3) cloud (camera at the origin),
+    over a sparse sample of its pixels [m]; NaN when none has depth."""
+    sample = np.linalg.norm(grid[:: _DEPTH_SAMPLE_STRIDE_PX, :: _DEPTH_SAMPLE_STRIDE_PX], axis=-1)
+    sample = sample[np.isfinite(sample)]
+    return float(np.median(sample)) / focal_length_px if len(sample) else np.nan
+
+
+def segmentation_stride(grid: np.ndarray, params: IdentifierParams, focal_length_px: float,
+                        pixel_m: float | None = None) -> int:
     """Pixel stride keeping the pixel spacing at the median range under the voxel fraction.
 
     grid: the (H, W, 3) organised cloud, camera at the origin; the median range is taken
-    over a sparse sample of its pixels. focal_length_px: the camera's [px].
+    over a sparse sample of its pixels. focal_length_px: the camera's [px]; pixel_m: its
+    ``median_pixel_m`` when known.
     """
-    sample = np.linalg.norm(grid[:: _DEPTH_SAMPLE_STRIDE_PX, :: _DEPTH_SAMPLE_STRIDE_PX], axis=-1)
-    sample = sample[np.isfinite(sample)]
-    if len(sample) == 0:
+    pixel_m = median_pixel_m(grid, focal_length_px) if pixel_m is None else pixel_m
+    if not np.isfinite(pixel_m):
         return 1
-    pixel_m = float(np.median(sample)) / focal_length_px
     target_m = params.segmentation_spacing_fraction * params.registration.fine_voxel_m
     return max(1, int(target_m / pixel_m))
 

@@ -36,11 +36,13 @@ rotations (:mod:`uuv_drake.perception.symmetry`) and the cloud helpers
 
 
 import dataclasses
+import functools
 import time
 
 import numpy as np
 
 from uuv_drake.perception.clouds import (
+    Laps,
     NearestGrid,
     batch_icp,
     finite_points,
@@ -60,6 +62,8 @@ from uuv_drake.perception.symmetry import (
     rotation_error_deg,
     start_rotations,
 )
+from uuv_drake.perception.visibility import HPR_RADIUS_FACTOR, remove_hidden_points
+from uuv_drake.perception.visibility import visible_mask as _visible
 from uuv_drake.schema import param
 
 __all__ = [
@@ -132,8 +136,12 @@ class RegistrationParams:
     final_max_correspondence_m: float = param(0.01, "m", gt=0)
     """Second (post hidden-point removal) ICP correspondence distance [m]; ≈ 4σ of the scan."""
     fine_iterations: int = param(15, "", ge=1)
+    final_iterations: int = param(4, "", ge=1)
+    """The final ICP (after the hidden-point step) starts at the fine optimum and is done in
+    2–3 iterations; after that its pose only flickers by ~0.1 mm as scene points cross its
+    correspondence distance, which keeps Open3D's fitness criterion from ever stopping it."""
     icp_relative_tolerance: float = param(1e-5, "", ge=0)
-    hpr_radius_factor: float = param(100.0, "", gt=0)
+    hpr_radius_factor: float = param(HPR_RADIUS_FACTOR, "", gt=0)
     """Hidden-point-removal spherical-flip radius as a multiple of the camera–object distance."""
     visibility_tolerance_fraction: float = param(0.002, "", ge=0)
     """A mesh model's point is seen when the ray from the camera meets the mesh no nearer
@@ -226,6 +234,8 @@ class RegistrationResult:
     """Which points of the fine model cloud (``PreparedModel.fine_points``) the camera sees."""
     n_starts: int
     time_ms: float
+    step_ms: dict = dataclasses.field(default_factory=dict)
+    """Wall time of its steps [ms] (downsampling, multi-start, fine ICP, visibility, final ICP)."""
     alternatives: list = dataclasses.field(default_factory=list)
     """Other distinct poses (not equal modulo the symmetry) that came within
     ``refine_fitness_margin`` of the best coarse fitness, refined the same way; best first."""
@@ -321,36 +331,6 @@ def icp(
     return np.asarray(result.transformation), float(result.fitness), float(result.inlier_rmse)
 
 
-def remove_hidden_points(
-    model_points_in_scene: np.ndarray,
-    camera_position: np.ndarray,
-    *,
-    normals: np.ndarray | None = None,
-    radius_factor: float = RegistrationParams.hpr_radius_factor,
-) -> np.ndarray:
-    """Boolean mask of the points visible from the camera (Katz et al. hidden-point removal).
-
-    Open3D's ``hidden_point_removal`` with spherical-flip radius = radius_factor × the largest
-    camera–point distance (Open3D's recommended scale).  The paper's step 3: "model points not
-    visible to the camera because scanning is one-directional are removed".  HPR is
-    approximate at the silhouette (it keeps a few points a few degrees past the horizon);
-    with outward ``normals`` the points facing away from the camera are dropped as well.
-    """
-    P = np.asarray(model_points_in_scene, dtype=np.float64).reshape(-1, 3)
-    camera = np.asarray(camera_position, dtype=np.float64).reshape(3)
-    if len(P) < 4:
-        # No hull to flip onto: every point counts as visible (the normals still cull).
-        mask = np.ones(len(P), bool)
-    else:
-        radius = radius_factor * float(np.max(np.linalg.norm(P - camera, axis=1)))
-        _, visible = open3d_cloud(P).hidden_point_removal(camera, radius)
-        mask = np.zeros(len(P), bool)
-        mask[np.asarray(visible, dtype=int)] = True
-    if normals is not None:
-        mask &= np.einsum("ij,ij->i", np.asarray(normals, dtype=float), camera - P) > 0.0
-    return mask
-
-
 @dataclasses.dataclass
 class PreparedModel:
     """A model cloud made ready for repeated ``register`` calls (downsampled clouds, starts)."""
@@ -375,6 +355,11 @@ class PreparedModel:
     """Principal extents of K_q, largest first [m] (what segmentation matches clusters to)."""
     _coarse_tree: object = None
     _coarse_grid: object = None
+
+    @functools.cached_property
+    def centroid(self) -> np.ndarray:
+        """The centroid of K_q [m, model frame]."""
+        return self.points.mean(axis=0)
 
     def coarse_tree(self):
         """A KD-tree of the coarse model points, built once."""
@@ -461,6 +446,7 @@ def register(
     params = params or RegistrationParams()
     if not isinstance(model, PreparedModel):
         model = prepare_model(model, model_normals, symmetry=symmetry, params=params)
+    laps = Laps()
     camera = np.zeros(3) if camera_position is None else np.asarray(camera_position, float)
     S = stride_subsample(finite_points(scene_points, "scene object cloud"), params.max_scene_points)
     diameter = model.diameter_m
@@ -469,6 +455,7 @@ def register(
     lengths = scaled_lengths(params, diameter)
     S_f = thin_per_voxel(S, lengths.fine_voxel_m)
     K_c, N_c = model.coarse_points, model.coarse_normals
+    laps("downsampling")
 
     # Step 1 and a coarse ICP from every start at once, the weakest starts dropped early.
     X_SM0 = prealign_centroids(K_c, S_c, model.starts, model_normals=N_c,
@@ -498,12 +485,14 @@ def register(
         if any(_same_pose(X_MS_all[k], X, model, coarse_voxel) for X in chosen):
             continue
         chosen.append(X_MS_all[k])
+    laps("multi-start")
 
     # Step 2 at the fine voxel, step 3 (the model points the camera cannot see dropped) and
     # step 4 (ICP again against the visible model), for each distinct coarse pose.
     K_f, N_f = model.fine_points, model.fine_normals
     S_r = stride_subsample(S_f, params.refine_max_scene_points)
     S_final = stride_subsample(S_f, params.final_max_scene_points)
+    laps("downsampling")
     refined = []
     for X_MS in chosen:
         X_MS, fitness, rmse = icp(
@@ -512,6 +501,7 @@ def register(
             relative_tolerance=params.icp_relative_tolerance, target_pcd=model.fine_pcd,
         )  # fmt: skip
         refined.append((fitness, -rmse, X_MS))
+    laps("fine ICP")
     refined.sort(key=lambda r: (r[0], r[1]), reverse=True)
     results = []
     for fitness, _, X_MS in refined:
@@ -524,11 +514,13 @@ def register(
         D_f = K_f @ X_SM[:3, :3].T + X_SM[:3, 3]
         visible = _visible(D_f, N_f @ X_SM[:3, :3].T, camera, model.normals_oriented, params,
                            surface=model.surface, X_SM=X_SM)  # fmt: skip
+        laps("visibility")
         X_MS, fitness, rmse = icp(
             S_final, K_f[visible], N_f[visible], X_MS, lengths.final_max_correspondence_m,
-            iterations=params.fine_iterations, relative_tolerance=params.icp_relative_tolerance,
+            iterations=params.final_iterations, relative_tolerance=params.icp_relative_tolerance,
         )  # fmt: skip
         X_SM = invert_homogeneous(X_MS)
+        laps("final ICP")
         results.append(RegistrationResult(
             X_SM=X_SM,
             fitness=fitness,
@@ -541,6 +533,7 @@ def register(
     results.sort(key=lambda r: (r.fitness, -r.inlier_rmse_m), reverse=True)
     best = results[0]
     best.alternatives = results[1:]
+    best.step_ms = laps.ms
     best.time_ms = 1e3 * (time.perf_counter() - t0)
     return best
 
@@ -550,7 +543,7 @@ def _same_pose(X_a: np.ndarray, X_b: np.ndarray, model: "PreparedModel", distanc
     """Whether two scene-to-model poses X_MS are one (modulo the model's symmetry): they put
     the model's centroid within distance_m and its rotations within SAME_POSE_DEG."""
     X_a, X_b = invert_homogeneous(X_a), invert_homogeneous(X_b)
-    c = model.points.mean(axis=0)
+    c = model.centroid
     if np.linalg.norm((X_a[:3, :3] - X_b[:3, :3]) @ c + X_a[:3, 3] - X_b[:3, 3]) > distance_m:
         return False
     return float(rotation_error_deg(X_a[:3, :3], X_b[:3, :3], model.symmetry)) < SAME_POSE_DEG
@@ -558,36 +551,3 @@ def _same_pose(X_a: np.ndarray, X_b: np.ndarray, model: "PreparedModel", distanc
 
 SAME_POSE_DEG = 5.0
 """Two registrations closer than this (modulo symmetry) are the same pose."""
-
-
-def _visible(D, N, camera, normals_oriented, params, surface=None, X_SM=None) -> np.ndarray:
-    """Mask of the aligned model points D (normals N) that the camera sees.
-
-    Oriented normals (a mesh): back faces are culled first (cheap and exact), then the
-    self-occluded fronts are removed: with the mesh (``surface``, model frame, and the pose
-    X_SM) exactly, by a ray from the camera to each point that must meet the mesh no nearer
-    than the point; without it by HPR.  Unsigned normals (a cloud): a z-buffer.
-    """
-    if not normals_oriented:
-        from uuv_drake.perception.clouds import camera_pixels, zbuffer_front
-
-        pixels = camera_pixels(D, camera, points_per_pixel=params.zbuffer_points_per_pixel)
-        visible = np.zeros(len(D), bool)
-        visible[np.flatnonzero(pixels.front)[zbuffer_front(pixels, params.zbuffer_depth_pixels)]] = True
-        return visible
-    facing = np.einsum("ij,ij->i", N, camera - D) > 0.0
-    visible = np.zeros(len(D), bool)
-    if surface is not None:
-        # In the model frame, where the mesh's ray-casting scene is (a rigid motion keeps t).
-        R, p = X_SM[:3, :3], X_SM[:3, 3]
-        S_M = (camera - p) @ R
-        toward = (D[facing] - p) @ R - S_M
-        distance = np.linalg.norm(toward, axis=1)
-        t, _ = surface.cast(np.broadcast_to(S_M, toward.shape), toward)
-        tolerance = params.visibility_tolerance_fraction * model_diameter(surface.vertices)
-        visible[np.flatnonzero(facing)[t >= distance - tolerance]] = True
-        return visible
-    visible[np.flatnonzero(facing)[
-        remove_hidden_points(D[facing], camera, radius_factor=params.hpr_radius_factor)
-    ]] = True  # fmt: skip
-    return visible

@@ -13,6 +13,7 @@ import numpy as np
 
 from uuv_drake.errors import IdentificationError
 from uuv_drake.perception.clouds import (
+    Laps,
     finite_points,
     open3d_cloud,
     principal_extents,
@@ -41,6 +42,8 @@ class SegmentationResult:
     clusters: list = dataclasses.field(default_factory=list)
     """Coarse points of each cluster of the model's size, best size match first (at most
     ``n_candidate_clusters``); ``object_points(i)`` gives the i-th at the fine resolution."""
+    step_ms: dict = dataclasses.field(default_factory=dict)
+    """Wall time of its steps [ms]: voxel grid, planes, clusters, crop (of cluster 0)."""
     _crop: object = None
     _cropped: dict = dataclasses.field(default_factory=dict)
 
@@ -98,13 +101,19 @@ def segment_object(
     scene_points: np.ndarray,
     model_extent: np.ndarray,
     params: RegistrationParams | None = None,
+    *,
+    coarse_points: np.ndarray | None = None,
 ) -> SegmentationResult:
     """Cut the object out of a scene: drop the large planes, cluster, rank by size.
 
     model_extent: the model's principal extents (``principal_extents(model)``), largest first.
+    coarse_points: what the coarse voxel grid (planes, clusters) is built from, default the
+    scene's points; an organised scan's sparser pixel stride serves (each coarse voxel needs
+    to be seen, not every pixel in it), the object still cut from all the points.
     Raises IdentificationError when no cluster is the model's size.
     """
     params = params or RegistrationParams()
+    laps = Laps()
     # Strided, then the NaNs dropped (the same points for a finite scene, as a loaded one is;
     # a third of the passes over a 640×480 one).
     P = finite_points(stride_subsample(np.asarray(scene_points).reshape(-1, 3),
@@ -113,7 +122,9 @@ def segment_object(
     diameter = float(np.linalg.norm(model_extent))
     lengths = scaled_lengths(params, diameter)
     coarse_voxel = lengths.coarse_voxel_m
-    C, _ = voxel_down(P, None, coarse_voxel)
+    C, _ = voxel_down(P if coarse_points is None else finite_points(coarse_points, "scene cloud"),
+                      None, coarse_voxel)
+    laps("voxel grid")
     if len(C) < params.dbscan_min_points:
         raise IdentificationError(
             "scene cloud too sparse to hold the object; scan closer or denser"
@@ -121,6 +132,7 @@ def segment_object(
     plane_distance = max(lengths.plane_distance_m, coarse_voxel / 2.0)
     keep, planes = _remove_planes(open3d_cloud(C), C, diameter, params, plane_distance)
     C_obj = C[keep]
+    laps("planes")
     if len(C_obj) < params.dbscan_min_points:
         raise IdentificationError("no object above the dominant plane; check the scene and model")
     labels = np.asarray(
@@ -151,12 +163,14 @@ def segment_object(
         )
     ranked.sort(key=lambda r: r[0])
     clusters = [members for _, _, members, _ in ranked[: params.n_candidate_clusters]]
+    laps("clusters")
     result = SegmentationResult(
         None, planes[0] if planes else None, n_clusters, ranked[0][3], planes, clusters,
-        _Cropper(P, params.crop_margin_voxels * coarse_voxel, planes, plane_distance,
+        laps.ms, _Cropper(P, params.crop_margin_voxels * coarse_voxel, planes, plane_distance,
                  lengths.fine_voxel_m),
     )  # fmt: skip
     result.points = result.object_points(0)
+    laps("crop")
     return result
 
 

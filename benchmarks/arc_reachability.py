@@ -1,6 +1,7 @@
 """How much of the transverse semicircle the arm reaches, from which hover station.
 
     python benchmarks/arc_reachability.py [--span 3.1] [--dz 0 -0.1 -0.2] [--dy 0 0.2]
+                                          [--replay]
 
 Kinematics only (the planner's reachability IK, joint limits, the tool's roll free): the
 barrel_cleaning transverse path planned on the barrel's true pose with ``arc_span_rad``
@@ -8,6 +9,13 @@ barrel_cleaning transverse path planned on the barrel's true pose with ``arc_spa
 moved by (0, dy, dz) in W; then the whole path in order, each pose from the previous
 solution, as the arm would follow it. Prints the reached angles over the barrel's top,
 the largest joint step between samples and each joint's least margin to its limits.
+
+``--replay``: from each station, the tool roll planned along the arc
+(:class:`uuv_drake.planning.roll_plan.RollPlanner`: q5 kept off 0 on one sign), then the
+arm controller's own differential IK (its gains, damping, roll weight, limits; 250 Hz,
+the tool at 2 cm/s, the vehicle still) replayed along the arc with that roll and with
+the roll left to the IK (a constant roll): the worst distance from the path after the
+first sample, the least |q5|, the wrist's sign changes and the fastest joint.
 """
 
 import argparse
@@ -31,6 +39,8 @@ def main() -> None:
     parser.add_argument("--span", type=float, default=3.1, help="arc_span_rad [rad]")
     parser.add_argument("--dz", type=float, nargs="+", default=[0.0, -0.1, -0.15, -0.2])
     parser.add_argument("--dy", type=float, nargs="+", default=[0.0])
+    parser.add_argument("--replay", action="store_true",
+                        help="replay the controller's IK along the arc, planned roll vs free")
     args = parser.parse_args()
     scenario = load_scenario("barrel_cleaning", [f"paths.1.arc_span_rad={args.span}"])
     barrel = scenario.objects[0]
@@ -73,6 +83,79 @@ def main() -> None:
             except UnreachablePathError as e:
                 line += f"; in order: {e}"
             print(line)
+            if args.replay:
+                for line in replay(scenario, path, X_WV, X_VB, tip):
+                    print("  " + line)
+
+
+def replay(scenario, path, X_WV, X_VB, tip_radius_m: float) -> list[str]:
+    """The controller's differential IK along ``path`` from X_WV, with the planned roll
+    and with the roll left free (module docstring); one line each."""
+    from pydrake.math import RotationMatrix
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from uuv_drake.control import arm_ik
+    from uuv_drake.planning.phases import TrajectoryConfig
+    from uuv_drake.planning.roll_plan import RollPlanner
+    from uuv_drake.plant.arm_model import make_arm_model
+
+    ik, config = arm_ik.IK_SETTINGS, scenario.arm_controller
+    offset = tip_radius_m + TrajectoryConfig().contact_clearance_m
+    arm = ArmIkModel.from_models(tool_sdf=scenario.arm.tool_model_path())
+    profile = RollPlanner(arm, X_WV, X_VB).plan(path, offset)
+    model = make_arm_model(tool_model=scenario.arm.tool_model_path())
+    plant, G = model.plant, model.tool_frame
+    context = plant.CreateDefaultContext()
+    q_lower = model.q_lower + ik.joint_limit_margin_rad
+    q_upper = model.q_upper - ik.joint_limit_margin_rad
+    gain = np.r_[np.full(3, config.task_orientation_gain_per_s),
+                 np.full(3, config.task_position_gain_per_s)]
+    dt, speed = config.period_s, 0.02
+    X_VW = X_WV.inverse()
+    lines = []
+    for name, roll, weight in (("planned roll", profile, 1.0),
+                               ("roll left free", None, config.tool_roll_weight)):
+        if roll is None and name == "planned roll":
+            lines.append("planned roll: no wrist branch reaches the whole arc")
+            continue
+
+        def X_VG(s, roll=roll):
+            X = path.pose(min(s, path.length_m))
+            R = X.rotation() @ RotationMatrix.MakeZRotation(roll(s) if roll else 0.0)
+            return X_VW @ RigidTransform(R, X.translation() - offset * R.matrix()[:, 2])
+
+        q0 = (profile.q_rad[0] if roll is not None else
+              check_reachable(arm, X_WV, X_VB, [X_WV @ X_VG(0.0)])[0])
+        q, worst, q5, fastest, flips = q0.copy(), 0.0, [], np.zeros(6), 0
+        for k, s in enumerate(np.arange(0.0, path.length_m, speed * dt)):
+            X_s, X_n = X_VG(s), X_VG(s + speed * dt)
+            plant.SetPositions(context, q)
+            X = G.CalcPoseInWorld(context)
+            J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, G,
+                                                  np.zeros(3), plant.world_frame(),
+                                                  plant.world_frame())
+            V = np.r_[arm_ik.rotation_error(X_s.rotation().matrix(), X.rotation().matrix()),
+                      X_s.translation() - X.translation()]
+            if k > 0:
+                worst = max(worst, float(np.linalg.norm(V[3:])))
+            V = gain * V + np.r_[arm_ik.rotation_error(X_n.rotation().matrix(),
+                                                       X_s.rotation().matrix()),
+                                 X_n.translation() - X_s.translation()] / dt
+            damping = arm_ik.adaptive_damping(J, ik.damping, ik.singular_value_threshold,
+                                              ik.max_damping)
+            J, V = arm_ik.weight_tool_roll(J, V, X_s.rotation().matrix()[:, 2], weight)
+            v = arm_ik.damped_least_squares_with_limits(
+                J, V, damping, (q_lower - q) / dt, (q_upper - q) / dt, np.asarray(model.v_limit),
+                ik.max_locking_passes)
+            fastest = np.maximum(fastest, np.abs(v))
+            q_next = q + dt * v
+            flips += int(np.sign(q_next[4]) != np.sign(q[4]))
+            q = q_next
+            q5.append(abs(q[4]))
+        lines.append(f"{name}: worst {worst * 1e3:.2f} mm off the path, least |q5| "
+                     f"{np.degrees(min(q5)):.1f} deg, {flips} wrist sign changes, fastest "
+                     f"joint speeds {np.round(np.degrees(fastest), 0).tolist()} deg/s")
+    return lines
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ from uuv_drake.control.arm_ik import (
     pose_filter_memory,
     rotation_error,
 )
-from uuv_drake.plant.arm_model import add_arm, make_parser
+from uuv_drake.plant.arm_model import add_arm, make_arm_model, make_parser
 from uuv_drake.plant.drives import JointDrives, JointDrivesConfig
 from uuv_drake.resources import MODELS_DIR
 
@@ -336,9 +336,9 @@ def test_tracks_a_straight_line_within_a_millimetre_rms():
     assert rms < TOLERANCE_m
 
 
-def _controller_alone(config: ArmControllerConfig, q_measured, X_WG_target):
+def _controller_alone(config: ArmControllerConfig, q_measured, X_WG_target, arm_model=None):
     """ArmController with every input fixed (vehicle at the station)."""
-    controller = ArmController(config)
+    controller = ArmController(config, arm_model=arm_model)
     context = controller.CreateDefaultContext()
     controller.GetInputPort("X_WG_desired").FixValue(context, X_WG_target)
     controller.GetInputPort("V_WG_desired").FixValue(context, np.zeros(6))
@@ -609,3 +609,37 @@ def test_private_arm_model_is_the_scenes_arm():
     X_VG_model = model.tool_frame.CalcPoseInWorld(model_context)
     np.testing.assert_allclose(X_VG_model.GetAsMatrix4(), X_VG_scene.GetAsMatrix4(),
                                atol=1e-12)
+
+
+def _roll_after(weight_in: float | None, seconds: float = 0.02) -> float:
+    """How far the tool turns about its axis in ``seconds`` toward a target rolled 0.3 rad
+    about it, from a configuration near the wrist singularity (q5 = 0.05 rad), where the
+    IK's damping is up and the weighted rows give way."""
+    config = ArmControllerConfig()
+    model = make_arm_model(tool_model="tool_cranked.sdf")
+    q = Q_NOMINAL.copy()
+    q[4] = 0.02
+    plant_context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(plant_context, q)
+    X_VG = model.tool_frame.CalcPoseInWorld(plant_context)
+    target = RigidTransform(X_VG.rotation() @ RotationMatrix.MakeZRotation(0.3),
+                            X_VG.translation())
+    controller, context = _controller_alone(config, q, target, model)
+    if weight_in is not None:
+        controller.GetInputPort("tool_roll_weight").FixValue(context, [weight_in])
+    Simulator(controller, context).AdvanceTo(seconds)
+    model.plant.SetPositions(plant_context, controller.GetOutputPort("q_desired").Eval(context))
+    R = X_VG.rotation().matrix().T @ model.tool_frame.CalcPoseInWorld(
+        plant_context).rotation().matrix()
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def test_tool_roll_weight_input_overrides_the_configured_weight_per_phase():
+    # Near the singularity the configured weight (0.05) leaves the roll nearly free; the
+    # trajectory's 1 (a path with a planned roll) turns the tool toward the commanded
+    # roll; −1 means the configured weight.
+    assert ArmControllerConfig().tool_roll_weight < 0.1
+    free = _roll_after(None)
+    assert _roll_after(-1.0) == pytest.approx(free, abs=1e-12)
+    full = _roll_after(1.0)
+    assert full > 5.0 * abs(free)

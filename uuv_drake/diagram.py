@@ -345,9 +345,12 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Bel
     from uuv_drake.perception.identifier import SYMMETRY_OF_KIND
 
     target = scene.object_configs[scenario.identification.object_name]
+    from uuv_drake.planning.reachability import reachability_check
+
     planner = builder.AddSystem(PathPlanner(
         scenario.paths, scenario.trajectory, period_s=scenario.trajectory.update_period_s * 10,
-        reachability=(_reachability_check(scene, scenario)
+        reachability=(reachability_check(*_at_station(scene, scenario),
+                                         scenario.arm.tool_tip_radius_m())
                       if scenario.planner.check_reachability else None),
         symmetry=SYMMETRY_OF_KIND.get(target.kind), config=scenario.planner,
         tip_radius_m=scenario.arm.tool_tip_radius_m()))
@@ -359,13 +362,15 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Bel
         builder.Connect(perception["X_WC"], planner.GetInputPort("X_WC"))
     arm_model = make_arm_model(tool_model=scenario.arm.tool_model_path())
     from uuv_drake.planning.rehearsal import TransitPlanner
+    from uuv_drake.planning.roll_plan import RollPlanner
 
     transit = TransitPlanner(arm_model, scenario.vehicle.X_WV_station(), scenario.arm_controller)
     q_initial = plant.GetPositions(context, scene.arm)
     trajectory = builder.AddSystem(ToolTrajectorySource(
         None, scenario.trajectory, X_WG_initial, transit_planner=transit, q_initial=q_initial,
         tip_radius_m=scenario.arm.tool_tip_radius_m(),
-        friction_coefficient=scenario.force_pid.friction_coefficient_prior))
+        friction_coefficient=scenario.force_pid.friction_coefficient_prior,
+        roll_planner=RollPlanner(*_at_station(scene, scenario))))
     trajectory.set_name("trajectory")
     builder.Connect(planner.GetOutputPort("planned_paths"), trajectory.GetInputPort("planned_paths"))
 
@@ -422,6 +427,8 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Bel
     builder.Connect(arm_state, controller.GetInputPort("arm_state"))
     builder.Connect(trajectory.GetOutputPort("F_setpoint_W"), controller.GetInputPort("F_setpoint_W"))
     builder.Connect(trajectory.GetOutputPort("joint_move"), controller.GetInputPort("joint_move"))
+    builder.Connect(trajectory.GetOutputPort("tool_roll_weight"),
+                    controller.GetInputPort("tool_roll_weight"))
     # Controller → drives → plant.
     builder.Connect(controller.GetOutputPort("motor_torque_command"),
                     drives.GetInputPort("motor_torque_command"))
@@ -572,20 +579,12 @@ def _add_discrete_low_pass(builder: DiagramBuilder, port, time_constant_s: float
     return low_pass.get_output_port()
 
 
-def _reachability_check(scene: Scene, scenario):
-    """A callable(list[SmoothPath]) raising UnreachablePathError from the station pose."""
-    from uuv_drake.planning.reachability import ArmIkModel, check_reachable, path_tool_poses
+def _at_station(scene: Scene, scenario):
+    """(the reachability IK's arm, the station X_WV, X_VB) of the scene's arm."""
+    from uuv_drake.planning.reachability import arm_at_station
 
-    arm = ArmIkModel.from_models(tool_sdf=scenario.arm.tool_model_path())
-    X_VB = scene.plant.GetFrameByName("arm_mount", scene.vehicle).GetFixedPoseInBodyFrame()
-    X_WV = scenario.vehicle.X_WV_station()
-
-    def check(paths) -> None:
-        for path in paths:
-            s, poses = path_tool_poses(path, 0.01, scenario.arm.tool_tip_radius_m())
-            check_reachable(arm, X_WV, X_VB, poses, s, path_name=path.name)
-
-    return check
+    return arm_at_station(scene.plant, scene.vehicle, scenario.arm.tool_model_path(),
+                          scenario.vehicle.X_WV_station())
 
 
 def _connect_plant_kinematics(builder: DiagramBuilder, plant, system) -> None:

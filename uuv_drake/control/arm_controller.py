@@ -155,6 +155,8 @@ class ArmController(LeafSystem):
       joint_move (9,)       optional: [active, λ, dλ/dt, q_end (6)] from the trajectory;
                             while active, q_d = q_start + λ (q_end − q_start) with
                             q_start the q_d the move began at (no IK)
+      tool_roll_weight (1,) optional: the tool roll's weight in the IK for this phase;
+                            < 0 (or unconnected): ``tool_roll_weight`` of the config [-]
       F_setpoint_W (3,)     optional: set force of the tool on the object, W [N]; fed
                             forward as J_Pᵀ F (``force_feedforward_fraction``)
     Output ports:
@@ -271,6 +273,7 @@ class ArmController(LeafSystem):
         self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * n)
         self._F_setpoint = self.DeclareVectorInputPort("F_setpoint_W", 3)
         self._joint_move = self.DeclareVectorInputPort("joint_move", 9)
+        self._roll_weight_in = self.DeclareVectorInputPort("tool_roll_weight", 1)
 
         # Discrete state: the four outputs, then the controller's memory.
         self._tau_index = self.DeclareDiscreteState(n)
@@ -447,8 +450,13 @@ class ArmController(LeafSystem):
         # The singularity measure is the full pose Jacobian's (before the roll weighting).
         ik = self._ik
         damping = adaptive_damping(J, ik.damping, ik.singular_value_threshold, ik.max_damping)
-        if config.tool_roll_weight < 1.0:
-            J, V_VG = weight_tool_roll(J, V_VG, R_VG_star[:, 2], config.tool_roll_weight)
+        roll_weight = config.tool_roll_weight
+        if self._roll_weight_in.HasValue(context):
+            commanded = float(self._roll_weight_in.Eval(context)[0])
+            if commanded >= 0.0:
+                roll_weight = commanded
+        if roll_weight < 1.0:
+            J, V_VG = weight_tool_roll(J, V_VG, R_VG_star[:, 2], roll_weight)
         v_d = damped_least_squares_with_limits(
             J, V_VG, damping,
             (self._q_lower - q_d) / dt, (self._q_upper - q_d) / dt,

@@ -18,8 +18,9 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from uuv_drake.errors import ScenarioError
-from uuv_drake.plant.arm_model import tool_tip_radius_m
+from uuv_drake.planning.roll_plan import RollProfile
 from uuv_drake.planning.smoothing import SmoothPath, SpeedProfile
+from uuv_drake.plant.arm_model import tool_tip_radius_m
 from uuv_drake.schema import param
 
 __all__ = ["Phase", "PhaseSegment", "TrajectoryConfig", "plan_phases"]
@@ -108,16 +109,24 @@ class PhaseSegment:
     axis_angle: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
     roll_rad: float = 0.0
     """RUN: the roll of the tool about a added to the path's orientation [rad]."""
+    roll_profile: RollProfile | None = None
+    """RUN: the roll as a function of s instead (:mod:`uuv_drake.planning.roll_plan`)."""
+    roll_weight: float | None = None
+    """The weight of the tool's roll in the arm controller's IK in this phase (None: the
+    controller's own ``tool_roll_weight``); 1 through a path with a planned roll."""
     q_end: np.ndarray | None = None
     """Joint-space move (TRANSIT only): the configuration the arm goes to [rad]; the
     Cartesian X_start → X_end is then only indicative."""
 
 
 def _tool_pose(path: SmoothPath, s: float, tip_radius_m: float,
-               roll_rad: float = 0.0) -> RigidTransform:
-    """Pose of G (tip-sphere centre) touching the surface at T(s), rolled about a."""
+               roll_rad: "float | RollProfile" = 0.0) -> RigidTransform:
+    """Pose of G (tip-sphere centre) touching the surface at T(s), rolled about a (by a
+    constant or by a planned :class:`RollProfile` at s)."""
     X = path.pose(s)
     a = X.rotation().matrix()[:, 2]
+    if isinstance(roll_rad, RollProfile):
+        roll_rad = roll_rad(s)
     R = X.rotation() if roll_rad == 0.0 else X.rotation() @ RotationMatrix.MakeZRotation(roll_rad)
     return RigidTransform(R, X.translation() - tip_radius_m * a)
 
@@ -190,6 +199,25 @@ def _rehearsal_poses(X_over: RigidTransform, X_standoff: RigidTransform,
     return poses
 
 
+def _planned_roll(path: SmoothPath, offset: float, X_prev: RigidTransform, transit_planner,
+                  roll_planner, choice, config: TrajectoryConfig):
+    """(RollProfile, the transit's choice with its start and end configurations) for a
+    path no constant roll tracks, or None where the roll planner finds no branch."""
+    profile = roll_planner.plan(path, offset)
+    if profile is None:
+        return None
+    X_standoff = _path_start(path, offset, profile, config)[1]
+    X_over = _transit_waypoints(X_prev, X_standoff, config)[2]
+    q_start, ok = transit_planner.solve_ik(transit_planner.to_vehicle(X_over),
+                                           profile.q_rad[0], roll_weight=1.0)
+    if not ok:
+        return None
+    if choice is None:
+        return profile, None
+    return profile, dataclasses.replace(choice, q_start=q_start, q_end=profile.q_rad[-1].copy(),
+                                        roll_rad=profile(0.0))
+
+
 def plan_phases(
     paths: Sequence[SmoothPath],
     config: TrajectoryConfig,
@@ -197,6 +225,7 @@ def plan_phases(
     transit_planner=None,
     q_initial: np.ndarray | None = None,
     tip_radius_m: float | None = None,
+    roll_planner=None,
 ) -> list[PhaseSegment]:
     """The sequence of phases through ``paths``.
 
@@ -212,7 +241,10 @@ def plan_phases(
     (:class:`uuv_drake.planning.rehearsal.TransitPlanner`), ``q_initial`` (the arm's
     configuration at ``X_WG_initial``) and ``config.joint_space_transit``, the move
     across is a joint-space move to the configuration the rehearsal of the path
-    chooses (a Cartesian move where the IK finds no candidate at all).
+    chooses (a Cartesian move where the IK finds no candidate at all). Where no constant
+    roll tracks a path and a ``roll_planner``
+    (:class:`uuv_drake.planning.roll_plan.RollPlanner`) is given, the path runs with the
+    roll it plans along s, the roll's IK weight at 1 from the approach to the retract.
     """
     if not paths:
         raise ScenarioError("the trajectory has no paths; add at least one to `paths:`")
@@ -242,6 +274,12 @@ def plan_phases(
 
             choice = transit_planner.choose(q_up, poses_for_roll)
             roll = choice.roll_rad if choice is not None else 0.0
+            if roll_planner is not None and (choice is None or not choice.tracked):
+                planned = _planned_roll(path, offset, X_prev, transit_planner, roll_planner,
+                                        choice, c)
+                if planned is not None:
+                    roll, choice = planned
+        weight = 1.0 if isinstance(roll, RollProfile) else None
         X_contact, X_standoff = _path_start(path, offset, roll, c)
         if X_prev is not None:
             waypoints = _transit_waypoints(X_prev, X_standoff, c)
@@ -253,6 +291,7 @@ def plan_phases(
                 if move.duration_s > 0:
                     plan.append(move)
         q_prev = choice.q_end if choice is not None else None
+        first = len(plan)
         approach = _move(Phase.APPROACH, k, X_standoff, X_contact, c.approach_speed_mps,
                          c.transit_angular_speed_radps, c.move_ramp_s)
         if approach.duration_s > 0:
@@ -260,9 +299,14 @@ def plan_phases(
         F0 = float(path.force_setpoint(0.0))
         F1 = float(path.force_setpoint(path.length_m))
         plan.append(PhaseSegment(Phase.PRESS, k, c.press_ramp_s, X_contact, X_contact, 0.0, F0))
-        plan.append(PhaseSegment(Phase.RUN, k, path.duration_s, X_contact,
-                                 _tool_pose(path, path.length_m, offset, roll),
-                                 F0, F1, path=path, roll_rad=roll))
+        if isinstance(roll, RollProfile):
+            plan.append(PhaseSegment(Phase.RUN, k, path.duration_s, X_contact,
+                                     _tool_pose(path, path.length_m, offset, roll),
+                                     F0, F1, path=path, roll_profile=roll))
+        else:
+            plan.append(PhaseSegment(Phase.RUN, k, path.duration_s, X_contact,
+                                     _tool_pose(path, path.length_m, offset, roll),
+                                     F0, F1, path=path, roll_rad=roll))
         X_end = plan[-1].X_end
         plan.append(PhaseSegment(Phase.DWELL, k, c.end_dwell_s, X_end, X_end, F1, F1))
         plan.append(PhaseSegment(Phase.RELEASE, k, c.release_ramp_s, X_end, X_end, F1, 0.0))
@@ -272,6 +316,8 @@ def plan_phases(
                         c.transit_angular_speed_radps, c.move_ramp_s)
         if retract.duration_s > 0:
             plan.append(retract)
+        if weight is not None:
+            plan[first:] = [dataclasses.replace(seg, roll_weight=weight) for seg in plan[first:]]
         X_prev = X_retract
     plan.append(PhaseSegment(Phase.DONE, len(paths) - 1, math.inf, X_prev, X_prev))
     return plan

@@ -254,3 +254,25 @@ def check_reachable(
         solutions.append(q_sol)
         q_prev = q_sol
     return np.array(solutions)
+
+
+def arm_at_station(plant, vehicle, tool_sdf, X_WV: RigidTransform
+                   ) -> tuple[ArmIkModel, RigidTransform, RigidTransform]:
+    """(the arm's IK model, the station X_WV, X_VB of the arm's base ``arm_mount`` in V)
+    for a scene's ``plant`` with the vehicle's model instance ``vehicle``."""
+    arm = ArmIkModel.from_models(tool_sdf=tool_sdf)
+    X_VB = plant.GetFrameByName("arm_mount", vehicle).GetFixedPoseInBodyFrame()
+    return arm, X_WV, X_VB
+
+
+def reachability_check(arm: ArmIkModel, X_WV: RigidTransform, X_VB: RigidTransform,
+                       tip_radius_m: float):
+    """A callable(list[SmoothPath]) raising UnreachablePathError for the first path the arm
+    does not reach in order from X_WV (poses every 1 cm)."""
+
+    def check(paths) -> None:
+        for path in paths:
+            s, poses = path_tool_poses(path, 0.01, tip_radius_m)
+            check_reachable(arm, X_WV, X_VB, poses, s, path_name=path.name)
+
+    return check

@@ -29,9 +29,9 @@ from pydrake.systems.framework import (
 )
 
 from uuv_drake.errors import ScenarioError
-from uuv_drake.plant.arm_model import tool_tip_radius_m
 from uuv_drake.planning.phases import Phase, PhaseSegment, TrajectoryConfig, plan_phases
 from uuv_drake.planning.smoothing import SmoothPath
+from uuv_drake.plant.arm_model import tool_tip_radius_m
 
 # Phase (the values of the phase output) and TrajectoryConfig (this system's config) are
 # defined with the plan, in planning.phases, and belong to this system's interface too.
@@ -105,6 +105,12 @@ class _Sample:
     s_dot_mps: float = 0.0
     F_W: np.ndarray | None = None
     """The set force of the tool on the object, W [N]; None = force_N a_W."""
+    roll_weight: float = -1.0
+    """The IK's weight of the tool roll in this phase; −1: the controller's own."""
+
+
+def _weight(seg: PhaseSegment) -> float:
+    return -1.0 if seg.roll_weight is None else float(seg.roll_weight)
 
 
 _NO_JOINT_MOVE = np.zeros(JOINT_MOVE_SIZE)
@@ -165,6 +171,9 @@ class ToolTrajectorySource(LeafSystem):
       joint_move (9,)         [active (0/1), λ, dλ/dt, q_end (6)]: during a joint-space
                               transit the arm goes q_start + λ (q_end − q_start), q_start
                               being where the move found it [-, -, 1/s, rad]
+      tool_roll_weight (1,)   the weight of the tool's roll in the arm controller's IK in
+                              this phase; −1: the controller's own (1 through a path run
+                              with a planned roll, ``roll_planner``) [-]
     Input ports:
       force_reached (1,)      the force loop's "set force established" (PRESS waits on it)
       planned_paths           the paths (abstract; only without ``paths`` given)
@@ -181,6 +190,7 @@ class ToolTrajectorySource(LeafSystem):
         transit_planner=None,
         q_initial: np.ndarray | None = None,
         friction_fade_speed_mps: float = 0.002,
+        roll_planner=None,
         tip_radius_m: float | None = None,
         friction_coefficient: float = 0.0,
     ) -> None:
@@ -199,6 +209,7 @@ class ToolTrajectorySource(LeafSystem):
         self._friction_fade_speed_mps = friction_fade_speed_mps
         self._X_WG_initial = X_WG_initial
         self._transit = (transit_planner, q_initial)
+        self._roll_planner = roll_planner
         self._dynamic = paths is None
         if self._dynamic:
             if X_WG_initial is None:
@@ -207,7 +218,8 @@ class ToolTrajectorySource(LeafSystem):
         else:
             self._paths = list(paths)
             self._plan = plan_phases(self._paths, self._config, X_WG_initial, *self._transit,
-                                     tip_radius_m=self._tip_radius_m)
+                                     tip_radius_m=self._tip_radius_m,
+                                     roll_planner=self._roll_planner)
         self._period = self._config.update_period_s
 
         self._force_reached = self.DeclareVectorInputPort(name="force_reached", size=1)
@@ -264,6 +276,7 @@ class ToolTrajectorySource(LeafSystem):
         self._declare_vector("phase", 1, lambda s: [float(s.phase)], deps)
         self._declare_vector("path_index", 1, lambda s: [float(s.path_index)], deps)
         self._declare_vector("joint_move", JOINT_MOVE_SIZE, lambda s: s.joint_move, deps)
+        self._declare_vector("tool_roll_weight", 1, lambda s: [s.roll_weight], deps)
 
     def _declare_vector(self, name: str, size: int, getter, deps) -> None:
         def calc(context: Context, output: BasicVector) -> None:
@@ -289,7 +302,8 @@ class ToolTrajectorySource(LeafSystem):
         if value.get_value().made_from(paths):
             return
         phases = plan_phases(paths, self._config, self._X_WG_initial, *self._transit,
-                             tip_radius_m=self._tip_radius_m) if paths else []
+                             tip_radius_m=self._tip_radius_m,
+                             roll_planner=self._roll_planner) if paths else []
         value.set_value(_Plan(tuple(paths), tuple(phases)))
 
     def _paths_and_plan(self, context: Context):
@@ -388,11 +402,15 @@ class ToolTrajectorySource(LeafSystem):
             path = seg.path
             s, sdot = path.timing.at(tau)
             p, R, tangent, omega_s, force = path.lookup(s)
-            if seg.roll_rad != 0.0:
+            w = omega_s * sdot
+            if seg.roll_profile is not None:
+                R = R @ RotationMatrix.MakeZRotation(seg.roll_profile(s)).matrix()
+                # The roll turns about a itself: ω = ω_path + a dφ/ds ṡ.
+                w = w + R[:, 2] * (seg.roll_profile.rate(s) * sdot)
+            elif seg.roll_rad != 0.0:
                 R = R @ RotationMatrix.MakeZRotation(seg.roll_rad).matrix()
             a = R[:, 2]
             r_tip = self._tip_radius_m + self._config.contact_clearance_m
-            w = omega_s * sdot
             # G sits r off the spline along −a, so v_G = ṡ·t − r·ȧ with ȧ = ω × a.
             w_cross_a = np.array([w[1] * a[2] - w[2] * a[1], w[2] * a[0] - w[0] * a[2],
                                   w[0] * a[1] - w[1] * a[0]])
@@ -409,7 +427,7 @@ class ToolTrajectorySource(LeafSystem):
                     weight = np.tanh(sdot / self._friction_fade_speed_mps)
                     F_W = force * (a + (mu * weight / norm) * across)
             return _Sample(X, V, force, a, s, int(seg.phase), seg.path_index,
-                           s_dot_mps=sdot, F_W=F_W)
+                           s_dot_mps=sdot, F_W=F_W, roll_weight=_weight(seg))
         if seg.profile is not None:  # straight moves
             lam, lam_dot = seg.profile.at(tau)
             p0, p1 = seg.X_start.translation(), seg.X_end.translation()
@@ -423,7 +441,7 @@ class ToolTrajectorySource(LeafSystem):
                 joint_move = _joint_move_vector(lam, lam_dot, seg.q_end)
             return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2],
                            self._s_outside(seg, paths), int(seg.phase), seg.path_index,
-                           joint_move)
+                           joint_move, roll_weight=_weight(seg))
         # Holds: PRESS, DWELL, RELEASE, DONE.
         if seg.duration_s > 0 and math.isfinite(seg.duration_s):
             x = min(max(tau / seg.duration_s, 0.0), 1.0)
@@ -433,7 +451,8 @@ class ToolTrajectorySource(LeafSystem):
         force = seg.force_start_N + (seg.force_end_N - seg.force_start_N) * blend
         X = seg.X_start
         return _Sample(X, zero6, force, X.rotation().matrix()[:, 2],
-                       self._s_outside(seg, paths), int(seg.phase), seg.path_index)
+                       self._s_outside(seg, paths), int(seg.phase), seg.path_index,
+                       roll_weight=_weight(seg))
 
     def _s_outside(self, seg: PhaseSegment, paths) -> float:
         """Arc length reported outside RUN: 0 before the path, its length after."""

@@ -93,8 +93,8 @@ class _RecordingPlanner(TransitPlanner):
         super().__init__(*args, **kwargs)
         self.chosen = []
 
-    def choose(self, q_previous, poses_for_roll):
-        result = super().choose(q_previous, poses_for_roll)
+    def choose(self, q_previous, poses_for_roll, X_WV=None):
+        result = super().choose(q_previous, poses_for_roll, X_WV)
         self.chosen.append(result)
         return result
 

@@ -194,13 +194,13 @@ def test_complementary_feedforward_filter_passes_the_prediction_without_lag():
     from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    from uuv_drake.diagram import _add_discrete_low_pass
+    from uuv_drake.control.stabiliser import add_discrete_low_pass
 
     def run(u_source, f_source, t_end):
         builder = DiagramBuilder()
         u = builder.AddSystem(u_source)
         f = builder.AddSystem(f_source)
-        out = _add_discrete_low_pass(builder, u.get_output_port(), 0.05, 100.0, "ff",
+        out = add_discrete_low_pass(builder, u.get_output_port(), 0.05, 100.0, "ff",
                                      fast_port=f.get_output_port())
         diagram = builder.Build()
         simulator = Simulator(diagram)

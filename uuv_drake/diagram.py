@@ -64,6 +64,8 @@ class VehicleControl:
     stabiliser: LeafSystem
     pose_for_arm: LeafSystem
     """The system whose p_WV_measured / R_WV_measured the arm controller reads."""
+    station_move: LeafSystem
+    """The stabiliser's pose error from the moving station (its ``station_offset_W``)."""
 
 
 @dataclasses.dataclass
@@ -234,7 +236,7 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief:
         allocation_matrix_from_plant,
         thrust_limits_N,
     )
-    from uuv_drake.control.navigation import Navigation
+    from uuv_drake.control.navigation import Navigation, StationMove
     from uuv_drake.control.stabiliser import VehicleStabiliser
     from uuv_drake.plant.thrusters import rotor_speed_for_thrust, thrust_from_rotor_speed
 
@@ -286,8 +288,11 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief:
         rotor_time_constant_s=scenario.thrusters.time_constant_s,
         thrust_for_rotor_speed=lambda n: gains * thrust_from_rotor_speed(n, scenario.thrusters)))
     stabiliser.set_name("stabiliser")
+    station_move = builder.AddNamedSystem("station_move",
+                                          StationMove(scenario.vehicle.X_WV_station()))
     builder.Connect(navigation_for["stabiliser"].GetOutputPort("pose_error_V"),
-                    stabiliser.GetInputPort("pose_error_V"))
+                    station_move.GetInputPort("pose_error_V"))
+    builder.Connect(station_move.get_output_port(), stabiliser.GetInputPort("pose_error_V"))
     builder.Connect(navigation_for["stabiliser"].GetOutputPort("V_V_measured"),
                     stabiliser.GetInputPort("V_V_measured"))
     builder.Connect(stabiliser.GetOutputPort("thrust_commands"),
@@ -298,7 +303,8 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief:
                           scenario.output.log_period_s)
     log.set_name("log_wrench_command_V")
     return VehicleControl(navigation=navigation, navigation_filter=nav_filter,
-                          stabiliser=stabiliser, pose_for_arm=navigation_for["arm_controller"])
+                          stabiliser=stabiliser, pose_for_arm=navigation_for["arm_controller"],
+                          station_move=station_move)
 
 
 _STAGE_OFFSET_s = 1e-4
@@ -429,6 +435,8 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Bel
     builder.Connect(trajectory.GetOutputPort("joint_move"), controller.GetInputPort("joint_move"))
     builder.Connect(trajectory.GetOutputPort("tool_roll_weight"),
                     controller.GetInputPort("tool_roll_weight"))
+    builder.Connect(trajectory.GetOutputPort("station_offset_W"),
+                    vehicle_control.station_move.GetInputPort("station_offset_W"))
     # Controller → drives → plant.
     builder.Connect(controller.GetOutputPort("motor_torque_command"),
                     drives.GetInputPort("motor_torque_command"))
@@ -480,7 +488,9 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Bel
                             estimator.GetInputPort("F_setpoint_W"))
             predicted = estimator.GetOutputPort("wrench_contact_predicted_C")
         if tau_f > 0:
-            wrench = _add_discrete_low_pass(builder, wrench, tau_f,
+            from uuv_drake.control.stabiliser import add_discrete_low_pass
+
+            wrench = add_discrete_low_pass(builder, wrench, tau_f,
                                             scenario.stabiliser.update_rate_hz,
                                             "feedforward_filter", fast_port=predicted)
         builder.Connect(wrench, stabiliser.GetInputPort("wrench_arm_on_vehicle_C"))
@@ -500,6 +510,7 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Bel
         ("p_WG_desired", trajectory.GetOutputPort("p_WG_desired")),
         ("R_WG_desired", trajectory.GetOutputPort("R_WG_desired")),
         ("phase", trajectory.GetOutputPort("phase")),
+        ("station_offset_W", trajectory.GetOutputPort("station_offset_W")),
         ("path_index", trajectory.GetOutputPort("path_index")),
         ("path_s_m", trajectory.GetOutputPort("path_s_m")),
         ("k_displacement_m", force_pid.GetOutputPort("k_displacement_m")),
@@ -546,37 +557,6 @@ def add_safety_monitor(builder: DiagramBuilder, scenario, systems: Systems) -> L
                           scenario.output.log_period_s)
     log.set_name("log_safety_events")
     return monitor
-
-
-def _add_discrete_low_pass(builder: DiagramBuilder, port, time_constant_s: float,
-                           rate_hz: float, name: str, fast_port=None):
-    """A first-order low-pass (Drake C++ discrete LinearSystem) on ``port``; returns its
-    output port.
-
-    With ``fast_port`` (same size) it is a complementary filter: y = f + LPF(u − f), the
-    slow part of u and the fast part of f (u = f passes with no lag at all). The
-    feed-forward uses it with u the estimated arm wrench (noisy, lagged) and f the one
-    predicted from the force setpoint (smooth, knows the ramps)."""
-    from pydrake.systems.primitives import LinearSystem, Multiplexer
-
-    n = port.size()
-    h = 1.0 / rate_hz
-    a = float(np.exp(-h / time_constant_s))
-    eye, zero = np.eye(n), np.zeros((n, n))
-    if fast_port is None:
-        low_pass = builder.AddSystem(LinearSystem(a * eye, (1 - a) * eye, eye, zero, h))
-        low_pass.set_name(name)
-        builder.Connect(port, low_pass.get_input_port())
-        return low_pass.get_output_port()
-    mux = builder.AddSystem(Multiplexer([n, n]))
-    mux.set_name(f"{name}_inputs")
-    low_pass = builder.AddSystem(LinearSystem(
-        a * eye, np.hstack([(1 - a) * eye, -(1 - a) * eye]), eye, np.hstack([zero, eye]), h))
-    low_pass.set_name(name)
-    builder.Connect(port, mux.get_input_port(0))
-    builder.Connect(fast_port, mux.get_input_port(1))
-    builder.Connect(mux.get_output_port(), low_pass.get_input_port())
-    return low_pass.get_output_port()
 
 
 def _at_station(scene: Scene, scenario):

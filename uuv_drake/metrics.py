@@ -36,11 +36,23 @@ def vehicle_poses(diagram, logs) -> tuple[np.ndarray, list[RigidTransform]]:
     return t, poses
 
 
+def station_positions_W(scenario, logs, t: np.ndarray) -> np.ndarray:
+    """(N, 3) where the vehicle was asked to hover at the times t [m]: the station, moved
+    by the trajectory's logged ``station_offset_W`` where there is one."""
+    p = np.tile(scenario.vehicle.X_WV_station().translation(), (len(t), 1))
+    if "station_offset_W" in logs:
+        t_log, offset = logs["station_offset_W"]
+        p += np.stack([np.interp(t, t_log, offset[i]) for i in range(3)], axis=1)
+    return p
+
+
 def vehicle_deviation(diagram, scenario, logs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t, |Δp| [m], attitude deviation angle [rad]) of the vehicle from its station."""
+    """(t, |Δp| [m], attitude deviation angle [rad]) of the vehicle from its station (as
+    the paths moved it)."""
     t, poses = vehicle_poses(diagram, logs)
     X_WS = scenario.vehicle.X_WV_station()
-    dp = np.array([np.linalg.norm(X.translation() - X_WS.translation()) for X in poses])
+    p_WS = station_positions_W(scenario, logs, t)
+    dp = np.array([np.linalg.norm(X.translation() - p) for X, p in zip(poses, p_WS, strict=True)])
     R_WS: RotationMatrix = X_WS.rotation()
     dtheta = np.array([(R_WS.inverse() @ X.rotation()).ToAngleAxis().angle() for X in poses])
     return t, dp, dtheta

@@ -14,14 +14,15 @@ import numpy as np
 from matplotlib.ticker import MaxNLocator
 from pydrake.math import RollPitchYaw
 
-from uuv_drake.metrics import vehicle_poses
+from uuv_drake.metrics import station_positions_W, vehicle_poses
 
 
 def plot_vehicle(diagram, scenario, logs, path: Path) -> None:
-    """Vehicle position and attitude deviation from the station against time."""
+    """Vehicle position and attitude deviation from the station (as the paths moved it)
+    against time."""
     t, poses = vehicle_poses(diagram, logs)
     X_WS = scenario.vehicle.X_WV_station()
-    dp = np.array([X.translation() - X_WS.translation() for X in poses]) * 1e3
+    dp = (np.array([X.translation() for X in poses]) - station_positions_W(scenario, logs, t)) * 1e3
     rpy = np.degrees([RollPitchYaw(X_WS.rotation().inverse() @ X.rotation()).vector()
                       for X in poses])
     fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))

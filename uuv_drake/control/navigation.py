@@ -32,7 +32,7 @@ _P, _R, _V = slice(0, 3), slice(3, 12), slice(12, 18)
 # [ω; v] (6), the order of the σ in Navigation._sigma.
 _NOISE_P, _NOISE_THETA, _NOISE_V = slice(0, 3), slice(3, 6), slice(6, 12)
 
-__all__ = ["Navigation", "NavigationConfig", "delay_samples", "pose_error"]
+__all__ = ["Navigation", "NavigationConfig", "StationMove", "delay_samples", "pose_error"]
 
 
 @dataclasses.dataclass
@@ -186,3 +186,39 @@ def _orthonormal(R: np.ndarray) -> np.ndarray:
     """Nearest rotation matrix (guards the 9 stored numbers against round-off)."""
     U, _, Vt = np.linalg.svd(R)
     return U @ Vt
+
+
+class StationMove(LeafSystem):
+    """The pose error from a station that moves: S' = S translated by d (W), same attitude.
+
+    Between the navigation and the stabiliser: a path may ask the vehicle to hover
+    elsewhere (``paths[i].station_offset_W_m``), and the trajectory plays the move as
+    ``station_offset_W`` d(t). With θ the rotation vector of R_SV and p = R_WVᵀ (p_WV − p_WS),
+    the error from S' is [θ; p − R_WVᵀ d], R_WV = R_WS exp(θ).
+
+    Input ports:
+      pose_error_V (6,)       [θ; p] from the station S (``Navigation``'s, or a filter's)
+      station_offset_W (3,)   optional: d [m] (unconnected: 0, the output is the input)
+    Output ports:
+      pose_error_V (6,)       [θ; p − R_WVᵀ d] from S'
+    """
+
+    def __init__(self, X_WS: RigidTransform):
+        super().__init__()
+        self._R_WS = X_WS.rotation().matrix().copy()
+        self._error = self.DeclareVectorInputPort("pose_error_V", 6)
+        self._offset = self.DeclareVectorInputPort("station_offset_W", 3)
+        self.DeclareVectorOutputPort("pose_error_V", 6, self._calc)
+
+    def _calc(self, context, output: BasicVector) -> None:
+        error = self._error.Eval(context)
+        if not self._offset.HasValue(context):
+            output.SetFromVector(error)
+            return
+        d = self._offset.Eval(context)
+        theta = error[:3]
+        angle = float(np.linalg.norm(theta))
+        R_SV = (RotationMatrix(AngleAxis(angle, theta / angle)).matrix() if angle > 1e-12
+                else np.eye(3))
+        R_WV = self._R_WS @ R_SV
+        output.SetFromVector(np.concatenate([theta, error[3:] - R_WV.T @ d]))

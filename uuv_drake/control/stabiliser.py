@@ -73,12 +73,12 @@ import dataclasses
 from collections.abc import Callable
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from uuv_drake.control.allocation import WRENCH_SIZE, AllocationConfig, ThrustAllocator
 from uuv_drake.schema import param, section
 
-__all__ = ["StabiliserConfig", "VehicleStabiliser", "pid_gains"]
+__all__ = ["StabiliserConfig", "VehicleStabiliser", "add_discrete_low_pass", "pid_gains"]
 
 
 @dataclasses.dataclass
@@ -326,3 +326,34 @@ class VehicleStabiliser(LeafSystem):
         discrete_state.get_mutable_vector(self._thrust).SetFromVector(thrust)
         discrete_state.get_mutable_vector(self._rotor).SetFromVector(rotor)
         discrete_state.get_mutable_vector(self._arm_previous).SetFromVector(arm)
+
+
+def add_discrete_low_pass(builder: DiagramBuilder, port, time_constant_s: float,
+                           rate_hz: float, name: str, fast_port=None):
+    """A first-order low-pass (Drake C++ discrete LinearSystem) on ``port``; returns its
+    output port.
+
+    With ``fast_port`` (same size) it is a complementary filter: y = f + LPF(u − f), the
+    slow part of u and the fast part of f (u = f passes with no lag at all). The
+    feed-forward uses it with u the estimated arm wrench (noisy, lagged) and f the one
+    predicted from the force setpoint (smooth, knows the ramps)."""
+    from pydrake.systems.primitives import LinearSystem, Multiplexer
+
+    n = port.size()
+    h = 1.0 / rate_hz
+    a = float(np.exp(-h / time_constant_s))
+    eye, zero = np.eye(n), np.zeros((n, n))
+    if fast_port is None:
+        low_pass = builder.AddSystem(LinearSystem(a * eye, (1 - a) * eye, eye, zero, h))
+        low_pass.set_name(name)
+        builder.Connect(port, low_pass.get_input_port())
+        return low_pass.get_output_port()
+    mux = builder.AddSystem(Multiplexer([n, n]))
+    mux.set_name(f"{name}_inputs")
+    low_pass = builder.AddSystem(LinearSystem(
+        a * eye, np.hstack([(1 - a) * eye, -(1 - a) * eye]), eye, np.hstack([zero, eye]), h))
+    low_pass.set_name(name)
+    builder.Connect(port, mux.get_input_port(0))
+    builder.Connect(fast_port, mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(), low_pass.get_input_port())
+    return low_pass.get_output_port()

@@ -104,6 +104,12 @@ class PathConfig:
     smoothing_max_error_m: float = param(1.5e-4, "m", ge=0)
     """Largest distance allowed between the B-spline and any T_j [m]: the
     smoothing s is halved until it holds (0 = no such bound)."""
+    station_offset_W_m: list[float] = param([0.0, 0.0, 0.0], "m", length=3,
+                                             warn_above=0.5)
+    """Where the vehicle hovers while this path runs, relative to the scenario's
+    station, in W [m]: it moves there (a planned setpoint move the stabiliser holds)
+    during the transit before the path, as an operator lowers the vehicle to reach
+    the barrel's flanks. The path is planned and checked from there."""
     tool_envelope: str = param("none", choices=TOOL_ENVELOPES)
     """Where the tool's tip sphere (radius: the tool model's, ``ArmConfig.tool_tip_radius_m()``) is
     commanded: "none", at T_j − r a_j (the offset of the projected point); "scan", each

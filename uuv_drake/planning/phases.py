@@ -68,6 +68,9 @@ class TrajectoryConfig:
     (the diagram gives one). False: a Cartesian move with slerped orientation."""
     transit_joint_speed_radps: float = param(0.3, "rad/s", gt=0)
     """Largest joint speed of a joint-space transit [rad/s]."""
+    station_speed_mps: float = param(0.02, "m/s", gt=0)
+    """Largest speed of the vehicle's station move between paths with different
+    ``station_offset_W_m`` (the transit across lasts at least that long) [m/s]."""
     update_period_s: float = param(0.004, "s", gt=0)
     """Period of the discrete update that advances the phase clock and samples the path
     [s] (the control cycle's 250 Hz: the arm controller reads each sample)."""
@@ -111,6 +114,9 @@ class PhaseSegment:
     """RUN: the roll of the tool about a added to the path's orientation [rad]."""
     roll_profile: RollProfile | None = None
     """RUN: the roll as a function of s instead (:mod:`uuv_drake.planning.roll_plan`)."""
+    station_offsets_W_m: tuple[np.ndarray, np.ndarray] | None = None
+    """Where the vehicle is asked to hover, from the station, W [m], at the phase's start
+    and end (a move between them follows the phase's profile); None: at the station."""
     roll_weight: float | None = None
     """The weight of the tool's roll in the arm controller's IK in this phase (None: the
     controller's own ``tool_roll_weight``); 1 through a path with a planned roll."""
@@ -161,6 +167,17 @@ def _joint_move(index: int, X0: RigidTransform, X1: RigidTransform, q0: np.ndarr
                                q_end=np.asarray(q1, dtype=float).copy())
 
 
+def _at_least(move: PhaseSegment, cruise_s: float, config: TrajectoryConfig) -> PhaseSegment:
+    """``move`` slowed, where needed, so that its cruise lasts ``cruise_s`` [s] or more."""
+    if cruise_s <= 0.0:
+        return move
+    speed = 1.0 / cruise_s
+    if move.profile is not None and move.profile.speed_mps <= speed:
+        return move
+    profile = SpeedProfile(1.0, speed, config.move_ramp_s)
+    return dataclasses.replace(move, duration_s=profile.duration_s, profile=profile)
+
+
 def _path_start(path: SmoothPath, offset: float, roll: float, config: TrajectoryConfig
                 ) -> tuple[RigidTransform, RigidTransform]:
     """(contact pose, standoff pose) of G at a path's first point."""
@@ -200,15 +217,16 @@ def _rehearsal_poses(X_over: RigidTransform, X_standoff: RigidTransform,
 
 
 def _planned_roll(path: SmoothPath, offset: float, X_prev: RigidTransform, transit_planner,
-                  roll_planner, choice, config: TrajectoryConfig):
+                  roll_planner, choice, config: TrajectoryConfig, X_WV: RigidTransform):
     """(RollProfile, the transit's choice with its start and end configurations) for a
-    path no constant roll tracks, or None where the roll planner finds no branch."""
-    profile = roll_planner.plan(path, offset)
+    path no constant roll tracks, the vehicle at X_WV, or None where the roll planner
+    finds no branch."""
+    profile = roll_planner.plan(path, offset, X_WV)
     if profile is None:
         return None
     X_standoff = _path_start(path, offset, profile, config)[1]
     X_over = _transit_waypoints(X_prev, X_standoff, config)[2]
-    q_start, ok = transit_planner.solve_ik(transit_planner.to_vehicle(X_over),
+    q_start, ok = transit_planner.solve_ik(transit_planner.to_vehicle(X_over, X_WV),
                                            profile.q_rad[0], roll_weight=1.0)
     if not ok:
         return None
@@ -256,15 +274,24 @@ def plan_phases(
     q_prev = None
     if transit_planner is not None and q_initial is not None and c.joint_space_transit:
         q_prev = np.asarray(q_initial, dtype=float)
+    station_prev = np.zeros(3)
     for k, path in enumerate(paths):
         offset = tip_radius_m + c.contact_clearance_m
+        station = np.asarray(getattr(path, "station_offset_W_m", np.zeros(3)), dtype=float)
+        if np.any(station != station_prev) and X_prev is None:
+            raise ScenarioError(f"path '{path.name}': station_offset_W_m needs a transit "
+                                "before the path (the vehicle moves during it)")
+        X_WV_path = X_WV_before = None
+        if transit_planner is not None:
+            X_WV_path = transit_planner.station(station)
+            X_WV_before = transit_planner.station(station_prev)
 
         roll = 0.0
         choice = None
         if X_prev is not None and q_prev is not None:
             X_up = _transit_waypoints(X_prev, _path_start(path, offset, 0.0, c)[1], c)[1]
-            q_up, _ = transit_planner.solve_ik(transit_planner.to_vehicle(X_up), q_prev,
-                                               roll_weight=transit_planner.roll_weight)
+            q_up, _ = transit_planner.solve_ik(transit_planner.to_vehicle(X_up, X_WV_before),
+                                               q_prev, roll_weight=transit_planner.roll_weight)
 
             def poses_for_roll(r: float, path=path, offset=offset, X_prev=X_prev):
                 X_c, X_s = _path_start(path, offset, r, c)
@@ -272,11 +299,11 @@ def plan_phases(
                 return over, _rehearsal_poses(over, X_s, X_c, path, offset, r,
                                               transit_planner.sample_m)
 
-            choice = transit_planner.choose(q_up, poses_for_roll)
+            choice = transit_planner.choose(q_up, poses_for_roll, X_WV_path)
             roll = choice.roll_rad if choice is not None else 0.0
             if roll_planner is not None and (choice is None or not choice.tracked):
                 planned = _planned_roll(path, offset, X_prev, transit_planner, roll_planner,
-                                        choice, c)
+                                        choice, c, X_WV_path)
                 if planned is not None:
                     roll, choice = planned
         weight = 1.0 if isinstance(roll, RollProfile) else None
@@ -288,6 +315,13 @@ def plan_phases(
                              c.transit_angular_speed_radps, c.move_ramp_s)
                 if i == 1 and choice is not None:
                     move = _joint_move(k, X0, X1, q_up, choice.q_start, c)
+                # The vehicle moves to the path's station across (up: still at the last).
+                ends = ((station_prev, station) if i == 1 else
+                        (station_prev, station_prev) if i == 0 else (station, station))
+                move = dataclasses.replace(move, station_offsets_W_m=ends)
+                if i == 1:
+                    move = _at_least(move, float(np.linalg.norm(station - station_prev))
+                                     / c.station_speed_mps, c)
                 if move.duration_s > 0:
                     plan.append(move)
         q_prev = choice.q_end if choice is not None else None
@@ -316,8 +350,11 @@ def plan_phases(
                         c.transit_angular_speed_radps, c.move_ramp_s)
         if retract.duration_s > 0:
             plan.append(retract)
-        if weight is not None:
-            plan[first:] = [dataclasses.replace(seg, roll_weight=weight) for seg in plan[first:]]
+        plan[first:] = [dataclasses.replace(seg, roll_weight=weight,
+                                            station_offsets_W_m=(station, station))
+                        for seg in plan[first:]]
+        station_prev = station
         X_prev = X_retract
-    plan.append(PhaseSegment(Phase.DONE, len(paths) - 1, math.inf, X_prev, X_prev))
+    plan.append(PhaseSegment(Phase.DONE, len(paths) - 1, math.inf, X_prev, X_prev,
+                             station_offsets_W_m=(station_prev, station_prev)))
     return plan

@@ -268,11 +268,14 @@ def arm_at_station(plant, vehicle, tool_sdf, X_WV: RigidTransform
 def reachability_check(arm: ArmIkModel, X_WV: RigidTransform, X_VB: RigidTransform,
                        tip_radius_m: float):
     """A callable(list[SmoothPath]) raising UnreachablePathError for the first path the arm
-    does not reach in order from X_WV (poses every 1 cm)."""
+    does not reach in order from X_WV moved by the path's ``station_offset_W_m`` (poses
+    every 1 cm)."""
 
     def check(paths) -> None:
         for path in paths:
             s, poses = path_tool_poses(path, 0.01, tip_radius_m)
-            check_reachable(arm, X_WV, X_VB, poses, s, path_name=path.name)
+            offset = getattr(path, "station_offset_W_m", np.zeros(3))
+            X = RigidTransform(X_WV.rotation(), X_WV.translation() + offset)
+            check_reachable(arm, X, X_VB, poses, s, path_name=path.name)
 
     return check

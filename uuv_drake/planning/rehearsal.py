@@ -120,6 +120,7 @@ class TransitPlanner:
         self._model = arm_model
         self._plant = arm_model.plant
         self._context = self._plant.CreateDefaultContext()
+        self._X_WV = X_WV_station
         self._X_VW = X_WV_station.inverse()
         self._config = controller
         self._ik = IK_SETTINGS
@@ -197,9 +198,15 @@ class TransitPlanner:
 
     # -- the choice --
 
-    def to_vehicle(self, X_WG: RigidTransform) -> RigidTransform:
-        """A world tool pose in V at the station pose."""
-        return self._X_VW @ X_WG
+    def to_vehicle(self, X_WG: RigidTransform, X_WV: RigidTransform | None = None
+                   ) -> RigidTransform:
+        """A world tool pose in V at the station pose (or at ``X_WV``)."""
+        return (self._X_VW if X_WV is None else X_WV.inverse()) @ X_WG
+
+    def station(self, offset_W_m) -> RigidTransform:
+        """The station pose moved by ``offset_W_m`` (3,) in W [m]."""
+        return RigidTransform(self._X_WV.rotation(),
+                              self._X_WV.translation() + np.asarray(offset_W_m, dtype=float))
 
     @property
     def roll_weight(self) -> float:
@@ -208,15 +215,16 @@ class TransitPlanner:
 
     def choose(self, q_previous: np.ndarray,
                poses_for_roll: Callable[[float], tuple[RigidTransform, list[RigidTransform]]],
-               ) -> Rehearsal | None:
+               X_WV: RigidTransform | None = None) -> Rehearsal | None:
         """The best start configuration, and tool roll, for a path.
 
         poses_for_roll(roll) gives, for a roll of the tool about its axis a applied to
         the whole path, the pose the joint-space move ends at and the poses that follow
         it (all W). The key, in order: the rehearsal tracked every pose; the larger margin
         (to 0.01); the smaller largest joint step between samples (to 0.1 rad); the smaller
-        worst tracking error (m + 0.2 m/rad · rad, to 1 mm); the smaller joint motion. Returns None if no candidate's IK converges within the
-        limits."""
+        worst tracking error (m + 0.2 m/rad · rad, to 1 mm); the smaller joint motion. The
+        vehicle is at its station, or at ``X_WV`` (the path's own station). Returns None if
+        no candidate's IK converges within the limits."""
         seeds = [np.asarray(q_previous, dtype=float)]
         flipped = wrist_flipped(seeds[0], self.q_lower, self.q_upper)
         if flipped is not None:
@@ -228,8 +236,8 @@ class TransitPlanner:
             if roll > math.pi:
                 roll -= 2.0 * math.pi
             X_goal_W, poses_W = poses_for_roll(roll)
-            X_goal = self.to_vehicle(X_goal_W)
-            poses = [self.to_vehicle(X) for X in poses_W]
+            X_goal = self.to_vehicle(X_goal_W, X_WV)
+            poses = [self.to_vehicle(X, X_WV) for X in poses_W]
             for start in seeds:
                 q, ok = self.solve_ik(X_goal, start)
                 if not ok:

@@ -90,9 +90,12 @@ class RollPlanner:
         self._joint_margin = float(joint_margin_rad)
         self._spacing = float(spacing_m)
 
-    def plan(self, path, offset_m: float) -> RollProfile | None:
+    def plan(self, path, offset_m: float, X_WV: RigidTransform | None = None
+             ) -> RollProfile | None:
         """The roll profile along ``path`` (a ``SmoothPath``) with G ``offset_m`` off the
-        surface along −a; None where neither wrist branch reaches the whole path."""
+        surface along −a, the vehicle at the station (or at ``X_WV``); None where neither
+        wrist branch reaches the whole path."""
+        X_WV = self._X_WV if X_WV is None else X_WV
         n = max(2, int(np.ceil(path.length_m / self._spacing)) + 1)
         s = np.linspace(0.0, path.length_m, n)
         frames = [path.pose(s_k) for s_k in s]
@@ -108,7 +111,7 @@ class RollPlanner:
             else:
                 upper[Q5] = min(upper[Q5], -self._wrist_margin)
             try:
-                q = check_reachable(arm, self._X_WV, self._X_VB, poses, s,
+                q = check_reachable(arm, X_WV, self._X_VB, poses, s,
                                     joint_limits=(lower, upper), path_name=path.name)
             except UnreachablePathError:
                 continue
@@ -118,7 +121,7 @@ class RollPlanner:
         if best is None:
             return None
         q = best[1]
-        R_WB = (self._X_WV @ self._X_VB).rotation().matrix()
+        R_WB = (X_WV @ self._X_VB).rotation().matrix()
         roll = [roll_of(X.rotation().matrix(), R_WB @ arm.fk(q_k).rotation().matrix())
                 for X, q_k in zip(frames, q, strict=True)]
         return RollProfile(s, np.unwrap(roll), q)

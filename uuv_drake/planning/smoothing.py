@@ -151,6 +151,8 @@ class SmoothPath:
         self.name = path.name
         self.frame = path.frame
         self.source = path
+        self.station_offset_W_m = np.array(config.station_offset_W_m, dtype=float)
+        """Where the vehicle hovers for this path, from the station, W [m]."""
         P = path.points
         keep = np.concatenate([[True], np.linalg.norm(np.diff(P, axis=0), axis=1) > 1e-9])
         P = P[keep]

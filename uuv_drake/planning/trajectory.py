@@ -107,10 +107,19 @@ class _Sample:
     """The set force of the tool on the object, W [N]; None = force_N a_W."""
     roll_weight: float = -1.0
     """The IK's weight of the tool roll in this phase; −1: the controller's own."""
+    station_offset_W: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    """Where the vehicle is asked to hover, from the station, W [m]."""
 
 
 def _weight(seg: PhaseSegment) -> float:
     return -1.0 if seg.roll_weight is None else float(seg.roll_weight)
+
+
+def _station(seg: PhaseSegment, lam: float = 0.0) -> np.ndarray:
+    if seg.station_offsets_W_m is None:
+        return np.zeros(3)
+    start, end = seg.station_offsets_W_m
+    return start + lam * (end - start)
 
 
 _NO_JOINT_MOVE = np.zeros(JOINT_MOVE_SIZE)
@@ -174,6 +183,9 @@ class ToolTrajectorySource(LeafSystem):
       tool_roll_weight (1,)   the weight of the tool's roll in the arm controller's IK in
                               this phase; −1: the controller's own (1 through a path run
                               with a planned roll, ``roll_planner``) [-]
+      station_offset_W (3,)   where the vehicle is asked to hover, from its station, W
+                              (the paths' ``station_offset_W_m``, moved to across the
+                              transit before each path) [m]
     Input ports:
       force_reached (1,)      the force loop's "set force established" (PRESS waits on it)
       planned_paths           the paths (abstract; only without ``paths`` given)
@@ -277,6 +289,7 @@ class ToolTrajectorySource(LeafSystem):
         self._declare_vector("path_index", 1, lambda s: [float(s.path_index)], deps)
         self._declare_vector("joint_move", JOINT_MOVE_SIZE, lambda s: s.joint_move, deps)
         self._declare_vector("tool_roll_weight", 1, lambda s: [s.roll_weight], deps)
+        self._declare_vector("station_offset_W", 3, lambda s: s.station_offset_W, deps)
 
     def _declare_vector(self, name: str, size: int, getter, deps) -> None:
         def calc(context: Context, output: BasicVector) -> None:
@@ -387,7 +400,8 @@ class ToolTrajectorySource(LeafSystem):
         X = RigidTransform(X0.rotation(), X0.translation() - lam * d * a)
         V = np.concatenate([np.zeros(3), -lam_dot * d * a])
         phase = Phase.RETRACT if x < 1.0 else Phase.DONE
-        return _Sample(X, V, 0.0, a, at_abort.s_m, int(phase), at_abort.path_index)
+        return _Sample(X, V, 0.0, a, at_abort.s_m, int(phase), at_abort.path_index,
+                       station_offset_W=at_abort.station_offset_W)
 
     def evaluate(self, k: int, tau: float, paths=None, plan=None) -> _Sample:
         """Outputs in phase number k after τ seconds in it (pure; used by the ports)."""
@@ -427,7 +441,8 @@ class ToolTrajectorySource(LeafSystem):
                     weight = np.tanh(sdot / self._friction_fade_speed_mps)
                     F_W = force * (a + (mu * weight / norm) * across)
             return _Sample(X, V, force, a, s, int(seg.phase), seg.path_index,
-                           s_dot_mps=sdot, F_W=F_W, roll_weight=_weight(seg))
+                           s_dot_mps=sdot, F_W=F_W, roll_weight=_weight(seg),
+                           station_offset_W=_station(seg))
         if seg.profile is not None:  # straight moves
             lam, lam_dot = seg.profile.at(tau)
             p0, p1 = seg.X_start.translation(), seg.X_end.translation()
@@ -441,7 +456,8 @@ class ToolTrajectorySource(LeafSystem):
                 joint_move = _joint_move_vector(lam, lam_dot, seg.q_end)
             return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2],
                            self._s_outside(seg, paths), int(seg.phase), seg.path_index,
-                           joint_move, roll_weight=_weight(seg))
+                           joint_move, roll_weight=_weight(seg),
+                           station_offset_W=_station(seg, lam))
         # Holds: PRESS, DWELL, RELEASE, DONE.
         if seg.duration_s > 0 and math.isfinite(seg.duration_s):
             x = min(max(tau / seg.duration_s, 0.0), 1.0)
@@ -452,7 +468,7 @@ class ToolTrajectorySource(LeafSystem):
         X = seg.X_start
         return _Sample(X, zero6, force, X.rotation().matrix()[:, 2],
                        self._s_outside(seg, paths), int(seg.phase), seg.path_index,
-                       roll_weight=_weight(seg))
+                       roll_weight=_weight(seg), station_offset_W=_station(seg))
 
     def _s_outside(self, seg: PhaseSegment, paths) -> float:
         """Arc length reported outside RUN: 0 before the path, its length after."""

@@ -27,13 +27,23 @@ def test_pose_error_from_the_moved_station():
     system = StationMove(X_WS)
     context = system.CreateDefaultContext()
     system.GetInputPort("pose_error_V").FixValue(context, pose_error(p_WV, R_WV, X_WS))
-    # Unconnected offset: the error passes through.
-    np.testing.assert_allclose(system.get_output_port().Eval(context),
+    # Unconnected offset and rate: both pass through.
+    V = np.array([0.01, -0.02, 0.03, 0.1, 0.2, -0.05])
+    system.GetInputPort("V_V_measured").FixValue(context, V)
+    np.testing.assert_allclose(system.GetOutputPort("pose_error_V").Eval(context),
                                pose_error(p_WV, R_WV, X_WS), atol=1e-15)
+    np.testing.assert_array_equal(system.GetOutputPort("V_V_measured").Eval(context), V)
     system.GetInputPort("station_offset_W").FixValue(context, d)
     moved = RigidTransform(X_WS.rotation(), X_WS.translation() + d)
-    np.testing.assert_allclose(system.get_output_port().Eval(context),
+    np.testing.assert_allclose(system.GetOutputPort("pose_error_V").Eval(context),
                                pose_error(p_WV, R_WV, moved), atol=1e-12)
+    # The velocity relative to the moving set point, in V.
+    d_dot = np.array([0.0, 0.01, -0.02])
+    system.GetInputPort("station_velocity_W").FixValue(context, d_dot)
+    expected = V.copy()
+    expected[3:] -= R_WV.T @ d_dot
+    np.testing.assert_allclose(system.GetOutputPort("V_V_measured").Eval(context), expected,
+                               atol=1e-12)
 
 
 def _paths() -> list[SmoothPath]:
@@ -63,6 +73,11 @@ def test_the_vehicle_moves_to_the_paths_station_across_the_transit_before_it():
     np.testing.assert_allclose(start, 0.0, atol=1e-12)
     np.testing.assert_allclose(middle, 0.5 * OFFSET, atol=1e-3)
     np.testing.assert_allclose(end, OFFSET, atol=1e-12)
+    # Its rate is the derivative of the offset.
+    dt = 1e-4
+    rate = source.evaluate(k, 0.5 * move.duration_s, paths, plan).station_velocity_W
+    ahead = source.evaluate(k, 0.5 * move.duration_s + dt, paths, plan).station_offset_W
+    np.testing.assert_allclose(rate, (ahead - middle) / dt, atol=1e-5)
     # Every phase of the second path, pressing included, holds the moved station; the
     # first path's the station itself.
     for i, seg in enumerate(plan):

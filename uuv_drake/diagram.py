@@ -292,8 +292,11 @@ def add_vehicle_control(builder: DiagramBuilder, scene: Scene, scenario, belief:
                                           StationMove(scenario.vehicle.X_WV_station()))
     builder.Connect(navigation_for["stabiliser"].GetOutputPort("pose_error_V"),
                     station_move.GetInputPort("pose_error_V"))
-    builder.Connect(station_move.get_output_port(), stabiliser.GetInputPort("pose_error_V"))
+    builder.Connect(station_move.GetOutputPort("pose_error_V"),
+                    stabiliser.GetInputPort("pose_error_V"))
     builder.Connect(navigation_for["stabiliser"].GetOutputPort("V_V_measured"),
+                    station_move.GetInputPort("V_V_measured"))
+    builder.Connect(station_move.GetOutputPort("V_V_measured"),
                     stabiliser.GetInputPort("V_V_measured"))
     builder.Connect(stabiliser.GetOutputPort("thrust_commands"),
                     thrusters.GetInputPort("rotor_speed_commands"))
@@ -435,8 +438,9 @@ def add_arm_control(builder: DiagramBuilder, scene: Scene, scenario, belief: Bel
     builder.Connect(trajectory.GetOutputPort("joint_move"), controller.GetInputPort("joint_move"))
     builder.Connect(trajectory.GetOutputPort("tool_roll_weight"),
                     controller.GetInputPort("tool_roll_weight"))
-    builder.Connect(trajectory.GetOutputPort("station_offset_W"),
-                    vehicle_control.station_move.GetInputPort("station_offset_W"))
+    for name in ("station_offset_W", "station_velocity_W"):
+        builder.Connect(trajectory.GetOutputPort(name),
+                        vehicle_control.station_move.GetInputPort(name))
     # Controller → drives → plant.
     builder.Connect(controller.GetOutputPort("motor_torque_command"),
                     drives.GetInputPort("motor_torque_command"))

@@ -193,32 +193,52 @@ class StationMove(LeafSystem):
 
     Between the navigation and the stabiliser: a path may ask the vehicle to hover
     elsewhere (``paths[i].station_offset_W_m``), and the trajectory plays the move as
-    ``station_offset_W`` d(t). With θ the rotation vector of R_SV and p = R_WVᵀ (p_WV − p_WS),
-    the error from S' is [θ; p − R_WVᵀ d], R_WV = R_WS exp(θ).
+    ``station_offset_W`` d(t) with its rate ḋ. With θ the rotation vector of R_SV and
+    p = R_WVᵀ (p_WV − p_WS), the error from S' is [θ; p − R_WVᵀ d], R_WV = R_WS exp(θ);
+    the velocity is given relative to the moving set point, [ω; v − R_WVᵀ ḋ], so the
+    stabiliser's damping does not brake the move (and its disturbance observer, reading
+    the relative momentum, feeds the move's acceleration forward).
 
     Input ports:
-      pose_error_V (6,)       [θ; p] from the station S (``Navigation``'s, or a filter's)
-      station_offset_W (3,)   optional: d [m] (unconnected: 0, the output is the input)
+      pose_error_V (6,)         [θ; p] from the station S (``Navigation``'s, or a filter's)
+      V_V_measured (6,)         [ω; v] of V in V [rad/s, m/s]
+      station_offset_W (3,)     optional: d [m] (unconnected: 0, the outputs are the inputs)
+      station_velocity_W (3,)   optional: ḋ [m/s] (unconnected: 0)
     Output ports:
-      pose_error_V (6,)       [θ; p − R_WVᵀ d] from S'
+      pose_error_V (6,)         [θ; p − R_WVᵀ d] from S'
+      V_V_measured (6,)         [ω; v − R_WVᵀ ḋ]
     """
 
     def __init__(self, X_WS: RigidTransform):
         super().__init__()
         self._R_WS = X_WS.rotation().matrix().copy()
         self._error = self.DeclareVectorInputPort("pose_error_V", 6)
+        self._velocity = self.DeclareVectorInputPort("V_V_measured", 6)
         self._offset = self.DeclareVectorInputPort("station_offset_W", 3)
-        self.DeclareVectorOutputPort("pose_error_V", 6, self._calc)
+        self._rate = self.DeclareVectorInputPort("station_velocity_W", 3)
+        self.DeclareVectorOutputPort("pose_error_V", 6, self._calc_error)
+        self.DeclareVectorOutputPort("V_V_measured", 6, self._calc_velocity)
 
-    def _calc(self, context, output: BasicVector) -> None:
+    def _R_VW(self, theta: np.ndarray) -> np.ndarray:
+        angle = float(np.linalg.norm(theta))
+        R_SV = (RotationMatrix(AngleAxis(angle, theta / angle)).matrix() if angle > 1e-12
+                else np.eye(3))
+        return (self._R_WS @ R_SV).T
+
+    def _calc_error(self, context, output: BasicVector) -> None:
         error = self._error.Eval(context)
         if not self._offset.HasValue(context):
             output.SetFromVector(error)
             return
         d = self._offset.Eval(context)
-        theta = error[:3]
-        angle = float(np.linalg.norm(theta))
-        R_SV = (RotationMatrix(AngleAxis(angle, theta / angle)).matrix() if angle > 1e-12
-                else np.eye(3))
-        R_WV = self._R_WS @ R_SV
-        output.SetFromVector(np.concatenate([theta, error[3:] - R_WV.T @ d]))
+        output.SetFromVector(np.concatenate([error[:3],
+                                             error[3:] - self._R_VW(error[:3]) @ d]))
+
+    def _calc_velocity(self, context, output: BasicVector) -> None:
+        V = self._velocity.Eval(context)
+        if not self._rate.HasValue(context):
+            output.SetFromVector(V)
+            return
+        d_dot = self._rate.Eval(context)
+        R_VW = self._R_VW(self._error.Eval(context)[:3])
+        output.SetFromVector(np.concatenate([V[:3], V[3:] - R_VW @ d_dot]))

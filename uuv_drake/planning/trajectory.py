@@ -109,6 +109,8 @@ class _Sample:
     """The IK's weight of the tool roll in this phase; −1: the controller's own."""
     station_offset_W: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     """Where the vehicle is asked to hover, from the station, W [m]."""
+    station_velocity_W: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    """Its rate of change, W [m/s]."""
 
 
 def _weight(seg: PhaseSegment) -> float:
@@ -120,6 +122,13 @@ def _station(seg: PhaseSegment, lam: float = 0.0) -> np.ndarray:
         return np.zeros(3)
     start, end = seg.station_offsets_W_m
     return start + lam * (end - start)
+
+
+def _station_rate(seg: PhaseSegment, lam_dot: float) -> np.ndarray:
+    if seg.station_offsets_W_m is None:
+        return np.zeros(3)
+    start, end = seg.station_offsets_W_m
+    return lam_dot * (end - start)
 
 
 _NO_JOINT_MOVE = np.zeros(JOINT_MOVE_SIZE)
@@ -186,6 +195,7 @@ class ToolTrajectorySource(LeafSystem):
       station_offset_W (3,)   where the vehicle is asked to hover, from its station, W
                               (the paths' ``station_offset_W_m``, moved to across the
                               transit before each path) [m]
+      station_velocity_W (3,) its rate of change, W [m/s]
     Input ports:
       force_reached (1,)      the force loop's "set force established" (PRESS waits on it)
       planned_paths           the paths (abstract; only without ``paths`` given)
@@ -290,6 +300,7 @@ class ToolTrajectorySource(LeafSystem):
         self._declare_vector("joint_move", JOINT_MOVE_SIZE, lambda s: s.joint_move, deps)
         self._declare_vector("tool_roll_weight", 1, lambda s: [s.roll_weight], deps)
         self._declare_vector("station_offset_W", 3, lambda s: s.station_offset_W, deps)
+        self._declare_vector("station_velocity_W", 3, lambda s: s.station_velocity_W, deps)
 
     def _declare_vector(self, name: str, size: int, getter, deps) -> None:
         def calc(context: Context, output: BasicVector) -> None:
@@ -457,7 +468,8 @@ class ToolTrajectorySource(LeafSystem):
             return _Sample(X, V, seg.force_start_N, R.matrix()[:, 2],
                            self._s_outside(seg, paths), int(seg.phase), seg.path_index,
                            joint_move, roll_weight=_weight(seg),
-                           station_offset_W=_station(seg, lam))
+                           station_offset_W=_station(seg, lam),
+                           station_velocity_W=_station_rate(seg, lam_dot))
         # Holds: PRESS, DWELL, RELEASE, DONE.
         if seg.duration_s > 0 and math.isfinite(seg.duration_s):
             x = min(max(tau / seg.duration_s, 0.0), 1.0)

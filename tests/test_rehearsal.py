@@ -1,5 +1,7 @@
 """Joint-space transits chosen by rehearsal (uuv_drake.planning.rehearsal)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -29,9 +31,13 @@ def planner(model):
 
 
 def _paths() -> list[SmoothPath]:
+    """The scenario's two paths, the arc ±46° from the station itself: what one constant
+    roll per path tracks (a wider arc gets a planned roll, tests/test_roll_plan.py)."""
     config = TrajectoryConfig()
+    configs = [SCENARIO.paths[0], dataclasses.replace(
+        SCENARIO.paths[1], arc_span_rad=1.6, station_offset_W_m=[0.0, 0.0, 0.0])]
     return [SmoothPath(transfer_path(make_model_path(c), X_WO), c, config.speed_mps,
-                       config.start_stop_ramp_s) for c in SCENARIO.paths]
+                       config.start_stop_ramp_s) for c in configs]
 
 
 def _tool_pose_V(model, q) -> RigidTransform:

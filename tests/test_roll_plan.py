@@ -27,11 +27,15 @@ X_WO = RigidTransform(RollPitchYaw(BARREL.rpy_W_rad), BARREL.position_W_m)
 STOW = np.array(SCENARIO.arm.initial_q_rad)
 WIDE_ARC_RAD = 2.4
 """±69° over the top: no constant roll tracks it from the station (the rehearsal's)."""
+NARROW_ARC_RAD = 1.6
+"""±46° over the top: a constant roll does."""
 
 
 def _paths(span_rad: float) -> list[SmoothPath]:
     config = TrajectoryConfig()
-    configs = [SCENARIO.paths[0], dataclasses.replace(SCENARIO.paths[1], arc_span_rad=span_rad)]
+    # Both from the station itself (the scenario's arc may ask for its own).
+    configs = [SCENARIO.paths[0], dataclasses.replace(
+        SCENARIO.paths[1], arc_span_rad=span_rad, station_offset_W_m=[0.0, 0.0, 0.0])]
     return [SmoothPath(transfer_path(make_model_path(c), X_WO), c, config.speed_mps,
                        config.start_stop_ramp_s) for c in configs]
 
@@ -105,8 +109,8 @@ def _plan(span_rad, roll_planner, arm_model):
 
 
 def test_phases_plan_the_roll_only_where_no_constant_roll_tracks(roll_planner, arm_model):
-    # Today's default arc (±46°): a constant roll, the controller's own roll weight.
-    _, _, plan = _plan(SCENARIO.paths[1].arc_span_rad, roll_planner, arm_model)
+    # A ±46° arc: a constant roll, the controller's own roll weight.
+    _, _, plan = _plan(NARROW_ARC_RAD, roll_planner, arm_model)
     assert all(seg.roll_profile is None and seg.roll_weight is None for seg in plan)
     # The wide arc: a planned roll, weight 1 from the approach to the retract.
     _, _, plan = _plan(WIDE_ARC_RAD, roll_planner, arm_model)

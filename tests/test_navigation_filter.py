@@ -185,8 +185,11 @@ def test_filter_feeding_the_stabiliser_is_wired_and_holds_station():
                                   "navigation_filter.feed_stabiliser=true"])
     sources = {(s_in.get_name(), s_in.get_input_port(i).get_name()): s_out.get_name()
                for (s_in, i), (s_out, _) in diagram.connection_map().items()}
-    assert sources[("stabiliser", "pose_error_V")] == "navigation_filter"
-    assert sources[("stabiliser", "V_V_measured")] == "navigation_filter"
+    # Through the station move (the paths' stations; a pass-through in hover).
+    assert sources[("stabiliser", "pose_error_V")] == "station_move"
+    assert sources[("stabiliser", "V_V_measured")] == "station_move"
+    assert sources[("station_move", "pose_error_V")] == "navigation_filter"
+    assert sources[("station_move", "V_V_measured")] == "navigation_filter"
     assert sources[("navigation_filter", "p_WV_measured")] == "navigation"
     # The hover scenario's own target (10 mm, 0.5 deg) in its 0.2 m/s current.
     assert dp.max() < 0.010

@@ -87,12 +87,25 @@ def test_planned_roll_keeps_the_wrist_on_one_branch_and_reaches_every_pose(roll_
         assert np.linalg.norm(X_WG.translation() - (X.translation() - offset * a)) < 2e-3
         angle = np.arccos(np.clip((np.trace(R.T @ X_WG.rotation().matrix()) - 1) / 2, -1, 1))
         assert angle < np.radians(1.5)
-    # The arm's whole joint path is smooth: no wrist flip between the 2 cm samples.
-    assert np.max(np.abs(np.diff(profile.q_rad, axis=0))) < np.radians(45.0)
+    # The arm's whole joint path is smooth: no wrist flip, and no joint 6 a turn away,
+    # between the 2 cm samples.
+    assert np.max(np.abs(np.diff(profile.q_rad, axis=0))) <= 1.0
+
+
+def test_plans_with_joint_6_a_turn_away_are_refused(roll_planner):
+    # From 0.2 m lower over ±83° some starts of joint 6 give a plan whose joint 6 steps by
+    # 309-313 deg between two samples (the same roll, a turn away): the planner takes the
+    # smoothest start instead.
+    _, arm, X_VB = roll_planner
+    lower = RollPlanner(arm, RigidTransform(X_WV.rotation(), X_WV.translation() + [0, 0, -0.2]),
+                        X_VB)
+    profile = lower.plan(_paths(2.9)[1], _offset())
+    assert profile is not None
+    assert np.max(np.abs(np.diff(profile.q_rad, axis=0))) < np.radians(30.0)
 
 
 def test_no_profile_where_the_arm_cannot_reach(roll_planner):
-    planner, arm, X_VB = roll_planner
+    _, arm, X_VB = roll_planner
     far = RollPlanner(arm, RigidTransform(X_WV.rotation(), X_WV.translation() + [0, 0, 0.5]),
                       X_VB)
     assert far.plan(_paths(WIDE_ARC_RAD)[1], _offset()) is None

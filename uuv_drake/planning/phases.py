@@ -220,20 +220,20 @@ def _planned_roll(path: SmoothPath, offset: float, X_prev: RigidTransform, trans
                   roll_planner, choice, config: TrajectoryConfig, X_WV: RigidTransform):
     """(RollProfile, the transit's choice with its start and end configurations) for a
     path no constant roll tracks, the vehicle at X_WV, or None where the roll planner
-    finds no branch."""
-    profile = roll_planner.plan(path, offset, X_WV)
-    if profile is None:
-        return None
-    X_standoff = _path_start(path, offset, profile, config)[1]
-    X_over = _transit_waypoints(X_prev, X_standoff, config)[2]
-    q_start, ok = transit_planner.solve_ik(transit_planner.to_vehicle(X_over, X_WV),
-                                           profile.q_rad[0], roll_weight=1.0)
-    if not ok:
-        return None
-    if choice is None:
-        return profile, None
-    return profile, dataclasses.replace(choice, q_start=q_start, q_end=profile.q_rad[-1].copy(),
-                                        roll_rad=profile(0.0))
+    finds no branch (the smoothest plan whose transit end the IK reaches)."""
+    for profile in roll_planner.candidates(path, offset, X_WV):
+        X_standoff = _path_start(path, offset, profile, config)[1]
+        X_over = _transit_waypoints(X_prev, X_standoff, config)[2]
+        q_start, ok = transit_planner.solve_ik(transit_planner.to_vehicle(X_over, X_WV),
+                                               profile.q_rad[0], roll_weight=1.0)
+        if not ok:
+            continue
+        if choice is None:
+            return profile, None
+        return profile, dataclasses.replace(choice, q_start=q_start,
+                                            q_end=profile.q_rad[-1].copy(),
+                                            roll_rad=profile(0.0))
+    return None
 
 
 def plan_phases(

@@ -79,22 +79,36 @@ class RollPlanner:
       joint_margin_rad: how far inside its limits every joint stays [rad] (more than
         the controller's own ``IK_SETTINGS.joint_limit_margin_rad``).
       spacing_m: spacing of the planned samples along the path [m].
+      max_step_rad: the most any joint may turn between two samples [rad]: the arm must
+        follow the plan continuously (the IK may otherwise land on the same roll with
+        joint 6 a turn away, which the arm cannot make). Each wrist branch is solved from
+        several starts (joint 6 shifted by ±2π/3 and ±4π/3 at the first pose); the
+        smoothest plan within the step wins.
     """
 
     def __init__(self, arm: ArmIkModel, X_WV: RigidTransform, X_VB: RigidTransform,
                  wrist_margin_rad: float = 0.4, joint_margin_rad: float = 0.03,
-                 spacing_m: float = 0.02):
+                 spacing_m: float = 0.02, max_step_rad: float = 1.0):
         self._arm = arm
         self._X_WV, self._X_VB = X_WV, X_VB
         self._wrist_margin = float(wrist_margin_rad)
         self._joint_margin = float(joint_margin_rad)
         self._spacing = float(spacing_m)
+        self._max_step = float(max_step_rad)
 
     def plan(self, path, offset_m: float, X_WV: RigidTransform | None = None
              ) -> RollProfile | None:
         """The roll profile along ``path`` (a ``SmoothPath``) with G ``offset_m`` off the
         surface along −a, the vehicle at the station (or at ``X_WV``); None where neither
         wrist branch reaches the whole path."""
+        candidates = self.candidates(path, offset_m, X_WV)
+        return candidates[0] if candidates else None
+
+    def candidates(self, path, offset_m: float, X_WV: RigidTransform | None = None
+                   ) -> list[RollProfile]:
+        """Every distinct plan within ``max_step_rad`` (both wrist branches, each start of
+        joint 6), the smoothest first (the phases take the first whose transit they can
+        reach)."""
         X_WV = self._X_WV if X_WV is None else X_WV
         n = max(2, int(np.ceil(path.length_m / self._spacing)) + 1)
         s = np.linspace(0.0, path.length_m, n)
@@ -102,7 +116,7 @@ class RollPlanner:
         poses = [RigidTransform(X.rotation(), X.translation()
                                 - offset_m * X.rotation().matrix()[:, 2]) for X in frames]
         arm = self._arm
-        best = None
+        found = []
         for sign in (1.0, -1.0):
             lower = arm.q_lower + self._joint_margin
             upper = arm.q_upper - self._joint_margin
@@ -110,18 +124,25 @@ class RollPlanner:
                 lower[Q5] = max(lower[Q5], self._wrist_margin)
             else:
                 upper[Q5] = min(upper[Q5], -self._wrist_margin)
-            try:
-                q = check_reachable(arm, X_WV, self._X_VB, poses, s,
-                                    joint_limits=(lower, upper), path_name=path.name)
-            except UnreachablePathError:
-                continue
-            step = float(np.max(np.abs(np.diff(q, axis=0)))) if n > 1 else 0.0
-            if best is None or step < best[0]:
-                best = (step, q)
-        if best is None:
-            return None
-        q = best[1]
+            for shift in (0.0, 2.0 * np.pi / 3.0, -2.0 * np.pi / 3.0, 4.0 * np.pi / 3.0,
+                          -4.0 * np.pi / 3.0):
+                start = 0.5 * (lower + upper)
+                start[5] = np.clip(start[5] + shift, lower[5], upper[5])
+                try:
+                    q = check_reachable(arm, X_WV, self._X_VB, poses, s,
+                                        joint_limits=(lower, upper), q_start=start,
+                                        path_name=path.name)
+                except UnreachablePathError:
+                    continue
+                step = float(np.max(np.abs(np.diff(q, axis=0)))) if n > 1 else 0.0
+                if step <= self._max_step and not any(
+                        np.max(np.abs(q - other)) < 1e-3 for _, other in found):
+                    found.append((step, q))
+        found.sort(key=lambda item: item[0])
         R_WB = (X_WV @ self._X_VB).rotation().matrix()
-        roll = [roll_of(X.rotation().matrix(), R_WB @ arm.fk(q_k).rotation().matrix())
-                for X, q_k in zip(frames, q, strict=True)]
-        return RollProfile(s, np.unwrap(roll), q)
+        profiles = []
+        for _, q in found:
+            roll = [roll_of(X.rotation().matrix(), R_WB @ arm.fk(q_k).rotation().matrix())
+                    for X, q_k in zip(frames, q, strict=True)]
+            profiles.append(RollProfile(s, np.unwrap(roll), q))
+        return profiles

@@ -4,13 +4,12 @@
 # finds and verifies it (eq. 1-2), the two cleaning paths are carried onto it (eq. 3),
 # projected onto the scanned surface (the real barrel has a dent and a fouling patch
 # the model lacks) and smoothed; the arm reaches the set force, cleans the
-# longitudinal path (60 / 90 / 60 N) at 2 cm/s, the vehicle moves 0.2 m down, the arm
-# cleans the transverse arc over the barrel (60 / 90 N, ±83°), and retracts. No force
-# sensor: the force comes from the joint torques.
+# longitudinal path (60 / 90 / 60 N) and the transverse arc (60 / 90 N) at 2 cm/s, and
+# retracts. No force sensor: the force comes from the joint torques.
 # How these values were chosen: docs/tuning.md.
 description: Identify a dented, fouled barrel and clean two paths on it with 60/90/60 N and 60/90 N at 2 cm/s.
 seed: 4
-duration_s: 160.0
+duration_s: 150.0
 stages: [stabiliser, camera, identifier, arm_control]
 plant:
   seabed_z_W_m: -1.522
@@ -61,11 +60,6 @@ controller_model:
   vehicle_mass: 0.02
   vehicle_inertia: 0.05
   thruster_gain: 0.05
-trajectory:
-  # Slow force ramps on and off the surface: the arm's push on the hull at the arc's
-  # flanks takes the thrusters near their limits, and the stabiliser follows a slow ramp.
-  press_ramp_s: 4.0
-  release_ramp_s: 6.0
 camera:
   rate_hz: 2.0
   stop_after_s: 0.0
@@ -90,11 +84,10 @@ paths:
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
     axial_position_m: 0.0
-    # ±83° over the top, from 0.2 m lower (from the station the arm reaches ±69° and the
-    # thrusters saturate at the flanks; the approach to ±89° is out of the arm's reach),
-    # the tool's roll planned along the arc so that the wrist keeps off q5 = 0.
-    arc_span_rad: 2.9
-    station_offset_W_m: [0.0, 0.0, -0.2]
+    # ±46° over the top, from the station. Wider arcs (the tool roll planned along them,
+    # the vehicle lowered for them: paths.1.station_offset_W_m) reach ±83° but push the
+    # thrusters to their limits at the far flank (docs/tuning.md, paths.arc_span_rad).
+    arc_span_rad: 1.6
     surface_fit_radius_m: 0.02
     # Normals over 10 mm: the tool axis follows the fouling patch's 6 mm edges.
     normal_smoothing_radius_m: 0.01

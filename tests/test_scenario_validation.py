@@ -139,7 +139,7 @@ def test_each_shipped_scenario_loads_with_no_warning(name):
     ("stages=[stabiliser, sonar]", "stages.1 = 'sonar': must be one of"),
     ("plant.multibody.discrete_contact_approximation=fast",
      "plant.multibody.discrete_contact_approximation = 'fast': must be one of"),
-    ("duration_s.x=1", "duration_s = 160 is a value, not a section or a list"),
+    ("duration_s.x=1", "duration_s = 150 is a value, not a section or a list"),
     ("duration_s=[1", "the value '[1' is not valid YAML"),
 ])
 def test_bad_values_are_one_line_errors_naming_the_key(override, needle):

@@ -113,3 +113,29 @@ def test_finite_differences_match_drake_linearize_on_a_bare_plant():
     kept = [i for i in range(13) if i != body.floating_positions_start()]
     np.testing.assert_allclose(A_fd[np.ix_(kept, kept)], A, atol=1e-6)
     np.testing.assert_allclose(B_fd[kept], B, atol=1e-8)
+
+
+def test_the_ins_feeding_the_stabiliser_is_its_measurement_without_the_delay():
+    """barrel_cleaning's stabiliser reads the INS (navigation_filter): the hover loop's
+    measurement is then the true pose at the IMU's rate; hover's is the raw navigation."""
+    from uuv_drake.analysis.linearize import stabiliser_measurement
+
+    barrel = load_scenario("barrel_cleaning")
+    measured = stabiliser_measurement(barrel)
+    assert measured.delay_s == 0.0
+    assert measured.update_rate_hz == pytest.approx(1.0 / barrel.navigation_filter.imu_period_s)
+    hover = load_scenario("hover")
+    assert stabiliser_measurement(hover) == hover.navigation
+    raw = dataclasses.replace(barrel, navigation_filter=dataclasses.replace(
+        barrel.navigation_filter, feed_stabiliser=False))
+    assert stabiliser_measurement(raw) == barrel.navigation
+
+
+def test_a_gain_the_delayed_navigation_cannot_hold_is_stable_on_the_ins():
+    fast = dataclasses.replace(StabiliserConfig(),
+                               natural_frequency_radps=[DESTABILISING_NATURAL_FREQUENCY_RADPS] * 6)
+    ins = NavigationConfig(delay_s=0.0, update_rate_hz=1000.0)
+    report = linearize_loop(build_minimal_plant_side(), ins, fast, ACTUATOR_TIME_CONSTANT_S)
+    assert report.stable, format_report(report)
+    assert report.delay_samples == 0
+    assert np.all(report.phase_margin_deg > 0.0), format_report(report)

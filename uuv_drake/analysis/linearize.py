@@ -21,7 +21,9 @@ model), all at the stabiliser period T_s:
    differentiated w.r.t. the plant state, then a pure delay of
    D = round((delay_s + T_nav/2)/T_s) stabiliser periods: the 10 Hz
    sample-and-hold is replaced by its mean age T_nav/2 (an LTI approximation of
-   a periodically time-varying element).
+   a periodically time-varying element). Where the scenario's INS feeds the
+   stabiliser, the measurement is the INS's: the true pose at the IMU's rate, no
+   delay (:func:`stabiliser_measurement`).
 4. **Stabiliser**: its own discrete update (integral and latched wrench),
    differentiated w.r.t. its state and inputs, so the analysed arithmetic is the
    simulated arithmetic.
@@ -212,8 +214,23 @@ def linearize_hover(scenario, plant_side: PlantSide | None = None) -> HoverLinea
     on the real scene (:func:`~uuv_drake.analysis.plant_side.build_scene_plant_side`)
     unless ``plant_side`` is given."""
     side = plant_side if plant_side is not None else build_scene_plant_side(scenario)
-    return linearize_loop(side, scenario.navigation, scenario.stabiliser,
+    return linearize_loop(side, stabiliser_measurement(scenario), scenario.stabiliser,
                           float(scenario.thrusters.time_constant_s))
+
+
+def stabiliser_measurement(scenario) -> NavigationConfig:
+    """What the stabiliser's pose and velocity come from, as the loop's measurement: the
+    raw navigation (sampled, delayed), or, where the scenario's INS feeds the stabiliser
+    (``navigation_filter.enabled`` and ``feed_stabiliser``), the INS: the IMU carries its
+    estimate through the navigation's delay to the present, and its error (the IMU's noise
+    and bias, corrected by each sample) is not driven by the loop's signals, so in the
+    loop it is the true pose at the IMU's rate, no delay (the force loop models it so too).
+    """
+    nav_filter = scenario.navigation_filter
+    if nav_filter.enabled and nav_filter.feed_stabiliser and nav_filter.imu:
+        return dataclasses.replace(scenario.navigation, delay_s=0.0,
+                                   update_rate_hz=1.0 / nav_filter.imu_period_s)
+    return scenario.navigation
 
 
 def format_report(report: HoverLinearization) -> str:
@@ -289,8 +306,8 @@ def analyze_main(scenario_name: str, overrides, as_json: bool = False,
     for path in written:
         print(f"wrote {path}")
     nav_filter = scenario.navigation_filter
-    if nav_filter.enabled and nav_filter.feed_stabiliser:
-        print("note: the hover loops above are linearised with the raw (delayed) navigation; "
-              "the scenario's navigation_filter, which feeds its stabiliser, is not modelled "
-              "there (the force loop models its INS as the true pose)")
+    if nav_filter.enabled and nav_filter.feed_stabiliser and nav_filter.imu:
+        print("note: the hover loops above read the scenario's INS (navigation_filter), "
+              "modelled as the true pose at the IMU's rate, as the force loop models it; "
+              "the raw navigation's delay does not enter them")
     return 0 if stable else 1

@@ -1,7 +1,8 @@
 # The paper's reference experiment (Konoplin et al., Fig. 5), the default of `uuv-drake run`:
 # identify a dented, fouled barrel from a stereo scan, then clean a longitudinal path
 # (60 / 90 / 60 N) and a transverse arc (60 / 90 N) at 2 cm/s, with the force taken from
-# the joint torques. Why each value: docs/tuning.md.
+# the joint torques, the vehicle trimmed (floats) for the arm. Why each value:
+# docs/tuning.md.
 description: Identify a dented, fouled barrel and clean two paths on it with 60/90/60 N and 60/90 N at 2 cm/s.
 seed: 4
 duration_s: 150.0
@@ -31,8 +32,13 @@ navigation_filter:
   enabled: true
 force_estimator:
   vehicle_acceleration_source: imu
+hydrodynamics:
+  vehicle_center_of_buoyancy_V_m: [0.010, 0.002, 0.0]
 stabiliser:
+  natural_frequency_radps: [1.4, 1.4, 0.8, 0.8, 0.8, 0.8]
   disturbance_observer_bandwidth_radps: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
+trajectory:
+  release_ramp_s: 5.0
 controller_model:
   link_mass: 0.02
   link_center_of_mass: 0.02
@@ -67,7 +73,7 @@ paths:
     kind: barrel_transverse
     segment_forces_N: [60.0, 90.0]
     axial_position_m: 0.0
-    arc_span_rad: 1.6
+    arc_span_rad: 2.0
     surface_fit_radius_m: 0.02
     normal_smoothing_radius_m: 0.01
     smoothing_rms_m: 5.0e-4

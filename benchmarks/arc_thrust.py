@@ -97,7 +97,7 @@ def main() -> None:
     forward, reverse = thrust_limits(scenario.thrusters)
     with tempfile.TemporaryDirectory() as mesh_dir:
         diagram = make_diagram(scenario, meshcat=None, mesh_dir=Path(mesh_dir))
-        scene, hydro = diagram.scene, diagram.systems.hydrodynamics
+        scene = diagram.scene
         plant = scene.plant
         X_VB = plant.GetFrameByName("arm_mount", scene.vehicle).GetFixedPoseInBodyFrame()
         B_inv = np.linalg.inv(
@@ -115,39 +115,56 @@ def main() -> None:
         )
         for dz in args.dz:
             X_WV = RigidTransform(X_WV0.rotation(), X_WV0.translation() + [0.0, 0.0, dz])
-            R_VW = X_WV.rotation().inverse().matrix()
             rows = []
             for s, X_WG in zip(s_all, poses):
                 X = path.pose(s)
                 p_WC = X.translation()  # the contact point on the surface
-                n_W = -X.rotation().matrix()[:, 2]  # outward normal (the tool axis points in)
                 angle = np.degrees(np.arctan2(*(X_WO.inverse() @ p_WC)[1:]))
-                try:
-                    q = check_reachable(arm, X_WV, X_VB, [X_WG])[0]
-                except UnreachablePathError:
+                thrusts = pose_thrusts(
+                    scenario, diagram, arm, X_VB, B_inv, context, X_WV, path, s, X_WG, args.force
+                )
+                if thrusts is None:
                     rows.append((angle, None))
                     continue
-                plant.SetPositions(context, scene.arm, q)
-                w_env = restoring_wrench_V(
-                    scene,
-                    hydro,
-                    X_WV,
-                    with_arm=True,
-                    context=context,
-                    current_velocity_W=scenario.current.velocity_W_mps,
-                )
-                t_W = path.pose(min(s + 1e-3, path.length_m)).translation() - p_WC
-                t_W /= max(np.linalg.norm(t_W), 1e-12)
                 shares = []
-                for F in args.force:
-                    f_W = F * n_W - barrel.friction_coefficient * F * t_W
-                    m_W = np.cross(p_WC - X_WV.translation(), f_W)
-                    w = w_env + np.r_[R_VW @ m_W, R_VW @ f_W]
-                    T = B_inv @ -w
+                for T in thrusts:
                     share = np.where(T >= 0.0, T / forward, -T / reverse)
                     shares.append((int(np.argmax(share)), float(share.max()), T))
                 rows.append((angle, shares))
             _report(rows, args, dz)
+
+
+def pose_thrusts(scenario, diagram, arm, X_VB, B_inv, context, X_WV, path, s, X_WG, forces):
+    """The thrust vector [N] that holds the vehicle at X_WV while the tool at arc length s
+    of ``path`` (tool pose X_WG) presses with each of ``forces`` [N]; None when the arm
+    does not reach the pose (module docstring, steps 1-4)."""
+    scene, hydro = diagram.scene, diagram.systems.hydrodynamics
+    try:
+        q = check_reachable(arm, X_WV, X_VB, [X_WG])[0]
+    except UnreachablePathError:
+        return None
+    scene.plant.SetPositions(context, scene.arm, q)
+    w_env = restoring_wrench_V(
+        scene,
+        hydro,
+        X_WV,
+        with_arm=True,
+        context=context,
+        current_velocity_W=scenario.current.velocity_W_mps,
+    )
+    X = path.pose(s)
+    p_WC = X.translation()  # the contact point on the surface
+    n_W = -X.rotation().matrix()[:, 2]  # outward normal (the tool axis points in)
+    t_W = path.pose(min(s + 1e-3, path.length_m)).translation() - p_WC
+    t_W /= max(np.linalg.norm(t_W), 1e-12)
+    R_VW = X_WV.rotation().inverse().matrix()
+    mu = scenario.objects[0].friction_coefficient
+    thrusts = []
+    for F in forces:
+        f_W = F * n_W - mu * F * t_W
+        m_W = np.cross(p_WC - X_WV.translation(), f_W)
+        thrusts.append(B_inv @ -(w_env + np.r_[R_VW @ m_W, R_VW @ f_W]))
+    return thrusts
 
 
 def mission(scenario, diagram, arm, X_VB, B_inv, limits, args) -> None:
@@ -178,32 +195,18 @@ def mission(scenario, diagram, arm, X_VB, B_inv, limits, args) -> None:
         path = plan.smooth
         offset = np.asarray(getattr(config, "station_offset_W_m", None) or np.zeros(3))
         X_WV = RigidTransform(X_WV0.rotation(), X_WV0.translation() + offset)
-        R_VW = X_WV.rotation().inverse().matrix()
         s_all, poses = path_tool_poses(path, 0.02, tip)
         for s, X_WG in zip(s_all, poses):
-            X = path.pose(s)
-            p_WC, n_W = X.translation(), -X.rotation().matrix()[:, 2]
-            try:
-                q = check_reachable(arm, X_WV, X_VB, [X_WG])[0]
-            except UnreachablePathError:
+            F = float(path.force_setpoint(np.array([s]))[0])
+            # Hovering there before the press, and pressing.
+            thrusts = pose_thrusts(
+                scenario, diagram, arm, X_VB, B_inv, context, X_WV, path, s, X_WG, (0.0, F)
+            )
+            if thrusts is None:
                 print(f"  {config.name} s = {s:.2f} m: out of the arm's reach")
                 continue
-            plant.SetPositions(context, scene.arm, q)
-            w = restoring_wrench_V(
-                scene,
-                hydro,
-                X_WV,
-                with_arm=True,
-                context=context,
-                current_velocity_W=scenario.current.velocity_W_mps,
-            )
-            t_W = path.pose(min(s + 1e-3, path.length_m)).translation() - p_WC
-            t_W /= max(np.linalg.norm(t_W), 1e-12)
-            F = float(path.force_setpoint(np.array([s]))[0])
-            for force in (0.0, F):  # hovering there before the press, and pressing
-                f_W = force * n_W - barrel.friction_coefficient * force * t_W
-                w_k = w + np.r_[R_VW @ np.cross(p_WC - X_WV.translation(), f_W), R_VW @ f_W]
-                T_all.append(B_inv @ -w_k)
+            for force, T in zip((0.0, F), thrusts):
+                T_all.append(T)
                 labels.append(f"{config.name} s = {s:.2f} m, {force:.0f} N")
     T_all = np.array(T_all)
     forward, reverse = limits

@@ -65,6 +65,30 @@ def test_posed_surface_casts_as_the_transformed_surface():
     assert np.allclose(posed.vertices, moved.vertices)
 
 
+
+def test_parallel_cast_meets_what_the_raycasting_scene_meets():
+    """The check rays' caster (parallel rays, no BVH) meets a scan-like grid surface with
+    holes and a depth step, and a mesh of large triangles, where Open3D's ray casting (eq. 2,
+    ``test_raycasting_scene_agrees_with_eq2``) does."""
+    rng = np.random.default_rng(3)
+    u, v = np.meshgrid(np.linspace(-0.4, 0.4, 80), np.linspace(-0.3, 0.3, 60))
+    z = 1.0 + 0.05 * np.sin(6 * u) + rng.normal(scale=0.002, size=u.shape)
+    z[:, 50:] += 0.3  # a step: the triangles across it are cut
+    grid = np.stack([u * z, v * z, z], -1)
+    grid[rng.random(u.shape) < 0.05] = np.nan
+    X = np.array([[0, 0, 1, 0.1], [0, 1, 0, 0], [-1, 0, 0, 1.2], [0, 0, 0, 1.0]])
+    o = np.array([0.1, -0.05, 1.0]) / np.linalg.norm([0.1, -0.05, 1.0])
+    for surface in (ver.grid_triangulate(grid), barrel_mesh().transformed(X, "C")):
+        origins = rng.normal(scale=0.25, size=(2000, 3))
+        origins -= np.outer(origins @ o, o)
+        t = ver.cast_parallel(surface.vertices, surface.triangles, origins, o)
+        t_ref, _ = surface.cast(origins, np.broadcast_to(o, origins.shape))
+        hit = np.isfinite(t_ref)
+        assert 0.2 < hit.mean() < 1.0
+        assert np.array_equal(np.isfinite(t), hit)
+        np.testing.assert_allclose(t[hit], t_ref[hit], atol=1e-5)
+
+
 def test_check_path_lies_in_plane_perpendicular_to_o():
     S, H = np.array([0.1, -0.2, 0.0]), np.array([0.3, 0.1, 1.2])
     for kind in ("circle", "line"):

@@ -166,6 +166,107 @@ def ray_triangle_intersect(origin, direction, v0, v1, v2, *, eps: float = 1e-12)
     return t if t >= 0.0 else np.inf
 
 
+def cast_parallel(vertices: np.ndarray, triangles: np.ndarray, origins: np.ndarray,
+                  direction: np.ndarray) -> np.ndarray:
+    """Distance t ≥ 0 from each origin along the one unit ``direction`` to the nearest
+    triangle the ray meets, inf on a miss: eq. (2) for rays that are all parallel, as the
+    check paths' are.
+
+    The same t as Möller–Trumbore (in float64): seen along the direction the rays are points
+    and the triangles 2-D, so a ray is tested only against the triangles whose 2-D bounding
+    box holds it, and t is the barycentric mean of the vertices' depths less the origin's.
+    The rays are binned on a grid of cells about their spacing; a summed-area table of their
+    counts tells each triangle at once whether its box holds any (most hold none).
+    No BVH is built: Open3D took ~20 ms to build one for a scan's ~26 000 triangles, to cast
+    ~900 rays.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    T = np.asarray(triangles, dtype=np.int64)
+    O = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    o = np.asarray(direction, dtype=np.float64).reshape(3)
+    o = o / np.linalg.norm(o)
+    t = np.full(len(O), np.inf)
+    if len(T) == 0 or len(O) == 0:
+        return t
+    seed_axis = np.array([1.0, 0.0, 0.0]) if abs(o[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = seed_axis - (seed_axis @ o) * o
+    u /= np.linalg.norm(u)
+    plane = np.stack([u, np.cross(o, u)], 1)  # (3, 2): the plane normal to the rays
+    V2, O2 = V @ plane, O @ plane
+    ray_lo, ray_hi = O2.min(axis=0), O2.max(axis=0)
+    # The corners' coordinates column by column (gathers and reductions over the short axes
+    # of a (M, 3, 2) array are several times slower).
+    x = [V2[:, 0][T[:, k]] for k in range(3)]
+    y = [V2[:, 1][T[:, k]] for k in range(3)]
+    x_lo, x_hi = np.minimum(np.minimum(x[0], x[1]), x[2]), np.maximum(np.maximum(x[0], x[1]), x[2])
+    y_lo, y_hi = np.minimum(np.minimum(y[0], y[1]), y[2]), np.maximum(np.maximum(y[0], y[1]), y[2])
+    # Cells of about the rays' spacing, or of a typical triangle where those are larger (its
+    # size from a sample of them).
+    sample = slice(None, None, max(1, len(T) // _CAST_SIZE_SAMPLE))
+    size = np.maximum(x_hi[sample] - x_lo[sample], y_hi[sample] - y_lo[sample])
+    cell = max(float(np.max(ray_hi - ray_lo)) / _CAST_CELLS_ACROSS, float(np.median(size)), 1e-12)
+    shape = np.floor((ray_hi - ray_lo) / cell).astype(np.int64) + 1  # cells (x, y)
+    # Each triangle's cell range, clipped to the rays' box (an empty range: none there).
+    c0 = np.maximum(np.floor((x_lo - ray_lo[0]) / cell), 0).astype(np.int64)
+    c1 = np.minimum(np.floor((x_hi - ray_lo[0]) / cell), shape[0] - 1).astype(np.int64)
+    r0 = np.maximum(np.floor((y_lo - ray_lo[1]) / cell), 0).astype(np.int64)
+    r1 = np.minimum(np.floor((y_hi - ray_lo[1]) / cell), shape[1] - 1).astype(np.int64)
+    ray_cell = np.minimum(np.floor((O2 - ray_lo) / cell).astype(np.int64), shape - 1)
+    ray_flat = ray_cell[:, 1] * shape[0] + ray_cell[:, 0]
+    count = np.bincount(ray_flat, minlength=int(shape[0] * shape[1]))
+    table = np.zeros((shape[1] + 1, shape[0] + 1), np.int64)  # rays in rows < i, cols < j
+    table[1:, 1:] = count.reshape(shape[1], shape[0]).cumsum(axis=0).cumsum(axis=1)
+    inside = (c0 <= c1) & (r0 <= r1)
+    some = np.flatnonzero(inside)
+    a0, a1, b0, b1 = c0[some], c1[some] + 1, r0[some], r1[some] + 1
+    held = table[b1, a1] - table[b0, a1] - table[b1, a0] + table[b0, a0]
+    some = some[held > 0]
+    # Those triangles in every cell of their box, then with every ray of those cells.
+    n_x, n_y = c1[some] - c0[some] + 1, r1[some] - r0[some] + 1
+    n_cells = n_x * n_y
+    pair_tri = np.repeat(some, n_cells)
+    local = np.arange(int(n_cells.sum())) - np.repeat(np.cumsum(n_cells) - n_cells, n_cells)
+    n_x = np.repeat(n_x, n_cells)
+    pair_cell = (r0[pair_tri] + local // n_x) * shape[0] + c0[pair_tri] + local % n_x
+    by_cell = np.argsort(ray_flat, kind="stable")
+    start = np.cumsum(count) - count
+    n_rays = count[pair_cell]
+    tri = np.repeat(pair_tri, n_rays)
+    ray = by_cell[np.repeat(start[pair_cell], n_rays) + np.arange(int(n_rays.sum()))
+                  - np.repeat(np.cumsum(n_rays) - n_rays, n_rays)]  # fmt: skip
+    # Barycentric coordinates (s, r) of the ray's point in the projected triangle.
+    px, py = O2[ray, 0] - x[0][tri], O2[ray, 1] - y[0][tri]
+    e1x, e1y = x[1][tri] - x[0][tri], y[1][tri] - y[0][tri]
+    e2x, e2y = x[2][tri] - x[0][tri], y[2][tri] - y[0][tri]
+    det = e1x * e2y - e1y * e2x
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (px * e2y - py * e2x) / det
+        r = (e1x * py - e1y * px) / det
+    depth = V @ o
+    d0, d1, d2 = (depth[T[tri, k]] for k in range(3))
+    hit_t = d0 + s * (d1 - d0) + r * (d2 - d0) - O[ray] @ o
+    hit = (det != 0) & (s >= 0) & (r >= 0) & (s + r <= 1) & (hit_t >= 0)
+    np.minimum.at(t, ray[hit], hit_t[hit])
+    return t
+
+
+_CAST_CELLS_ACROSS = 256
+"""``cast_parallel``'s cells: this many across the rays' box (about the check rings' spacing),
+larger where the triangles are …"""
+_CAST_SIZE_SAMPLE = 1000
+"""… by the median size of this many of them."""
+
+
+def _cast_check_rays(surface, origins: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """t of the check rays on a surface: its own ray-casting scene where it has one built
+    (a model mesh's, reused for every pose), else ``cast_parallel`` (a new scan's)."""
+    if len(surface.triangles) == 0:
+        return np.full(len(origins), np.inf)
+    if isinstance(surface, PosedSurface) or "raycasting_scene" in vars(surface):
+        return surface.cast(origins, np.broadcast_to(o, origins.shape))[0]
+    return cast_parallel(surface.vertices, surface.triangles, origins, o)
+
+
 def acceptance_threshold(range_m: float, params: VerificationParams | None = None,
                          camera: StereoDepthModel | None = None) -> float:
     """Largest Q [m] accepted at a camera–object range.
@@ -361,10 +462,8 @@ def verify(
         check_path(H_D, S, f * r_max, params.points_per_ring)[0]
         for f in params.ring_radius_fractions
     ])  # fmt: skip
-    directions = np.broadcast_to(o, origins.shape)
-    t_scan = (scan_surface.cast(origins, directions)[0] if len(scan_surface.triangles)
-              else np.full(len(origins), np.inf))  # fmt: skip
-    t_model, _ = model_surface.cast(origins, directions)
+    t_scan = _cast_check_rays(scan_surface, origins, o)
+    t_model = _cast_check_rays(model_surface, origins, o)
     on_model = np.isfinite(t_model)
     both = on_model & np.isfinite(t_scan)
     with np.errstate(invalid="ignore"):

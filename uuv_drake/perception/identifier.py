@@ -322,11 +322,11 @@ def _triangulate_around(grid, sub, finite_sub, stride, center_C, model, params, 
     d = sub - center_C.astype(sub.dtype)
     with np.errstate(invalid="ignore"):
         near = finite_sub & (np.einsum("ijk,ijk->ij", d, d) < radius * radius)
-    rows, cols = np.nonzero(near)
+    rows, cols = np.flatnonzero(near.any(axis=1)), np.flatnonzero(near.any(axis=0))
     if len(rows) == 0:
         return empty_surface("C")
-    r0, r1 = rows.min() * stride, rows.max() * stride + 1
-    c0, c1 = cols.min() * stride, cols.max() * stride + 1
+    r0, r1 = rows[0] * stride, rows[-1] * stride + 1
+    c0, c1 = cols[0] * stride, cols[-1] * stride + 1
     step = max(1, int(np.ceil(np.sqrt((r1 - r0) * (c1 - c0) / params.triangulation_max_points))))
     window = np.array(grid[r0:r1:step, c0:c1:step], dtype=np.float64)
     plane_distance = scaled_lengths(params.registration, model.prepared.diameter_m).plane_distance_m

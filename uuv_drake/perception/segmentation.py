@@ -8,6 +8,7 @@ Drake.
 """
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -185,15 +186,25 @@ class _Cropper:
     plane_distance_m: float
     fine_voxel_m: float
 
+    @functools.cached_property
+    def _coordinates(self) -> np.ndarray:
+        """P's x, y and z rows, (3, N) contiguous (made once: every candidate cluster's crop
+        tests them)."""
+        return np.ascontiguousarray(self.P.T)
+
     def __call__(self, members: np.ndarray) -> np.ndarray:
         from scipy.spatial import cKDTree
 
         lo, hi = members.min(axis=0) - self.margin_m, members.max(axis=0) + self.margin_m
-        # The box on x first, then y and z on the few left: a third of the passes over P.
-        x = self.P[:, 0]
-        slab = self.P[(x >= lo[0]) & (x <= hi[0])]
-        box = thin_per_voxel(slab[np.all((slab[:, 1:] >= lo[1:]) & (slab[:, 1:] <= hi[1:]),
-                                         axis=1)], self.fine_voxel_m)  # fmt: skip
+        # The box's six tests on contiguous coordinate rows, in place: a strided column or an
+        # (N, 3) test reduced over its short axis costs twice as much.
+        x, y, z = self._coordinates
+        inside = x >= lo[0]
+        for coordinate, bound, test in ((x, hi[0], np.less_equal), (y, lo[1], np.greater_equal),
+                                        (y, hi[1], np.less_equal), (z, lo[2], np.greater_equal),
+                                        (z, hi[2], np.less_equal)):  # fmt: skip
+            inside &= test(coordinate, bound)
+        box = thin_per_voxel(self.P[inside], self.fine_voxel_m)
         dist, _ = cKDTree(members).query(box, distance_upper_bound=self.margin_m)
         return box[np.isfinite(dist) & ~on_planes(box, self.planes, self.plane_distance_m)]
 

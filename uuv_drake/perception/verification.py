@@ -214,12 +214,14 @@ def cast_parallel(vertices: np.ndarray, triangles: np.ndarray, origins: np.ndarr
     ray_cell = np.minimum(np.floor((O2 - ray_lo) / cell).astype(np.int64), shape - 1)
     ray_flat = ray_cell[:, 1] * shape[0] + ray_cell[:, 0]
     count = np.bincount(ray_flat, minlength=int(shape[0] * shape[1]))
-    table = np.zeros((shape[1] + 1, shape[0] + 1), np.int64)  # rays in rows < i, cols < j
+    width = shape[0] + 1
+    table = np.zeros((shape[1] + 1, width), np.int64)  # rays in rows < i, cols < j
     table[1:, 1:] = count.reshape(shape[1], shape[0]).cumsum(axis=0).cumsum(axis=1)
-    inside = (c0 <= c1) & (r0 <= r1)
-    some = np.flatnonzero(inside)
-    a0, a1, b0, b1 = c0[some], c1[some] + 1, r0[some], r1[some] + 1
-    held = table[b1, a1] - table[b0, a1] - table[b1, a0] + table[b0, a0]
+    table = table.ravel()
+    some = np.flatnonzero((c0 <= c1) & (r0 <= r1))
+    top, bottom = r0[some] * width, (r1[some] + 1) * width
+    left, right = c0[some], c1[some] + 1
+    held = table[bottom + right] - table[top + right] - table[bottom + left] + table[top + left]
     some = some[held > 0]
     # Those triangles in every cell of their box, then with every ray of those cells.
     n_x, n_y = c1[some] - c0[some] + 1, r1[some] - r0[some] + 1
@@ -300,11 +302,11 @@ def grid_triangulate(
     G = np.asarray(grid, dtype=np.float64)
     H, W, _ = G.shape
     P = G.reshape(-1, 3)
-    valid = np.isfinite(G).all(axis=-1)
     idx = np.arange(H * W).reshape(H, W)
     a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
     c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     depth = np.sqrt(np.einsum("ijk,ijk->ij", G, G))
+    valid = np.isfinite(depth)  # a NaN in any coordinate: NaN depth
 
     def edge(G_i, G_j, depth_i, depth_j):
         # On grid slices, not index arrays: each edge of the grid is computed once.
@@ -321,12 +323,17 @@ def grid_triangulate(
     rel_ac, rel_bd = down[:, :-1].ravel(), down[:, 1:].ravel()
     valid = valid.ravel()
     both = valid[a] & valid[b]
-    pitch = np.nanmedian(rel_ab[both]) if both.any() else np.inf
+    pitch = np.median(rel_ab[both]) if both.any() else np.inf  # both valid: no NaN
     limit = params.max_edge_pixels * pitch
+    # An edge with an invalid end is NaN, and NaN < limit is False: the edge tests alone
+    # keep the valid corners.
     with np.errstate(invalid="ignore"):
-        t1 = valid[a] & valid[b] & valid[c] & (rel_ab < limit) & (rel_ac < limit) & (rel_bc < limit)
-        t2 = valid[b] & valid[c] & valid[d] & (rel_bd < limit) & (rel_cd < limit) & (rel_bc < limit)
-    tris = np.vstack([np.stack([a, c, b], 1)[t1], np.stack([b, c, d], 1)[t2]])
+        short_bc = rel_bc < limit
+        t1 = np.flatnonzero((rel_ab < limit) & (rel_ac < limit) & short_bc)
+        t2 = np.flatnonzero((rel_bd < limit) & (rel_cd < limit) & short_bc)
+    tris = np.empty((len(t1) + len(t2), 3), np.int64)
+    tris[: len(t1), 0], tris[: len(t1), 1], tris[: len(t1), 2] = a[t1], c[t1], b[t1]
+    tris[len(t1):, 0], tris[len(t1):, 1], tris[len(t1):, 2] = b[t2], c[t2], d[t2]
     in_use = np.zeros(H * W, bool)
     in_use[tris.ravel()] = True
     used = np.flatnonzero(in_use)
@@ -399,13 +406,14 @@ def _fill_holes(grid: np.ndarray) -> np.ndarray:
 def check_path(
     center: np.ndarray,
     camera_position: np.ndarray,
-    radius: float,
+    radius: float | np.ndarray,
     n: int,
     *,
     kind: str = "circle",
     line_direction: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Check-path points c_i (n, 3) and the ray direction o (3,) of eq. (2).
+    """Check-path points c_i (n, 3) and the ray direction o (3,) of eq. (2); for K radii,
+    (K·n, 3): the paths of each radius in turn (concentric circles).
 
     o = (H_D − S)/|H_D − S|; the points lie in the plane through S perpendicular to o, on a
     circle of ``radius`` about the line S + t·o ("circle"), or evenly on a segment of length
@@ -420,14 +428,15 @@ def check_path(
     u = seed_axis - (seed_axis @ o) * o
     u /= np.linalg.norm(u)
     v = np.cross(o, u)
+    radii = np.asarray(radius, dtype=float).reshape(-1, 1, 1)
     if kind == "circle":
         theta = 2.0 * np.pi * np.arange(n) / n
-        pts = S + radius * (np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * v)
+        pts = S + radii * (np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * v)
     elif kind == "line":
-        pts = S + np.linspace(-radius, radius, n)[:, None] * u
+        pts = S + np.linspace(-radii[:, 0], radii[:, 0], n, axis=1) * u
     else:
         raise ValueError(f"unknown check path kind '{kind}'; use circle or line")
-    return pts, o
+    return pts.reshape(-1, 3), o
 
 
 def verify(
@@ -458,10 +467,8 @@ def verify(
     # Silhouette radius of the model seen along o.
     rel = model_surface.vertices - H_D
     r_max = float(np.max(np.linalg.norm(rel - np.outer(rel @ o, o), axis=1)))
-    origins = np.vstack([
-        check_path(H_D, S, f * r_max, params.points_per_ring)[0]
-        for f in params.ring_radius_fractions
-    ])  # fmt: skip
+    origins, _ = check_path(H_D, S, np.asarray(params.ring_radius_fractions) * r_max,
+                            params.points_per_ring)  # fmt: skip
     t_scan = _cast_check_rays(scan_surface, origins, o)
     t_model = _cast_check_rays(model_surface, origins, o)
     on_model = np.isfinite(t_model)

@@ -205,8 +205,20 @@ class _Cropper:
                                         (z, hi[2], np.less_equal)):  # fmt: skip
             inside &= test(coordinate, bound)
         box = thin_per_voxel(self.P[inside], self.fine_voxel_m)
-        dist, _ = cKDTree(members).query(box, distance_upper_bound=self.margin_m)
-        return box[np.isfinite(dist) & ~on_planes(box, self.planes, self.plane_distance_m)]
+        # A point sharing a cell of side margin/√3 with a member is within the margin of it;
+        # only the others (a quarter of the barrel's) need the KD-tree.
+        cell = self.margin_m / np.sqrt(3.0) * (1.0 - 1e-9)
+        span = np.floor((hi - lo) / cell).astype(np.int64) + 1
+
+        def cells(Q):
+            k = np.floor((Q - lo) / cell).astype(np.int64)
+            return (k[:, 0] * span[1] + k[:, 1]) * span[2] + k[:, 2]
+
+        near = np.isin(cells(box), cells(members))
+        rest = np.flatnonzero(~near)
+        dist, _ = cKDTree(members).query(box[rest], distance_upper_bound=self.margin_m)
+        near[rest[np.isfinite(dist)]] = True
+        return box[near & ~on_planes(box, self.planes, self.plane_distance_m)]
 
 
 def scene_clusters(scene_points: np.ndarray, *, plane_distance_m: float = 0.01,

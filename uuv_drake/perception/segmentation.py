@@ -15,6 +15,7 @@ import numpy as np
 from uuv_drake.errors import IdentificationError
 from uuv_drake.perception.clouds import (
     Laps,
+    column_bounds,
     finite_points,
     open3d_cloud,
     principal_extents,
@@ -91,7 +92,8 @@ def _remove_planes(coarse, C, diameter, params, distance_m):
         inliers = rest[np.abs(C[rest] @ plane[:3] + plane[3]) <= distance_m]
         if len(inliers) < max(3, params.min_plane_inlier_fraction * len(C)):
             break
-        if np.linalg.norm(np.ptp(C[inliers], axis=0)) <= params.min_plane_extent_factor * diameter:
+        low, high = column_bounds(C[inliers])
+        if np.linalg.norm(high - low) <= params.min_plane_extent_factor * diameter:
             break
         planes.append(plane)
         keep[inliers] = False
@@ -152,7 +154,8 @@ def segment_object(
             continue
         # No principal extent exceeds the box diagonal: a cluster whose diagonal is under
         # the smallest size accepted fails the test below, without its SVD.
-        if np.linalg.norm(np.ptp(members, axis=0)) < params.min_size_ratio * model_extent[0]:
+        low, high = column_bounds(members)
+        if np.linalg.norm(high - low) < params.min_size_ratio * model_extent[0]:
             continue
         ratio = principal_extents(members)[:2] / model_extent[:2]
         if np.any(ratio < params.min_size_ratio) or np.any(ratio > params.max_size_ratio):
@@ -195,7 +198,8 @@ class _Cropper:
     def __call__(self, members: np.ndarray) -> np.ndarray:
         from scipy.spatial import cKDTree
 
-        lo, hi = members.min(axis=0) - self.margin_m, members.max(axis=0) + self.margin_m
+        lo, hi = column_bounds(members)
+        lo, hi = lo - self.margin_m, hi + self.margin_m
         # The box's six tests on contiguous coordinate rows, in place: a strided column or an
         # (N, 3) test reduced over its short axis costs twice as much.
         x, y, z = self._coordinates

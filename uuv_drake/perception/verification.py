@@ -27,6 +27,7 @@ import functools
 import numpy as np
 
 from uuv_drake.geometry import TriangleSurface
+from uuv_drake.perception.clouds import column_bounds
 from uuv_drake.schema import param
 
 
@@ -193,7 +194,7 @@ def cast_parallel(vertices: np.ndarray, triangles: np.ndarray, origins: np.ndarr
     u /= np.linalg.norm(u)
     plane = np.stack([u, np.cross(o, u)], 1)  # (3, 2): the plane normal to the rays
     V2, O2 = V @ plane, O @ plane
-    ray_lo, ray_hi = O2.min(axis=0), O2.max(axis=0)
+    ray_lo, ray_hi = column_bounds(O2)
     # The corners' coordinates column by column (gathers and reductions over the short axes
     # of a (M, 3, 2) array are several times slower).
     x = [V2[:, 0][T[:, k]] for k in range(3)]
@@ -480,7 +481,8 @@ def verify(
         t_lo = np.min(t_model[on_model]) - margin if on_model.any() else np.inf
         t_hi = np.max(t_model[on_model]) + margin if on_model.any() else -np.inf
         unexplained = ~on_model & (t_scan >= t_lo) & (t_scan <= t_hi)
-    diameter = float(np.linalg.norm(np.ptp(model_surface.vertices, axis=0)))
+    low, high = column_bounds(model_surface.vertices)
+    diameter = float(np.linalg.norm(high - low))
     gap = max(params.occlusion_factor * threshold, params.occlusion_gap_fraction * diameter)
     occluded = both & (error < -gap)
     counted = both & ~occluded

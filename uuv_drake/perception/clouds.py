@@ -95,9 +95,12 @@ def invert_homogeneous(X: np.ndarray) -> np.ndarray:
 
 def finite_points(points, name: str) -> np.ndarray:
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    finite = np.isfinite(P).all(axis=1)
+    # Column by column: an (N, 3) test reduced over its short axis costs ten times as much.
+    finite = np.isfinite(P[:, 0])
+    finite &= np.isfinite(P[:, 1])
+    finite &= np.isfinite(P[:, 2])
     if not finite.all():  # a loaded scene is already finite: no copy then
-        P = P[finite]
+        P = np.compress(finite, P, axis=0)  # rows by a mask: several times P[finite]'s speed
     if len(P) == 0:
         raise InputDataError(
             f"{name} has no finite points; pass a non-empty (N, 3) cloud in metres"

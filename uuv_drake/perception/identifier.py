@@ -207,10 +207,14 @@ def identify_cloud(
          if pixel_m > 0 else 1)  # fmt: skip
     stage_ms = {}
     step_ms = {"segmentation: stride, edges": 1e3 * (time.perf_counter() - t0)}
+    # The pixels kept by np.compress: several times the speed of sub[clean] on (H, W, 3).
+    coarse = sub[::k, ::k]
     try:
         segment = segment_object(
-            sub[clean].astype(np.float64), model.extents_m, params.registration,
-            coarse_points=sub[::k, ::k][clean[::k, ::k]].astype(np.float64),
+            np.compress(clean.ravel(), sub.reshape(-1, 3), axis=0).astype(np.float64),
+            model.extents_m, params.registration,
+            coarse_points=np.compress(clean[::k, ::k].ravel(), coarse.reshape(-1, 3),
+                                      axis=0).astype(np.float64),
         )  # fmt: skip
         step_ms.update({f"segmentation: {k}": v for k, v in segment.step_ms.items()})
         stage_ms["segmentation"] = 1e3 * (time.perf_counter() - t0)

@@ -516,7 +516,8 @@ def register(
                            surface=model.surface, X_SM=X_SM)  # fmt: skip
         laps("visibility")
         X_MS, fitness, rmse = icp(
-            S_final, K_f[visible], N_f[visible], X_MS, lengths.final_max_correspondence_m,
+            S_final, np.compress(visible, K_f, axis=0), np.compress(visible, N_f, axis=0), X_MS,
+            lengths.final_max_correspondence_m,
             iterations=params.final_iterations, relative_tolerance=params.icp_relative_tolerance,
         )  # fmt: skip
         X_SM = invert_homogeneous(X_MS)

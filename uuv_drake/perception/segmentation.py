@@ -208,7 +208,7 @@ class _Cropper:
                                         (y, hi[1], np.less_equal), (z, lo[2], np.greater_equal),
                                         (z, hi[2], np.less_equal)):  # fmt: skip
             inside &= test(coordinate, bound)
-        box = thin_per_voxel(self.P[inside], self.fine_voxel_m)
+        box = thin_per_voxel(np.compress(inside, self.P, axis=0), self.fine_voxel_m)
         # A point sharing a cell of side margin/√3 with a member is within the margin of it;
         # only the others (a quarter of the barrel's) need the KD-tree.
         cell = self.margin_m / np.sqrt(3.0) * (1.0 - 1e-9)
@@ -222,7 +222,7 @@ class _Cropper:
         rest = np.flatnonzero(~near)
         dist, _ = cKDTree(members).query(box[rest], distance_upper_bound=self.margin_m)
         near[rest[np.isfinite(dist)]] = True
-        return box[near & ~on_planes(box, self.planes, self.plane_distance_m)]
+        return np.compress(near & ~on_planes(box, self.planes, self.plane_distance_m), box, axis=0)
 
 
 def scene_clusters(scene_points: np.ndarray, *, plane_distance_m: float = 0.01,

@@ -133,14 +133,24 @@ def stride_subsample(points: np.ndarray, max_points: int) -> np.ndarray:
 
 
 def first_per_voxel(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Indices of the first point in each occupied voxel (1-D keys: much faster than rows)."""
+    """Indices of the first point in each occupied voxel, in the order of the voxels' keys
+    (1-D keys: much faster than rows)."""
     keys = np.floor(points / voxel_m).astype(np.int64)
     low, high = column_bounds(keys)
     keys -= low
     span = high - low + 1
     flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
-    _, first = np.unique(flat, return_index=True)
-    return first
+    bits = max(1, (len(flat) - 1).bit_length())
+    if int(span[0]) * int(span[1]) * int(span[2]) >= 1 << (62 - bits):
+        return np.unique(flat, return_index=True)[1]
+    # Each key with its point's index in the low bits, sorted: a voxel's first point heads
+    # its run. np.sort of int64 is SIMD, ~10x np.unique's stable argsort here.
+    packed = np.sort((flat << bits) | np.arange(len(flat)))
+    key = packed >> bits
+    heads = np.empty(len(packed), bool)
+    heads[:1] = True
+    np.not_equal(key[1:], key[:-1], out=heads[1:])
+    return packed[heads] & ((1 << bits) - 1)
 
 
 def thin_per_voxel(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -305,7 +315,7 @@ class NearestGrid:
         inside = (cells.view(np.uint64) < self.shape.astype(np.uint64)).all(axis=-1)
         flat = (cells[..., 0] * self.shape[1] + cells[..., 1]) * self.shape[2] + cells[..., 2]
         idx = self.nearest[np.where(inside, flat, 0)]
-        gap = Y - self.points[idx]
+        gap = Y - np.take(self.points, idx, axis=0)  # rows: np.take, 4x points[idx]'s speed
         d = np.sqrt(np.einsum("...i,...i->...", gap, gap))
         far = ~inside | (d > distance_upper_bound)
         d[far] = np.inf
@@ -358,8 +368,9 @@ def batch_icp(
             best = np.argsort(-fitness, kind="stable")[:keep]
             active, Y, idx, ok = active[best], Y[best], idx[best], ok[best]
         idx = np.where(ok, idx, 0)
-        n = target_normals[idx] * ok[..., None]  # an unpaired point weighs nothing
-        r = np.einsum("sni,sni->sn", Y - target[idx], n)
+        # Rows by np.take (4x the speed of target[idx]); an unpaired point weighs nothing.
+        n = np.take(target_normals, idx, axis=0) * ok[..., None]
+        r = np.einsum("sni,sni->sn", Y - np.take(target, idx, axis=0), n)
         # A = [(Y − c) × n, n], the cross product by components (np.cross costs 3× this).
         p = Y - c
         A = np.empty(Y.shape[:-1] + (6,))

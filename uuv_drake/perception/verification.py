@@ -340,7 +340,7 @@ def grid_triangulate(
     used = np.flatnonzero(in_use)
     remap = np.full(H * W, -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
-    return TriangleSurface(P[used], remap[tris], frame)
+    return TriangleSurface(np.compress(in_use, P, axis=0), np.take(remap, tris), frame)
 
 
 def triangulate_unorganised(

@@ -67,7 +67,7 @@ def visible_mask(D, N, camera, normals_oriented, params, surface=None, X_SM=None
         # In the model frame, where the mesh's ray-casting scene is (a rigid motion keeps t).
         R, p = X_SM[:3, :3], X_SM[:3, 3]
         S_M = (camera - p) @ R
-        toward = (D[facing] - p) @ R - S_M
+        toward = (np.compress(facing, D, axis=0) - p) @ R - S_M
         distance = np.linalg.norm(toward, axis=1)
         t, _ = surface.cast(np.broadcast_to(S_M, toward.shape), toward)
         tolerance = params.visibility_tolerance_fraction * model_diameter(surface.vertices)

@@ -312,7 +312,11 @@ class NearestGrid:
         cells = ((Y - self.origin) * (1.0 / self.cell_m)).astype(np.int64)
         # Negative cells wrap to huge unsigned ones: one comparison tests both bounds
         # (truncation toward zero puts -1 < x < 0 in cell 0, a margin cell: harmless).
-        inside = (cells.view(np.uint64) < self.shape.astype(np.uint64)).all(axis=-1)
+        # Column by column: an (N, 3) test reduced over its short axis is several times slower.
+        wrapped, shape = cells.view(np.uint64), self.shape.astype(np.uint64)
+        inside = wrapped[..., 0] < shape[0]
+        inside &= wrapped[..., 1] < shape[1]
+        inside &= wrapped[..., 2] < shape[2]
         flat = (cells[..., 0] * self.shape[1] + cells[..., 1]) * self.shape[2] + cells[..., 2]
         idx = self.nearest[np.where(inside, flat, 0)]
         gap = Y - np.take(self.points, idx, axis=0)  # rows: np.take, 4x points[idx]'s speed

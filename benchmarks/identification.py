@@ -30,12 +30,15 @@ Times are wall-clock medians; the CPU time of this process and the load average 
 printed beside them (on a shared machine the wall time includes the others' work).
 
 Usage: python benchmarks/identification.py [--quick] [--out DIR] [--seeds N] [--scene PCD]
+       python benchmarks/identification.py --compare DIR [--calls N]   (item 1 against another
+       checkout DIR, e.g. ``git worktree add /tmp/base <commit>``, one call each in turn)
 """
 
 import argparse
 import csv
 import dataclasses
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -331,6 +334,94 @@ def write_outputs(rows: list[dict], out: Path) -> None:
     print(f"\nwrote {out / 'identification.csv'} and {out / 'identification.png'}")
 
 
+def _barrel_clouds(camera):
+    """The barrel at 1 m, 1280×720: {case: (cloud, camera)} for noise only and scale error."""
+    depth, X_CO = true_depth(TARGET_CENTROID_RANGE_M - BARREL_RADIUS_m, camera)
+    clouds = {}
+    for label, scale in (("noise only", 0.0), ("scale error", camera.scale_error)):
+        cam = dataclasses.replace(camera, scale_error=scale)
+        clouds[label] = (stereo_cloud(depth, cam, np.random.default_rng(0)), cam)
+    return clouds, X_CO
+
+
+def _identify_once(model, config, cloud, cam, X_CO) -> dict:
+    result, wall, cpu = timed(lambda: identify_cloud(cloud, model, config, cam))
+    p, r = errors(result.X_CO.GetAsMatrix4(), X_CO, SYMMETRY_OF_KIND["barrel"])
+    return {"wall": wall, "cpu": cpu, "steps": result.step_ms, "mm": 1e3 * p, "deg": r,
+            "Q_mm": 1e3 * result.Q_m, "accepted": bool(result.accepted)}
+
+
+def worker() -> None:
+    """``--worker``: identify the barrel case named on each stdin line, one JSON line each
+    (what ``--compare`` runs in the other checkout)."""
+    import json
+
+    camera, config = StereoCameraConfig(), IdentifierParams()
+    model = model_for_object(ObjectConfig(kind="barrel"), config)
+    clouds, X_CO = _barrel_clouds(camera)
+    for cloud, cam in clouds.values():
+        identify_cloud(cloud, model, config, cam)  # warm
+    print("ready", flush=True)
+    for line in sys.stdin:
+        cloud, cam = clouds[line.strip()]
+        print(json.dumps(_identify_once(model, config, cloud, cam, X_CO)), flush=True)
+
+
+def compare(other: Path, calls: int) -> None:
+    """``--compare DIR``: item 1 here and in another checkout DIR (e.g. a ``git worktree`` of
+    an older commit), one identification at a time, alternated, so that both see the same
+    load; medians of wall and CPU time, their ratio, and each step's median."""
+    import json
+    import subprocess
+
+    # This file as the worker, its uuv_drake imported from DIR (PYTHONPATH comes first).
+    env = dict(os.environ, PYTHONPATH=str(other.resolve()))
+    proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+                            cwd=other)  # fmt: skip
+    while proc.stdout.readline().strip() != "ready":
+        pass
+    camera, config = StereoCameraConfig(), IdentifierParams()
+    model = model_for_object(ObjectConfig(kind="barrel"), config)
+    clouds, X_CO = _barrel_clouds(camera)
+    for cloud, cam in clouds.values():
+        identify_cloud(cloud, model, config, cam)  # warm
+    runs = {(who, case): [] for who in ("other", "this") for case in clouds}
+    loads = []
+    for k in range(calls):
+        for case, (cloud, cam) in clouds.items():
+            for who in (("other", "this") if k % 2 == 0 else ("this", "other")):
+                if who == "this":
+                    runs[who, case].append(_identify_once(model, config, cloud, cam, X_CO))
+                else:
+                    proc.stdin.write(case + "\n")
+                    proc.stdin.flush()
+                    runs[who, case].append(json.loads(proc.stdout.readline()))
+        loads.append(os.getloadavg()[0])
+    proc.stdin.close()
+    proc.wait()
+    print(f"\n== barrel 1280x720: {other} (other) vs this checkout, {calls} calls each, "
+          f"alternated; load average {min(loads):.1f}-{max(loads):.1f} ==")
+    for case in clouds:
+        med = {who: {k: np.median([r[k] for r in runs[who, case]]) for k in ("wall", "cpu")}
+               for who in ("other", "this")}  # fmt: skip
+        last = {who: runs[who, case][-1] for who in ("other", "this")}
+        print(f"{case}: wall {med['other']['wall']:.0f} -> {med['this']['wall']:.0f} ms "
+              f"({med['this']['wall'] / med['other']['wall']:.2f}x), CPU "
+              f"{med['other']['cpu']:.0f} -> {med['this']['cpu']:.0f} ms "
+              f"({med['this']['cpu'] / med['other']['cpu']:.2f}x); this <= "
+              f"{TARGET_BARREL_MS:.0f} ms in {sum(r['wall'] <= TARGET_BARREL_MS for r in runs['this', case])}"
+              f"/{calls}; error {last['other']['mm']:.3f} -> {last['this']['mm']:.3f} mm, "
+              f"{last['other']['deg']:.4f} -> {last['this']['deg']:.4f} deg, Q "
+              f"{last['other']['Q_mm']:.3f} -> {last['this']['Q_mm']:.3f} mm")
+        for who in ("other", "this"):
+            steps = runs[who, case][0]["steps"]
+            print(f"  {who:5s} steps: " + ", ".join(
+                f"{k.split(': ')[-1]} "
+                f"{np.median([r['steps'].get(k, 0.0) for r in runs[who, case]]):.1f}"
+                for k in steps) + " ms")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 ranges x 3 seeds")
@@ -339,7 +430,15 @@ def main() -> None:
     parser.add_argument("--scene", type=Path, default=REAL_SCENE, help="the real table scene")
     parser.add_argument("--real-only", action="store_true",
                         help="items 1 and 4 only (the two timing targets), no sweep")
+    parser.add_argument("--compare", type=Path, default=None, metavar="DIR",
+                        help="item 1 only, alternated with the checkout DIR (see compare())")
+    parser.add_argument("--calls", type=int, default=20, help="calls each for --compare")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker:
+        return worker()
+    if args.compare is not None:
+        return compare(args.compare, args.calls)
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} "
           "CPUs (wall times include other processes' work); OMP_NUM_THREADS="
           f"{os.environ.get('OMP_NUM_THREADS', 'unset')} (Open3D's OpenMP threads)")

@@ -89,10 +89,10 @@ def _remove_planes(coarse, C, diameter, params, distance_m):
             num_iterations=params.plane_ransac_iterations,
         )  # fmt: skip
         plane = np.asarray(plane_model)
-        inliers = rest[np.abs(C[rest] @ plane[:3] + plane[3]) <= distance_m]
+        inliers = rest[np.abs(np.take(C, rest, axis=0) @ plane[:3] + plane[3]) <= distance_m]
         if len(inliers) < max(3, params.min_plane_inlier_fraction * len(C)):
             break
-        low, high = column_bounds(C[inliers])
+        low, high = column_bounds(np.take(C, inliers, axis=0))
         if np.linalg.norm(high - low) <= params.min_plane_extent_factor * diameter:
             break
         planes.append(plane)
@@ -134,7 +134,7 @@ def segment_object(
         )
     plane_distance = max(lengths.plane_distance_m, coarse_voxel / 2.0)
     keep, planes = _remove_planes(open3d_cloud(C), C, diameter, params, plane_distance)
-    C_obj = C[keep]
+    C_obj = np.compress(keep, C, axis=0)
     laps("planes")
     if len(C_obj) < params.dbscan_min_points:
         raise IdentificationError("no object above the dominant plane; check the scene and model")
@@ -149,7 +149,7 @@ def segment_object(
     bounds = np.searchsorted(labels[order], np.arange(n_clusters + 1))
     ranked = []
     for k in range(n_clusters):
-        members = C_obj[order[bounds[k]:bounds[k + 1]]]
+        members = np.take(C_obj, order[bounds[k]:bounds[k + 1]], axis=0)
         if len(members) < params.dbscan_min_points:
             continue
         # No principal extent exceeds the box diagonal: a cluster whose diagonal is under

@@ -110,8 +110,11 @@ class RegistrationParams:
     """… namely those whose coarse fitness is within this of the best one."""
     refine_max_scene_points: int = param(3000, "", ge=1)
     """The fine refinement runs on an even subsample of this many scene points …"""
-    final_max_scene_points: int = param(6000, "", ge=1)
-    """… the final ICP (after the hidden-point step) on this many."""
+    final_max_scene_points: int = param(20000, "", ge=1)
+    """… the final ICP (after the hidden-point step) on this many: every fine point of a
+    barrel at 1 m (about 12 000).  Seen broadside, a barrel's axial position rests on the few
+    points at its grazing end caps; with 6000 it was 1.45 mm off in 1 of the 30 test poses
+    (mean 0.51 mm), with all of them 0.93 mm (mean 0.45), for ~6 ms more."""
     alternative_fitness_margin: float = param(0.05, "", ge=0)
     """Refined poses whose fine fitness is within this of the best go on to the hidden-point
     step and final ICP as alternatives (``RegistrationResult.alternatives``); worse ones stop."""

@@ -41,8 +41,8 @@ CELLS = {
 }
 """Each cell: the keys it varies (the product of their values) from the default run."""
 
-RIG = ["paths=[{name: longitudinal, kind: barrel_longitudinal, segment_forces_N: [60.0, 90.0], "
-       "line_length_m: 0.10}]", "trajectory.approach_standoff_m=0.02",
+RIG = [("paths=[{name: longitudinal, kind: barrel_longitudinal, segment_forces_N: [60.0, 90.0], "
+        "line_length_m: 0.10}]"), "trajectory.approach_standoff_m=0.02",
        "arm.initial_q_rad=[0.34, -0.689, 0.524, 0.0, 0.165, 2.80]",
        "trajectory.start_stop_ramp_s=1.0", "duration_s=32.0"]
 
@@ -69,7 +69,11 @@ def summarise(frame, keys: list[str]):
     for _, run in frame.iterrows():
         run = run.to_dict()
         ok = run["status"] == "ok"
-        events = run.get("safety_events", "[]")
+        # The sweep flattens a run's events to safety_events.<i>.kind (its safety_events
+        # column is "[]" only when there were none).
+        events = ";".join(str(run[k]) for k in sorted(run)
+                          if k.startswith("safety_events.") and k.endswith(".kind")
+                          and isinstance(run[k], str))
         rows.append({
             **{k: run[k] for k in keys}, "seed": run["seed"], "status": run["status"],
             "force_error_pct": _worst(run, ".rms_error_percent_from_2s") if ok else np.nan,
@@ -81,9 +85,14 @@ def summarise(frame, keys: list[str]):
             if ok else np.nan,
             "contact_fraction": _least(run, ".contact_fraction") if ok else np.nan,
             "peak_force_ratio": _worst(run, ".peak_normal_ratio") if ok else np.nan,
-            "safety_events": events if isinstance(events, str) else str(events),
+            "safety_events": events,
         })
     return rows
+
+
+def variant_label(run: dict, keys: list[str]) -> str:
+    """``scale=2.0, …``: the varied keys' last names and this run's values."""
+    return ", ".join(f"{k.split('.')[-1]}={run[k]}" for k in keys) or "default"
 
 
 def _table(cell: str, rows: list[dict], keys: list[str]) -> list[str]:
@@ -95,17 +104,18 @@ def _table(cell: str, rows: list[dict], keys: list[str]) -> list[str]:
               else [((), frame)])
     for values, group in groups:
         values = values if isinstance(values, tuple) else (values,)
-        label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in zip(keys, values, strict=True))
+        label = variant_label(dict(zip(keys, values, strict=True)), keys)
         failed = int((group["status"] != "ok").sum())
-        events = int((group["safety_events"].str.len() > 2).sum())
+        kinds = group["safety_events"].fillna("").astype(str)
+        events = int((~kinds.isin(["", "[]"])).sum())
 
-        def cell_of(column, fmt="{:.2f}"):
+        def cell_of(column, fmt="{:.2f}", group=group):
             v = group[column].to_numpy(dtype=float)
             v = v[np.isfinite(v)]
             return "–" if not len(v) else f"{fmt.format(v.mean())} / {fmt.format(v.max())}"
 
         lines.append(
-            f"| {cell} | {label or 'default'} | {len(group)} | "
+            f"| {cell} | {label} | {len(group)} | "
             f"{cell_of('force_error_pct')} | {cell_of('estimate_error_pct')} | "
             f"{cell_of('path_rms_mm')} | {cell_of('path_max_mm')} | "
             f"{cell_of('vehicle_pressing_mm')} | {cell_of('contact_fraction', '{:.3f}')} | "
@@ -130,14 +140,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rig", action="store_true", help="the short contact rig")
     parser.add_argument("--duration", type=float, help="simulated time of every run [s]")
     parser.add_argument("--out", default="out/robustness")
+    parser.add_argument("--summarise", nargs="+", metavar="CSV",
+                        help="no runs: the table and plot of earlier campaigns' "
+                             "robustness.csv files together (cells run in batches)")
     args = parser.parse_args(argv)
 
     import pandas as pd
 
-    from uuv_drake import sweep
-
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.summarise:
+        frame = pd.concat([pd.read_csv(path) for path in args.summarise], ignore_index=True)
+        lines = []
+        for cell in dict.fromkeys(frame["cell"]):
+            rows = frame[frame["cell"] == cell].to_dict("records")
+            lines += _table(cell, rows, list(dict(CELLS[cell])))
+        seeds = sorted({int(s) for s in frame["seed"]})
+        return _write(out, lines, frame, seeds, "the runs of " + ", ".join(args.summarise))
+
+    from uuv_drake import sweep
+
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     base = ["output.recording=false", "output.plots=false", "output.diagram_svg=false"]
     base += RIG if args.rig else []
@@ -155,14 +177,19 @@ def main(argv: list[str] | None = None) -> int:
         keys = list(vary)
         rows = summarise(frame, keys)
         lines += _table(cell, rows, keys)
-        all_rows += [{"cell": cell, **{k: str(v) for k, v in r.items()}} for r in rows]
+        all_rows += [{"cell": cell, "variant": variant_label(r, keys),
+                      **{k: str(v) for k, v in r.items()}} for r in rows]
+    kind = "the contact rig" if args.rig else "barrel_cleaning"
+    return _write(out, lines, pd.DataFrame(all_rows), seeds, kind)
+
+
+def _write(out: Path, lines: list[str], frame, seeds: list[int], kind: str) -> int:
     text = "\n".join([HEADER, *lines])
     print(text)
-    kind = "the contact rig" if args.rig else "barrel_cleaning"
     (out / "robustness.md").write_text(
         f"Robustness campaign on {kind}, seeds {seeds[0]}-{seeds[-1]}:\n\n{text}\n")
-    pd.DataFrame(all_rows).to_csv(out / "robustness.csv", index=False)
-    _plot(pd.DataFrame(all_rows), out / "robustness.png")
+    frame.to_csv(out / "robustness.csv", index=False)
+    _plot(frame, out / "robustness.png")
     print(f"written: {out}/robustness.md, robustness.csv, robustness.png")
     return 0
 
@@ -177,14 +204,18 @@ def _plot(frame, path: Path) -> None:
                ("estimate_error_pct", "estimate error [%]"),
                ("path_max_mm", "path deviation, max [mm]"),
                ("peak_force_ratio", "peak force / setpoint")]
-    cells = list(dict.fromkeys(frame["cell"]))
-    fig, axes = plt.subplots(1, len(columns), figsize=(4 * len(columns), 3.6))
+    names = (frame["cell"].astype(str) + ": " + frame["variant"].astype(str)
+             if "variant" in frame else frame["cell"].astype(str))
+    groups = list(dict.fromkeys(names))
+    colours = {cell: f"C{i}" for i, cell in enumerate(dict.fromkeys(frame["cell"]))}
+    fig, axes = plt.subplots(1, len(columns), figsize=(4.4 * len(columns), 4.6))
     for ax, (column, label) in zip(axes, columns, strict=True):
-        for i, cell in enumerate(cells):
-            values = pd_numeric(frame.loc[frame["cell"] == cell, column])
+        for i, name in enumerate(groups):
+            chosen = names == name
+            values = pd_numeric(frame.loc[chosen, column])
             ax.scatter(np.full(len(values), i) + np.linspace(-0.2, 0.2, len(values)), values,
-                       s=10)
-        ax.set_xticks(range(len(cells)), cells, rotation=45, ha="right")
+                       s=10, color=colours[frame.loc[chosen, "cell"].iloc[0]])
+        ax.set_xticks(range(len(groups)), groups, rotation=60, ha="right", fontsize=7)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     fig.tight_layout()

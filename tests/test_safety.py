@@ -90,3 +90,43 @@ def test_a_thruster_that_does_not_turn_is_failed_after_its_time():
                                   [0, 0, 0, 0, 1, 0])
     assert safety_events(_events(monitor, context)) == [
         {"time_s": _events(monitor, context)[2], "kind": "thruster_failure", "action": "retract"}]
+
+
+def test_a_failed_thruster_commanded_only_now_and_then_is_still_found():
+    """Commanded beyond the dead band 0.1 s at a time, with pauses near zero between: the
+    silent time adds up across the pauses (0.5 s of it after five bursts)."""
+    commands, rotor = np.full(6, 15.0), np.full(6, 14.0)
+    rotor[2] = 0.0
+    monitor, context, simulator, _ = _monitor(0, 0.0, 0.0, commands, rotor)
+    port = monitor.GetInputPort("rotor_speed_commands")
+    t = 0.0
+    for burst in range(6):
+        commands[2] = 15.0
+        port.FixValue(context, commands)
+        t += 0.1
+        simulator.AdvanceTo(t)
+        if burst < 4:
+            assert _events(monitor, context)[2] == -1.0
+        commands[2] = 0.5  # under the dead band: nothing to judge by
+        port.FixValue(context, commands)
+        t += 0.2
+        simulator.AdvanceTo(t)
+    assert _events(monitor, context)[2] > 0.0
+    np.testing.assert_array_equal(monitor.GetOutputPort("thruster_failed").Eval(context),
+                                  [0, 0, 1, 0, 0, 0])
+
+
+def test_a_turning_thruster_clears_its_silent_time():
+    """0.3 s silent, then seen turning, then 0.3 s silent again: never 0.5 s in a row of
+    evidence without a healthy turn between, so no failure."""
+    commands, rotor = np.full(6, 15.0), np.full(6, 14.0)
+    monitor, context, simulator, _ = _monitor(0, 0.0, 0.0, commands, rotor)
+    rotor_port = monitor.GetInputPort("rotor_speed")
+    for t0 in (0.0, 0.4, 0.8):
+        rotor[2] = 0.0
+        rotor_port.FixValue(context, rotor)
+        simulator.AdvanceTo(t0 + 0.3)
+        rotor[2] = 14.0
+        rotor_port.FixValue(context, rotor)
+        simulator.AdvanceTo(t0 + 0.4)
+    assert _events(monitor, context)[2] == -1.0

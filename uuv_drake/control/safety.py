@@ -10,7 +10,9 @@ thrusters report) and raises its ``abort`` output, latched, on the first of:
   axis stays above ``overforce_ratio`` times the largest setpoint of this contact (or
   ``overforce_floor_N``, whichever is larger) for ``overforce_time_s``;
 * **thruster failure**: a thruster commanded beyond its dead band reports under a fifth
-  of its commanded rotor speed for ``thruster_fault_time_s`` (a rotor lag is 0.1 s).
+  of its commanded rotor speed for ``thruster_fault_time_s`` in all (a rotor lag is
+  0.1 s); the times it is commanded too little to tell do not break the count, only a
+  rotor seen turning as commanded does.
 
 The trajectory (``abort`` input) then backs the tool off along the surface normal and
 holds; the stabiliser goes on holding station, with a failed thruster left out of its
@@ -125,11 +127,16 @@ class SafetyMonitor(LeafSystem):
         if self._commands.HasValue(context) and self._rotor.HasValue(context):
             command = self._commands.Eval(context)
             rotor = self._rotor.Eval(context)
-            silent = (np.abs(command) > 3.0 * self._dead_band) & (
-                np.abs(rotor) < 0.2 * np.abs(command))
-            # A failed thruster stays failed (its timer keeps counting).
+            commanded = np.abs(command) > 3.0 * self._dead_band
+            silent = commanded & (np.abs(rotor) < 0.2 * np.abs(command))
+            turning = commanded & ~silent
+            # Silence counts; a command too small to judge by holds the count (a failed
+            # thruster that the allocation only touches now and then is still found);
+            # only a thruster seen turning as commanded clears it. A failed thruster
+            # stays failed (its timer keeps counting).
             failed_before = x[7:] >= config.thruster_fault_time_s
-            x[7:] = np.where(silent | failed_before, x[7:] + dt, 0.0)
+            x[7:] = np.where(silent | failed_before, x[7:] + dt,
+                             np.where(turning, 0.0, x[7:]))
             failed = bool(np.any(x[7:] >= config.thruster_fault_time_s))
         happened = (x[4] >= max(config.contact_lost_time_s, dt),
                     x[5] >= max(config.overforce_time_s, dt), failed)

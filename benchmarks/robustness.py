@@ -70,7 +70,7 @@ def summarise(frame, keys: list[str]):
         run = run.to_dict()
         ok = run["status"] == "ok"
         # The sweep flattens a run's events to safety_events.<i>.kind (its safety_events
-        # column is "[]" only when there were none).
+        # column is NaN when there were any); "" when none.
         events = ";".join(str(run[k]) for k in sorted(run)
                           if k.startswith("safety_events.") and k.endswith(".kind")
                           and isinstance(run[k], str))
@@ -106,8 +106,7 @@ def _table(cell: str, rows: list[dict], keys: list[str]) -> list[str]:
         values = values if isinstance(values, tuple) else (values,)
         label = variant_label(dict(zip(keys, values, strict=True)), keys)
         failed = int((group["status"] != "ok").sum())
-        kinds = group["safety_events"].fillna("").astype(str)
-        events = int((~kinds.isin(["", "[]"])).sum())
+        events = int((group["safety_events"].fillna("").astype(str) != "").sum())
 
         def cell_of(column, fmt="{:.2f}", group=group):
             v = group[column].to_numpy(dtype=float)
